@@ -26,6 +26,8 @@ setup(
     entry_points={
         'console_scripts': [
             'arm-kinematics = arm_kinematics.cli:main',
+            'fk_node = arm_kinematics.fk_node:main',
+            'ik_node = arm_kinematics.ik_node:main',
         ],
     },
 )

@@ -1,4 +1,5 @@
-"""``arm-kinematics``: the command line of the package.
+"""
+``arm-kinematics``: the command line of the package.
 
 Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for a tool
 position), ``urdf`` (the configured arm as URDF). Units: metres and radians, frame base_link.
@@ -42,7 +43,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand."""
+    """Build the argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
         prog='arm-kinematics',
         description='Kinematics of the 5-joint arm (metres, radians, frame base_link).')

@@ -1,4 +1,5 @@
-"""The arm's configuration: geometry, joint names and joint limits (plain Python, no ROS).
+"""
+The arm's configuration: geometry, joint names and joint limits (plain Python, no ROS).
 
 One typed, validated object, :class:`ArmConfig`, read from ``config/arm.yaml`` (a ROS parameter
 file) or from the flat parameter dictionary a node declares. Lengths in metres, angles in
@@ -36,7 +37,8 @@ class ConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class ArmConfig:
-    """Geometry, joint names and limits of the 5-joint arm.
+    """
+    Geometry, joint names and limits of the 5-joint arm.
 
     Chain (frames base_link -> tool):
     ``Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)``.
@@ -73,7 +75,8 @@ class ArmConfig:
                 raise ConfigError(f'geometry.{key} must be > 0 m, got {getattr(self, key)!r}')
         names = tuple(self.joint_names)
         if len(names) != JOINT_COUNT or not all(isinstance(n, str) and n for n in names):
-            raise ConfigError(f'joint_names must be {JOINT_COUNT} non-empty strings, got {names!r}')
+            raise ConfigError(
+                f'joint_names must be {JOINT_COUNT} non-empty strings, got {names!r}')
         if len(set(names)) != JOINT_COUNT:
             raise ConfigError(f'joint_names must be unique, got {names!r}')
         object.__setattr__(self, 'joint_names', names)
@@ -159,7 +162,7 @@ def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
 
 
 def default_config_path() -> pathlib.Path:
-    """The packaged ``config/arm.yaml``: source tree first, then the colcon install's share/."""
+    """Find the packaged ``config/arm.yaml``: the source tree first, then colcon's share/."""
     for candidate in _CONFIG_CANDIDATES:
         if candidate.is_file():
             return candidate
@@ -169,5 +172,5 @@ def default_config_path() -> pathlib.Path:
 
 @functools.lru_cache(maxsize=1)
 def default_config() -> ArmConfig:
-    """The arm of ``config/arm.yaml`` (loaded once)."""
+    """Load the arm of ``config/arm.yaml`` (once)."""
     return ArmConfig.from_yaml(default_config_path())

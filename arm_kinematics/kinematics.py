@@ -1,8 +1,10 @@
-"""Forward and closed-form inverse kinematics of the 5-joint arm (plain numpy, no ROS).
+"""
+Forward and closed-form inverse kinematics of the 5-joint arm (plain numpy, no ROS).
 
 Chain, frames base_link -> tool (REP-103: x forward, y left, z up)::
 
-    T_base_tool = Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)
+    T_base_tool = Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2)
+                . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)
 
 Joints ``q = (base_yaw, shoulder, elbow, wrist_pitch, wrist_roll)`` [rad]. A positive shoulder,
 elbow or wrist pitch angle tips the link downwards (``Ry`` maps x onto -z). The tool axis is the
@@ -30,9 +32,8 @@ import math
 import os
 from typing import Callable, NamedTuple, Optional, Sequence
 
-import numpy as np
-
 from arm_kinematics.config import ArmConfig
+import numpy as np
 
 # Approach pitch that points the tool straight down (the derivation's case) [rad].
 TOOL_DOWN_PITCH = math.pi / 2
@@ -43,6 +44,8 @@ LIMIT_TOLERANCE = 1e-9
 # Two solutions closer than this in every joint are the same one (a degenerate branch) [rad].
 DUPLICATE_TOLERANCE = 1e-9
 TWO_PI = 2.0 * math.pi
+# Orientation errors this close count as equal when choosing between base yaws [rad].
+ORIENTATION_TIE_TOLERANCE = 1e-12
 
 
 class IKStatus(enum.IntEnum):
@@ -56,7 +59,8 @@ class IKStatus(enum.IntEnum):
 
 
 class Branch(enum.IntEnum):
-    """Solution branches, in the default order of preference.
+    """
+    Solution branches, in the default order of preference.
 
     FRONT: the arm's plane faces the target (positive reach); BACK: the base turned half a turn,
     reaching over the top. UP/DOWN: the elbow above/below the line from shoulder to wrist.
@@ -87,7 +91,8 @@ def fk_base_to_tool(q: Sequence[float], arm: ArmConfig) -> np.ndarray:
     reach = arm.l1 * c1 + arm.l2 * c12 + arm.l3 * cp + arm.d2 * sp
     side = 2.0 * arm.d1
     height = arm.l0 - arm.l1 * s1 - arm.l2 * s12 - arm.l3 * sp + arm.d2 * cp
-    # Rz(q0) applied to the rows of Ry(phi) Rx(q4) = [[cp, sp s4, sp c4], [0, c4, -s4], [-sp, cp s4, cp c4]].
+    # Rz(q0) applied to the rows of Ry(phi) Rx(q4):
+    #   [[cp, sp s4, sp c4], [0, c4, -s4], [-sp, cp s4, cp c4]].
     sps4, spc4 = sp * s4, sp * c4
     return np.array((
         (c0 * cp, c0 * sps4 - s0 * c4, c0 * spc4 + s0 * s4, c0 * reach - s0 * side),
@@ -127,7 +132,8 @@ def _fk_rows(q: np.ndarray, arm: ArmConfig, poses: np.ndarray) -> None:
     poses[:, 2, 0] = -sp
     poses[:, 2, 1] = cp * s4
     poses[:, 2, 2] = cp * c4
-    poses[:, 2, 3] = arm.l0 - arm.l1 * np.sin(q1) - arm.l2 * np.sin(q12) - arm.l3 * sp + arm.d2 * cp
+    poses[:, 2, 3] = (arm.l0 - arm.l1 * np.sin(q1) - arm.l2 * np.sin(q12) - arm.l3 * sp
+                      + arm.d2 * cp)
     poses[:, 3, :3] = 0.0
     poses[:, 3, 3] = 1.0
 
@@ -148,7 +154,8 @@ def fk_position_quaternion_batch(q: np.ndarray, arm: ArmConfig) -> tuple[np.ndar
     q = _as_batch(q, 5, 'joint vectors')
     positions = fk_base_to_tool_batch(q, arm)[:, :3, 3].copy()
     hz, hy, hx = 0.5 * q[:, 0], 0.5 * (q[:, 1] + q[:, 2] + q[:, 3]), 0.5 * q[:, 4]
-    cz, sz, cy, sy, cx, sx = np.cos(hz), np.sin(hz), np.cos(hy), np.sin(hy), np.cos(hx), np.sin(hx)
+    cz, sz, cy, sy = np.cos(hz), np.sin(hz), np.cos(hy), np.sin(hy)
+    cx, sx = np.cos(hx), np.sin(hx)
     aw, ax, ay, az = cy * cx, cy * sx, sy * cx, -sy * sx
     quats = np.stack((cz * ax - sz * ay, cz * ay + sz * ax, cz * az + sz * aw, cz * aw - sz * az),
                      axis=1)
@@ -175,7 +182,8 @@ def quaternion_to_matrix(quat: Sequence[float]) -> np.ndarray:
 
 
 def fk_seed_product(q: Sequence[float], arm: ArmConfig) -> np.ndarray:
-    """T_base_tool (4, 4) as the literal product of the derivation's twelve matrices.
+    """
+    T_base_tool (4, 4) as the literal product of the derivation's twelve matrices.
 
     Slow reference for tests and benchmarks; :func:`fk_base_to_tool` is the closed form.
     """
@@ -230,7 +238,8 @@ class IKSolution(NamedTuple):
 
 
 class IKResult(NamedTuple):
-    """Outcome of :func:`ik`: every valid solution, best first, or a status saying why none.
+    """
+    Outcome of :func:`ik`: every valid solution, best first, or a status saying why none.
 
     ``solutions`` is ordered by joint-space distance to the seed when one was given, else by
     :class:`Branch` (elbow up and facing the target first). ``message`` is empty on success.
@@ -242,12 +251,12 @@ class IKResult(NamedTuple):
 
     @property
     def ok(self) -> bool:
-        """True when at least one solution exists."""
+        """Return True when at least one solution exists."""
         return self.status is IKStatus.OK
 
     @property
     def best(self) -> np.ndarray:
-        """The preferred solution q (5,) [rad]; raises ValueError when there is none."""
+        """Return the preferred solution q (5,) [rad]; raises ValueError when there is none."""
         if not self.solutions:
             raise ValueError(f'no IK solution: {self.message}')
         return self.solutions[0].q
@@ -259,7 +268,8 @@ _BRANCH_PAIRS = ((Branch.FRONT_UP, Branch.FRONT_DOWN), (Branch.BACK_UP, Branch.B
 def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
        roll: float = 0.0, seed: Optional[Sequence[float]] = None,
        all_branches: bool = True) -> IKResult:
-    """Closed-form IK: joints that put the tool point at ``target`` (3,) [m] in base_link.
+    """
+    Closed-form IK: joints that put the tool point at ``target`` (3,) [m] in base_link.
 
     ``pitch`` [rad] is the approach pitch q1 + q2 + q3 (pi/2: tool straight down) and ``roll``
     [rad] the wrist roll q4. Every branch (base facing / turned away x elbow up / down) that
@@ -288,9 +298,7 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
             f'base axis, inside the {side:.6g} m (2*d1) offset cylinder the tool cannot enter')
     stop_at_first = not all_branches and seed is None
     l1, l2 = arm.l1, arm.l2
-    rho = math.atan2(y, x)
-    reach = math.sqrt(max(radius_sq - side * side, 0.0))   # in-plane distance of the target
-    offset = math.atan2(side, reach)                        # asin(2 d1 / R)
+    reach, front_yaw, back_yaw = _arm_planes(x, y, arm)
     cp, sp = math.cos(pitch), math.sin(pitch)
     tool_forward = arm.l3 * cp + arm.d2 * sp
     drop = arm.l0 - z - arm.l3 * sp + arm.d2 * cp           # wrist depth below the shoulder
@@ -298,9 +306,8 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
     branches: list[Branch] = []
     reachable = False
     # At reach 0 (target on the offset cylinder) the back branches repeat the front ones.
-    facings = ((reach, rho - offset, _BRANCH_PAIRS[0]),
-               (-reach, rho + offset - math.pi, _BRANCH_PAIRS[1]))
-    if math.pi - 2.0 * offset <= DUPLICATE_TOLERANCE:
+    facings = ((reach, front_yaw, _BRANCH_PAIRS[0]), (-reach, back_yaw, _BRANCH_PAIRS[1]))
+    if abs(front_yaw - back_yaw) <= DUPLICATE_TOLERANCE:
         facings = facings[:1]
     for facing, q0, pair in facings:
         forward = facing - tool_forward                     # wrist distance along the plane
@@ -338,18 +345,111 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
         return IKResult(IKStatus.OK, '', tuple(solutions))
     if reachable:
         return IKResult(IKStatus.JOINT_LIMITS,
-                        f'target ({x:.6g}, {y:.6g}, {z:.6g}) m with pitch {pitch:.6g} rad is reached '
-                        'only by configurations outside the joint limits')
+                        f'target ({x:.6g}, {y:.6g}, {z:.6g}) m with pitch {pitch:.6g} rad is '
+                        'reached only by configurations outside the joint limits')
     wrist = min(math.hypot(reach - tool_forward, drop), math.hypot(reach + tool_forward, drop))
     return IKResult(
         IKStatus.OUT_OF_REACH,
-        f'target ({x:.6g}, {y:.6g}, {z:.6g}) m with pitch {pitch:.6g} rad is out of reach: the wrist '
-        f'would have to be {wrist:.6g} m from the shoulder, the arm spans '
+        f'target ({x:.6g}, {y:.6g}, {z:.6g}) m with pitch {pitch:.6g} rad is out of reach: the '
+        f'wrist would have to be {wrist:.6g} m from the shoulder, the arm spans '
         f'{abs(l1 - l2):.6g} to {l1 + l2:.6g} m')
 
 
+def _arm_planes(x: float, y: float, arm: ArmConfig) -> tuple[float, float, float]:
+    """
+    In-plane reach [m] of a target, and the base yaws [rad] that face it and turn away.
+
+    The arm's plane runs 2*d1 beside the base axis, so ``y cos(q0) - x sin(q0) = 2 d1``: the
+    target lies at +reach (front) or -reach (back) along the plane.
+    """
+    side = 2.0 * arm.d1
+    rho = math.atan2(y, x)
+    reach = math.sqrt(max(x * x + y * y - side * side, 0.0))
+    offset = math.atan2(side, reach)   # asin(2 d1 / R)
+    return reach, rho - offset, rho + offset - math.pi
+
+
+class PoseIKResult(NamedTuple):
+    """
+    Outcome of :func:`ik_pose`: the IK result at the nearest reachable orientation.
+
+    ``pitch`` and ``roll`` [rad] define the orientation actually reached,
+    ``Rz(q0) Ry(pitch) Rx(roll)``; ``orientation_error`` [rad] is its angle to the request.
+    """
+
+    ik: IKResult
+    pitch: float
+    roll: float
+    orientation_error: float
+
+
+def ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
+            seed: Optional[Sequence[float]] = None) -> PoseIKResult:
+    """
+    IK for a pose: the position ``target`` (3,) [m] exactly, the rotation (3, 3) projected.
+
+    A 5-joint arm reaches at a position only the orientations ``Rz(q0) Ry(pitch) Rx(roll)``
+    with q0 fixed by the position (front or back). For each base yaw, the requested tool axis
+    (x column) projected into the arm's vertical plane gives the pitch, and the roll is the one
+    nearest the requested rotation about that axis. The base yaw with the smaller orientation
+    error wins (ties: nearest the seed, else facing the target). Raises ValueError for a
+    non-finite rotation or seed.
+    """
+    rotation = np.asarray(rotation, dtype=float)
+    if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
+        raise ValueError(f'rotation must be a finite (3, 3) matrix, got {rotation!r}')
+    x, y = float(target[0]), float(target[1])
+    candidates = []
+    if math.isfinite(x) and math.isfinite(y):
+        _, front_yaw, back_yaw = _arm_planes(x, y, arm)
+        for yaw, facing in ((front_yaw, (Branch.FRONT_UP, Branch.FRONT_DOWN)),
+                            (back_yaw, (Branch.BACK_UP, Branch.BACK_DOWN))):
+            pitch, roll, error = _nearest_orientation(yaw, rotation)
+            result = ik(target, arm, pitch=pitch, roll=roll, seed=seed)
+            solutions = tuple(s for s in result.solutions if s.branch in facing)
+            if solutions:
+                result = result._replace(solutions=solutions)
+            elif result.ok:
+                continue   # only the other facing reaches this pitch: judged with its own
+            candidates.append(PoseIKResult(result, pitch, roll, error))
+    else:
+        candidates.append(PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan))
+    solved = [c for c in candidates if c.ik.ok]
+    if not solved:
+        return candidates[0]
+    least = min(c.orientation_error for c in solved)
+    tied = [c for c in solved if c.orientation_error <= least + ORIENTATION_TIE_TOLERANCE]
+    if seed is not None and len(tied) > 1:
+        seed_array = np.array([float(v) for v in seed])
+        tied.sort(key=lambda c: float(np.sum((c.ik.best - seed_array) ** 2)))
+    return tied[0]
+
+
+def _nearest_orientation(yaw: float, rotation: np.ndarray) -> tuple[float, float, float]:
+    """
+    Pitch, roll [rad] of the orientation Rz(yaw) Ry(pitch) Rx(roll) nearest ``rotation``.
+
+    Also returns the angle [rad] between the two.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    # The request seen in the frame Rz(yaw): its tool axis is column 0.
+    local = np.array(((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))) @ rotation
+    pitch = math.atan2(-local[2, 0], local[0, 0])
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    # M = Ry(pitch)^T local; the best roll maximises trace(Rx(roll)^T M).
+    m = np.array(((cp, 0.0, -sp), (0.0, 1.0, 0.0), (sp, 0.0, cp))) @ local
+    roll = math.atan2(m[2, 1] - m[1, 2], m[1, 1] + m[2, 2])
+    cr, sr = math.cos(roll), math.sin(roll)
+    residual = np.array(((1.0, 0.0, 0.0), (0.0, cr, sr), (0.0, -sr, cr))) @ m   # Rx(roll)^T M
+    # Rotation angle of the residual, by atan2 (accurate near zero, unlike acos of the trace).
+    sine = 0.5 * math.sqrt((residual[2, 1] - residual[1, 2]) ** 2
+                           + (residual[0, 2] - residual[2, 0]) ** 2
+                           + (residual[1, 0] - residual[0, 1]) ** 2)
+    return pitch, roll, math.atan2(sine, 0.5 * (np.trace(residual) - 1.0))
+
+
 def _into_limits(q: Sequence[float], arm: ArmConfig) -> Optional[tuple[float, ...]]:
-    """Each angle moved by whole turns into its limits (clamped within LIMIT_TOLERANCE), or None."""
+    """Move each angle by whole turns into its limits (clamped within LIMIT_TOLERANCE), or None."""
     out = []
     for value, lo, hi in zip(q, arm.lower, arm.upper):
         if lo <= value <= hi:
@@ -371,7 +471,8 @@ def _into_limits(q: Sequence[float], arm: ArmConfig) -> Optional[tuple[float, ..
 
 @dataclasses.dataclass(frozen=True)
 class IKBatchResult:
-    """Outcome of :func:`ik_batch` for N targets.
+    """
+    Outcome of :func:`ik_batch` for N targets.
 
     ``solutions`` (N, 4, 5) [rad] holds one row per :class:`Branch`; ``valid`` (N, 4) says which
     rows are solutions (the others are NaN and never to be used); ``status`` (N,) holds
@@ -436,7 +537,8 @@ def _ik_rows(targets: np.ndarray, pitch: float | np.ndarray, roll: float | np.nd
         for index, (facing, q0) in enumerate(((reach, rho - offset),
                                               (-reach, rho + offset - np.pi))):
             forward = facing - tool_forward
-            cos_elbow = (forward * forward + drop * drop - (l1 * l1 + l2 * l2)) / (2.0 * l1 * l2)
+            cos_elbow = (forward * forward + drop * drop - (l1 * l1 + l2 * l2)) / (
+                2.0 * l1 * l2)
             inside = usable & (np.abs(cos_elbow) <= 1.0 + REACH_TOLERANCE)
             np.clip(cos_elbow, -1.0, 1.0, out=cos_elbow)
             sin_elbow = np.sqrt(1.0 - cos_elbow * cos_elbow)
@@ -476,7 +578,8 @@ def _into_limits_batch(q: np.ndarray, arm: ArmConfig) -> np.ndarray:
     wrapped = (q + np.pi) % TWO_PI - np.pi
     for shift in (0.0, TWO_PI, -TWO_PI):
         candidate = wrapped + shift
-        take = ~fits & (candidate >= lower - LIMIT_TOLERANCE) & (candidate <= upper + LIMIT_TOLERANCE)
+        take = ~fits & (candidate >= lower - LIMIT_TOLERANCE) & (
+            candidate <= upper + LIMIT_TOLERANCE)
         q[take] = np.clip(candidate, lower, upper)[take]
         fits |= take
     return fits.all(axis=-1)
@@ -491,7 +594,8 @@ _POOL: Optional[concurrent.futures.ThreadPoolExecutor] = None
 def _run_in_chunks(work: Callable[[slice], None], count: int) -> None:
     """Call ``work(rows)`` over consecutive row slices covering ``range(count)``, in parallel."""
     global _POOL
-    chunks = [slice(start, min(start + CHUNK_ROWS, count)) for start in range(0, count, CHUNK_ROWS)]
+    chunks = [slice(start, min(start + CHUNK_ROWS, count))
+              for start in range(0, count, CHUNK_ROWS)]
     if len(chunks) <= 1:
         for rows in chunks:
             work(rows)
@@ -504,7 +608,7 @@ def _run_in_chunks(work: Callable[[slice], None], count: int) -> None:
 
 
 def _scalar_or_rows(value: float | np.ndarray, count: int, what: str) -> float | np.ndarray:
-    """A float, or an (N,) float array checked against the batch size."""
+    """Return a float, or an (N,) float array checked against the batch size."""
     array = np.asarray(value, dtype=float)
     if array.ndim == 0:
         return float(array)

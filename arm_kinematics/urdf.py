@@ -1,4 +1,5 @@
-"""URDF of the configured arm, for RViz and robot_state_publisher (plain Python, no ROS).
+"""
+URDF of the configured arm, for RViz and robot_state_publisher (plain Python, no ROS).
 
 Each joint's origin is the translation that precedes its rotation in the chain
 ``Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)``, its axis
@@ -70,7 +71,7 @@ def arm_urdf(arm: ArmConfig, robot_name: str = 'arm_kinematics') -> str:
 
 
 def _link(name: str, towards: tuple[float, float, float]) -> str:
-    """A link drawn as a thin box from its origin to ``towards`` [m] (no visual if zero)."""
+    """Describe a link drawn as a box from its origin to ``towards`` [m] (none if zero)."""
     size = tuple(max(abs(v), 2 * LINK_RADIUS) for v in towards)
     if not any(towards):
         return f'  <link name="{name}"/>'

@@ -36,9 +36,13 @@ def test_matrices_are_the_derivations():
     """Dx, Dy, Dz, Rx, Ry, Rz exactly as written in the derivation."""
     a = 0.7
     c, s = math.cos(a), math.sin(a)
-    assert np.array_equal(translation(z=0.3), [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.3], [0, 0, 0, 1]])
-    assert np.array_equal(translation(x=0.3), [[1, 0, 0, 0.3], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
-    assert np.array_equal(translation(y=0.3), [[1, 0, 0, 0], [0, 1, 0, 0.3], [0, 0, 1, 0], [0, 0, 0, 1]])
+    d = 0.3
+    assert np.array_equal(
+        translation(z=d), [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, d], [0, 0, 0, 1]])
+    assert np.array_equal(
+        translation(x=d), [[1, 0, 0, d], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    assert np.array_equal(
+        translation(y=d), [[1, 0, 0, 0], [0, 1, 0, d], [0, 0, 1, 0], [0, 0, 0, 1]])
     assert np.array_equal(rotation_z(a), [[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
     assert np.array_equal(rotation_y(a), [[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1]])
     assert np.array_equal(rotation_x(a), [[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
@@ -69,7 +73,8 @@ def test_batched_fk_equals_scalar_fk_across_chunks():
     q = random_joints(3 * kinematics.CHUNK_ROWS + 17, seed=1)
     batch = fk_base_to_tool_batch(q, ARM)
     for index in np.random.default_rng(2).choice(len(q), 300, replace=False):
-        np.testing.assert_allclose(batch[index], fk_base_to_tool(q[index], ARM), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(batch[index], fk_base_to_tool(q[index], ARM), rtol=0,
+                                   atol=1e-15)
 
 
 def test_quaternions_match_the_rotation_and_are_unit():
@@ -200,7 +205,8 @@ def test_degenerate_targets_give_no_duplicate_solutions():
     assert result.ok and [s.branch for s in result.solutions] == [Branch.FRONT_UP]
     on_cylinder = (0.0, 2 * ARM.d1, 0.0)   # reach 0: turning the base round gives the same arm
     result = ik(on_cylinder, ARM)
-    assert result.ok and {s.branch for s in result.solutions} == {Branch.FRONT_UP, Branch.FRONT_DOWN}
+    assert result.ok
+    assert {s.branch for s in result.solutions} == {Branch.FRONT_UP, Branch.FRONT_DOWN}
     for solution in result.solutions:
         np.testing.assert_allclose(fk_position(solution.q, ARM), on_cylinder, atol=POSITION_TOL)
 
@@ -243,7 +249,8 @@ def test_angles_are_moved_by_whole_turns_into_the_limits():
         result = ik(fk_position(q, ARM), shifted, pitch=q[1] + q[2] + q[3], roll=q[4])
         for solution in result.solutions:
             assert np.all(solution.q >= 0.0) and np.all(solution.q <= 2 * math.pi)
-            np.testing.assert_allclose(fk_position(solution.q, ARM), fk_position(q, ARM), atol=1e-9)
+            np.testing.assert_allclose(fk_position(solution.q, ARM), fk_position(q, ARM),
+                                       atol=1e-9)
 
 
 def test_a_malformed_seed_is_an_error():

@@ -1,4 +1,5 @@
-"""Point the ROS wheels' exported CMake files at this interpreter.
+"""
+Point the ROS wheels' exported CMake files at this interpreter.
 
 The ros-jazzy-* wheels were built under /opt/python/cp311-cp311 and their exported CMake
 targets (``share/**/*.cmake``) name that builder's Python include directory and numpy include

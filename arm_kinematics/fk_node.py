@@ -1,0 +1,74 @@
+"""
+fk_node: publishes the tool pose for every joint state, and serves FK on request.
+
+Subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS; joints matched by name).
+Publishes ``ee_pose`` (geometry_msgs/PoseStamped in ``base_frame``, stamped as the joint state).
+Serves ``compute_fk`` (arm_kinematics_interfaces/ComputeFK). A joint state missing a joint,
+with mismatched lengths or a non-finite value gives no pose and a throttled warning.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from arm_kinematics import kinematics
+from arm_kinematics.joint_state import JointStateError, select_positions
+from arm_kinematics.ros_common import (
+    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS,
+    pose_stamped, run_node, WARN_THROTTLE_S)
+from arm_kinematics_interfaces.srv import ComputeFK
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+
+class FKNode(Node):
+    """Joint states in, tool poses out."""
+
+    NODE_NAME = 'fk_node'
+
+    def __init__(self, **node_options) -> None:
+        super().__init__(self.NODE_NAME, **node_options)
+        self.arm = declare_arm_parameters(self)
+        self.base_frame = declare_parameter(
+            self, 'base_frame', BASE_FRAME, 'frame_id of the published poses', read_only=True)
+        self.pose_publisher = self.create_publisher(PoseStamped, 'ee_pose', COMMAND_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+                                 JOINT_STATE_QOS)
+        self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
+
+    def on_joint_state(self, message: JointState) -> None:
+        """Publish the pose of one joint state, or warn (throttled) why not."""
+        try:
+            q = select_positions(message.name, message.position, self.arm.joint_names)
+        except JointStateError as error:
+            self.get_logger().warning(f'joint_states: {error}; no pose published',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
+        self.pose_publisher.publish(
+            pose_stamped(position, quaternion, message.header.stamp, self.base_frame))
+
+    def on_compute_fk(self, request: ComputeFK.Request,
+                      response: ComputeFK.Response) -> ComputeFK.Response:
+        """Answer the pose for the requested joint positions, or success=false and why."""
+        try:
+            q = select_positions(request.joint_names, request.positions, self.arm.joint_names)
+        except JointStateError as error:
+            response.success = False
+            response.message = str(error)
+            return response
+        position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
+        response.pose = pose_stamped(position, quaternion, self.get_clock().now().to_msg(),
+                                     self.base_frame)
+        response.success = True
+        return response
+
+
+def main(args=None) -> int:
+    """Entry point of ``fk_node``."""
+    return run_node(FKNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""
+ik_node: closed-form IK as services, and click-to-move for RViz's Publish Point tool.
+
+Serves ``solve_ik`` (SolveIK: a Point target, pitch, roll, optional seed) and ``solve_ik_pose``
+(SolvePoseIK: a PoseStamped target; the orientation is projected onto what the arm reaches).
+Subscribes ``clicked_point`` (geometry_msgs/PointStamped) and, when ``command_on_click`` is true,
+publishes the solution on ``forward_position_controller/commands`` (std_msgs/Float64MultiArray,
+joint order), seeded by the latest ``joint_states``. Bad requests are answered with
+success=false, an error code and the reason; nothing a client sends stops the node.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Optional
+
+from arm_kinematics import kinematics
+from arm_kinematics.joint_state import JointStateError, NonFiniteJointError, select_positions
+from arm_kinematics.ros_common import (
+    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
+    JOINT_STATE_QOS, pose_stamped, run_node, WARN_THROTTLE_S)
+from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
+from geometry_msgs.msg import PointStamped
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+POSITION_COMMAND_TOPIC = 'forward_position_controller/commands'
+
+
+class SeedError(ValueError):
+    """The request's seed cannot be used; ``code`` is the SolveIK error code."""
+
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class IKNode(Node):
+    """IK services and click-to-move."""
+
+    NODE_NAME = 'ik_node'
+
+    def __init__(self, **node_options) -> None:
+        super().__init__(self.NODE_NAME, **node_options)
+        self.arm = declare_arm_parameters(self)
+        self.base_frame = declare_parameter(
+            self, 'base_frame', BASE_FRAME, 'frame of targets and answers', read_only=True)
+        declare_parameter(self, 'command_on_click', False,
+                          'publish the IK solution of each clicked point as a position command')
+        declare_parameter(self, 'click_pitch', kinematics.TOOL_DOWN_PITCH,
+                          'approach pitch for clicked points [rad] (pi/2: tool down)')
+        declare_parameter(self, 'click_roll', 0.0, 'wrist roll for clicked points [rad]')
+        self.add_on_set_parameters_callback(
+            finite_parameter_check(('click_pitch', 'click_roll')))
+        self.latest_joints: Optional[np.ndarray] = None
+        self.command_publisher = self.create_publisher(
+            Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
+        self.create_service(SolveIK, 'solve_ik', self.on_solve_ik)
+        self.create_service(SolvePoseIK, 'solve_ik_pose', self.on_solve_pose)
+        self.create_subscription(PointStamped, 'clicked_point', self.on_clicked_point,
+                                 COMMAND_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+                                 JOINT_STATE_QOS)
+
+    # --- services ------------------------------------------------------------------------------
+
+    def on_solve_ik(self, request: SolveIK.Request,
+                    response: SolveIK.Response) -> SolveIK.Response:
+        """Solve a position target; every failure is an error code and a reason."""
+        try:
+            seed = self.parse_seed(request.seed)
+            target = (request.target.x, request.target.y, request.target.z)
+            result = kinematics.ik(target, self.arm, pitch=request.pitch, roll=request.roll,
+                                   seed=seed)
+            self.fill_answer(response, result)
+        except SeedError as error:
+            self.fail(response, error.code, f'seed: {error}')
+        except Exception as error:   # noqa: B902 - a bug must not stop the node
+            self.get_logger().error(f'solve_ik failed: {error!r}')
+            self.fail(response, SolveIK.Response.INTERNAL_ERROR, f'internal error: {error!r}')
+        return response
+
+    def on_solve_pose(self, request: SolvePoseIK.Request,
+                      response: SolvePoseIK.Response) -> SolvePoseIK.Response:
+        """Solve a pose target: position exactly, orientation as near as the arm allows."""
+        try:
+            seed = self.parse_seed(request.seed)
+            frame = request.target.header.frame_id
+            if frame not in ('', self.base_frame):
+                return self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
+                                 f'target frame {frame!r} is not {self.base_frame!r} (or empty)')
+            position = request.target.pose.position
+            target = (position.x, position.y, position.z)
+            o = request.target.pose.orientation
+            quaternion = np.array((o.x, o.y, o.z, o.w))
+            norm = float(np.linalg.norm(quaternion))
+            if not math.isfinite(norm):
+                return self.fail(response, SolvePoseIK.Response.NOT_FINITE,
+                                 f'orientation {quaternion.tolist()} is not finite')
+            if norm < 1e-9:
+                return self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
+                                 'orientation quaternion has zero norm')
+            rotation = kinematics.quaternion_to_matrix(quaternion / norm)
+            result = kinematics.ik_pose(target, rotation, self.arm, seed=seed)
+            self.fill_answer(response, result.ik)
+            if result.ik.ok:
+                reached, reached_quaternion = kinematics.fk_position_quaternion(
+                    result.ik.best, self.arm)
+                response.reached = pose_stamped(reached, reached_quaternion,
+                                                self.get_clock().now().to_msg(), self.base_frame)
+                response.orientation_error = result.orientation_error
+        except SeedError as error:
+            self.fail(response, error.code, f'seed: {error}')
+        except Exception as error:   # noqa: B902 - a bug must not stop the node
+            self.get_logger().error(f'solve_ik_pose failed: {error!r}')
+            self.fail(response, SolvePoseIK.Response.INTERNAL_ERROR, f'internal error: {error!r}')
+        return response
+
+    def parse_seed(self, seed: JointState) -> Optional[np.ndarray]:
+        """Return the seed's positions in joint order, None for an empty seed; SeedError if bad."""
+        if not seed.name and not seed.position:
+            return None
+        try:
+            return select_positions(seed.name, seed.position, self.arm.joint_names)
+        except NonFiniteJointError as error:
+            raise SeedError(SolveIK.Response.NOT_FINITE, str(error)) from None
+        except JointStateError as error:
+            raise SeedError(SolveIK.Response.INVALID_SEED, str(error)) from None
+
+    def fill_answer(self, response, result: kinematics.IKResult) -> None:
+        """Copy an IKResult into a SolveIK or SolvePoseIK response."""
+        response.success = result.ok
+        response.error_code = int(result.status)
+        response.message = result.message
+        if not result.ok:
+            return
+        stamp = self.get_clock().now().to_msg()
+        response.solution = self.joint_state(result.best, stamp)
+        if hasattr(response, 'alternatives'):
+            response.alternatives = [self.joint_state(s.q, stamp) for s in result.solutions]
+
+    @staticmethod
+    def fail(response, code: int, message: str):
+        """Mark a response as failed with an error code and a reason."""
+        response.success = False
+        response.error_code = code
+        response.message = message
+        return response
+
+    def joint_state(self, q: np.ndarray, stamp) -> JointState:
+        """Build a JointState with the arm's joint names and positions q [rad]."""
+        message = JointState()
+        message.header.stamp = stamp
+        message.name = list(self.arm.joint_names)
+        message.position = q.tolist()
+        return message
+
+    # --- click to move -------------------------------------------------------------------------
+
+    def on_joint_state(self, message: JointState) -> None:
+        """Remember the arm's latest configuration as the seed for clicks."""
+        try:
+            self.latest_joints = select_positions(message.name, message.position,
+                                                  self.arm.joint_names)
+        except JointStateError:
+            pass   # fk_node reports bad joint states; a click then goes unseeded
+
+    def on_clicked_point(self, message: PointStamped) -> None:
+        """Solve a clicked point and, if command_on_click, command the arm there."""
+        frame = message.header.frame_id
+        if frame not in ('', self.base_frame):
+            self.get_logger().warning(
+                f'clicked_point in frame {frame!r} refused: only {self.base_frame!r} (or empty)',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        point = message.point
+        result = kinematics.ik(
+            (point.x, point.y, point.z), self.arm,
+            pitch=self.get_parameter('click_pitch').value,
+            roll=self.get_parameter('click_roll').value, seed=self.latest_joints)
+        if not result.ok:
+            self.get_logger().warning(f'clicked point: {result.status.name}: {result.message}',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        if not self.get_parameter('command_on_click').value:
+            self.get_logger().info(f'clicked point solved ({result.solutions[0].branch.name}); '
+                                   'command_on_click is false, so the arm stays')
+            return
+        self.command_publisher.publish(Float64MultiArray(data=result.best.tolist()))
+
+
+def main(args=None) -> int:
+    """Entry point of ``ik_node``."""
+    return run_node(IKNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""
+ROS glue shared by the nodes: arm parameters, QoS profiles, message helpers, main().
+
+The math lives in the pure modules; this module only turns ROS parameters into an
+:class:`~arm_kinematics.config.ArmConfig` and numbers into messages.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Callable, Mapping, Sequence
+
+from arm_kinematics.config import ArmConfig, ConfigError, default_config
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
+
+# Joint states: sensor data (best effort, volatile), with room for bursts at 1-3 kHz. A
+# best-effort subscription also receives from reliable publishers (ros2_control's broadcaster).
+JOINT_STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=qos_profile_sensor_data.reliability,
+    durability=qos_profile_sensor_data.durability)
+# Commands, poses and targets: reliable, the last 10 kept (as ros2_control's controllers).
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE)
+
+BASE_FRAME = 'base_link'
+# Seconds between repeats of the same warning about bad input.
+WARN_THROTTLE_S = 5.0
+
+_ARM_PARAMETER_DESCRIPTIONS = {
+    'joint_names': 'joint names in chain order (base yaw, shoulder, elbow, wrist pitch, roll)',
+    'geometry.l0': 'base to shoulder axis along z [m]',
+    'geometry.l1': 'upper arm, shoulder to elbow [m]',
+    'geometry.l2': 'forearm, elbow to wrist pitch axis [m]',
+    'geometry.l3': 'wrist pitch axis to tool point along the tool axis [m]',
+    'geometry.d1': 'lateral offset at the elbow and again at the wrist [m]',
+    'geometry.d2': 'tool point offset normal to the tool axis [m]',
+    'joint_limits.lower': 'lower position limit per joint [rad]',
+    'joint_limits.upper': 'upper position limit per joint [rad]',
+    'joint_limits.velocity': 'speed limit per joint [rad/s]',
+    'joint_limits.effort': 'torque limit per joint [N m]',
+}
+
+
+def declare_arm_parameters(node: Node) -> ArmConfig:
+    """
+    Declare the arm's read-only parameters (defaults: config/arm.yaml) and validate them.
+
+    Raises ConfigError naming the bad parameter.
+    """
+    defaults = default_config().to_parameters()
+    values = {}
+    for name, default in defaults.items():
+        descriptor = ParameterDescriptor(
+            description=_ARM_PARAMETER_DESCRIPTIONS[name], read_only=True)
+        values[name] = node.declare_parameter(name, default, descriptor).value
+    return ArmConfig.from_parameters(values)
+
+
+def declare_parameter(node: Node, name: str, default: Any, description: str,
+                      read_only: bool = False) -> Any:
+    """Declare one parameter with a descriptor; returns its value."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def finite_parameter_check(names: Sequence[str]) -> Callable[[list[Parameter]], Any]:
+    """Make an on-set-parameters callback that refuses non-finite values for ``names``."""
+    def check(parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name in names and not math.isfinite(float(parameter.value)):
+                return SetParametersResult(successful=False,
+                                           reason=f'{parameter.name} must be finite')
+        return SetParametersResult(successful=True)
+    return check
+
+
+def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: Any,
+                 frame_id: str = BASE_FRAME) -> PoseStamped:
+    """Build a PoseStamped from a position [m] and a quaternion (x, y, z, w)."""
+    message = PoseStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    point, orientation = message.pose.position, message.pose.orientation
+    point.x, point.y, point.z = (float(v) for v in position)
+    orientation.x, orientation.y, orientation.z, orientation.w = (float(v) for v in quaternion)
+    return message
+
+
+def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:
+    """
+    Fill a ROS message from a nested mapping, as ``ros2 topic pub`` reads YAML.
+
+    Raises ValueError naming an unknown field. Returns the message.
+    """
+    fields = message.get_fields_and_field_types()
+    for name, value in values.items():
+        if name not in fields:
+            raise ValueError(f'{type(message).__name__} has no field {name!r}')
+        if isinstance(value, Mapping):
+            set_message_fields(getattr(message, name), value)
+        else:
+            setattr(message, name, value)
+    return message
+
+
+def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Spin one node until Ctrl-C or shutdown; a configuration error exits 1 with its reason."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as error:
+        print(f'{getattr(node_class, "NODE_NAME", "node")}: configuration error: {error}',
+              file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,9 @@
+"""Test-session set-up, run before any test module (and so before rclpy) is imported."""
+
+import os
+
+# A ROS domain of this session's own, so parallel runs on one machine do not see each other's
+# nodes; discovery never leaves localhost.
+os.environ['ROS_DOMAIN_ID'] = (
+    os.environ.get('ARM_KINEMATICS_TEST_DOMAIN_ID') or str(10 + os.getpid() % 90))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -1,0 +1,113 @@
+"""fk_node over real DDS: poses for joint states, bad messages refused, the FK service."""
+
+import math
+
+from arm_kinematics.config import default_config
+from arm_kinematics.fk_node import FKNode
+from arm_kinematics.kinematics import fk_base_to_tool, quaternion_to_matrix
+from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics_interfaces.srv import ComputeFK
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from ros_harness import NodeProcess, RosHarness
+from sensor_msgs.msg import JointState
+
+ARM = default_config()
+NAMES = list(ARM.joint_names)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def joint_state(names, positions, stamp_ns=0):
+    message = JointState(name=list(names), position=[float(v) for v in positions])
+    message.header.stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+    return message
+
+
+def pose_matrix(pose):
+    p, o = pose.position, pose.orientation
+    matrix = np.eye(4)
+    matrix[:3, :3] = quaternion_to_matrix((o.x, o.y, o.z, o.w))
+    matrix[:3, 3] = (p.x, p.y, p.z)
+    return matrix
+
+
+def started_fk_node(ros):
+    """fk_node in the harness, with the probe's joint_states publisher and ee_pose list matched."""
+    node = ros.node(FKNode)
+    poses = ros.collect(PoseStamped, 'ee_pose')
+    publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+    ros.wait_for_subscribers(publisher)
+    ros.wait_for_subscribers(node.pose_publisher)
+    return poses, publisher
+
+
+def test_poses_equal_core_fk_with_any_joint_order_and_extra_joints(ros):
+    poses, publisher = started_fk_node(ros)
+    rng = np.random.default_rng(0)
+    sent = []
+    for index in range(60):
+        q = rng.uniform(-math.pi, math.pi, 5)
+        order = rng.permutation(5)
+        names = [NAMES[i] for i in order] + ['gripper_finger']
+        values = [q[i] for i in order] + [0.01]
+        publisher.publish(joint_state(names, values, stamp_ns=10**9 + index))
+        sent.append(q)
+        assert ros.spin_until(lambda: len(poses) == index + 1), f'no pose for message {index}'
+    for q, pose in zip(sent, poses):
+        assert pose.header.frame_id == 'base_link'
+        np.testing.assert_allclose(pose_matrix(pose.pose), fk_base_to_tool(q, ARM), atol=1e-12)
+    assert [p.header.stamp.nanosec for p in poses] == list(range(60))
+
+
+@pytest.mark.parametrize('bad', [
+    joint_state(NAMES[:4], [0.0] * 4),                      # a joint missing
+    joint_state(NAMES, [0.0] * 4),                          # lengths differ
+    joint_state(NAMES, [0.0, math.nan, 0.0, 0.0, 0.0]),     # not finite
+    joint_state(NAMES[:4] + [NAMES[0]], [0.0] * 5),         # a joint twice
+])
+def test_bad_joint_states_give_no_pose_and_the_node_goes_on(ros, bad):
+    poses, publisher = started_fk_node(ros)
+    publisher.publish(bad)
+    ros.spin_for(0.3)
+    assert poses == []
+    publisher.publish(joint_state(NAMES, [0.0] * 5))
+    assert ros.spin_until(lambda: len(poses) == 1)
+    assert poses[0].pose.position.x == pytest.approx(0.48)
+
+
+def test_compute_fk_service(ros):
+    ros.node(FKNode)
+    client = ros.probe.create_client(ComputeFK, 'compute_fk')
+    q = [0.3, -0.2, 0.5, 0.1, -0.4]
+    request = ComputeFK.Request(joint_names=NAMES[::-1], positions=q[::-1])
+    response = ros.call(client, request)
+    assert response.success and response.message == ''
+    assert response.pose.header.frame_id == 'base_link'
+    np.testing.assert_allclose(pose_matrix(response.pose.pose), fk_base_to_tool(q, ARM),
+                               atol=1e-12)
+    response = ros.call(client, ComputeFK.Request(joint_names=NAMES[:3], positions=[0.0] * 3))
+    assert not response.success and 'missing joint(s) wrist_pitch, wrist_roll' in response.message
+
+
+def test_installed_fk_node_runs_as_a_process_and_stops_cleanly(ros):
+    node = NodeProcess('fk_node')
+    try:
+        client = ros.probe.create_client(ComputeFK, 'compute_fk')
+        response = ros.call(client, ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5))
+        assert response.success
+        assert response.pose.pose.position.x == pytest.approx(0.48)
+        poses = ros.collect(PoseStamped, 'ee_pose')
+        publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        assert ros.publish_until(publisher, joint_state(NAMES, [0.0] * 5), lambda: poses)
+    finally:
+        code, err = node.stop()
+    assert code == 0, err
+    assert 'Traceback' not in err

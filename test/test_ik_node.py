@@ -1,0 +1,264 @@
+"""ik_node over real DDS: solutions, error codes, seeds, pose targets and click-to-move."""
+
+import math
+import time
+
+from arm_kinematics.config import default_config
+from arm_kinematics.ik_node import IKNode, POSITION_COMMAND_TOPIC
+from arm_kinematics.kinematics import (
+    fk_base_to_tool, fk_base_to_tool_batch, fk_position, ik, quaternion_to_matrix, rotation_z)
+from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import NodeProcess, RosHarness
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+ARM = default_config()
+NAMES = list(ARM.joint_names)
+Response = SolveIK.Response
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def request(x, y, z, pitch=math.pi / 2, roll=0.0, seed=None):
+    message = SolveIK.Request(target=Point(x=float(x), y=float(y), z=float(z)),
+                              pitch=float(pitch), roll=float(roll))
+    if seed is not None:
+        message.seed = seed
+    return message
+
+
+def reachable_targets(count, seed=0):
+    q = np.random.default_rng(seed).uniform(-math.pi, math.pi, (count, 5))
+    q[:, 3] = math.pi / 2 - q[:, 1] - q[:, 2]
+    q[:, 4] = 0.0
+    return fk_base_to_tool_batch(q, ARM)[:, :3, 3]
+
+
+def test_a_thousand_reachable_targets_are_solved(ros):
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    for target in reachable_targets(1000):
+        response = ros.call(client, request(*target))
+        assert response.success, response.message
+        assert response.error_code == Response.SUCCESS
+        assert list(response.solution.name) == NAMES
+        np.testing.assert_allclose(fk_position(response.solution.position, ARM), target,
+                                   rtol=0, atol=1e-9)
+        assert list(response.alternatives[0].position) == list(response.solution.position)
+        for alternative in response.alternatives:
+            np.testing.assert_allclose(fk_position(alternative.position, ARM), target, atol=1e-9)
+
+
+@pytest.mark.parametrize('message, code, words', [
+    (request(1.0, 0.0, 0.1), Response.OUT_OF_REACH, 'out of reach'),
+    (request(0.0, 0.01, 0.1), Response.INSIDE_OFFSET_CYLINDER, 'offset cylinder'),
+    (request(math.nan, 0.0, 0.1), Response.NOT_FINITE, 'finite'),
+    (request(0.25, 0.0, 0.05, pitch=math.inf), Response.NOT_FINITE, 'finite'),
+    (request(0.25, 0.0, 0.05, seed=JointState(name=NAMES[:2], position=[0.0, 0.0])),
+     Response.INVALID_SEED, 'missing joint'),
+    (request(0.25, 0.0, 0.05, seed=JointState(name=NAMES, position=[0.0] * 4)),
+     Response.INVALID_SEED, '5 names but 4'),
+    (request(0.25, 0.0, 0.05, seed=JointState(name=NAMES, position=[0.0, math.nan, 0, 0, 0])),
+     Response.NOT_FINITE, 'not finite'),
+])
+def test_bad_requests_get_their_error_code_and_the_node_answers_on(ros, message, code, words):
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    response = ros.call(client, message)
+    assert not response.success and response.error_code == code
+    assert words in response.message
+    assert list(response.solution.position) == [] and list(response.alternatives) == []
+    assert ros.call(client, request(0.25, 0.0, 0.05)).success
+
+
+def test_joint_limits_error_code(ros):
+    narrow = {'joint_limits.lower': [-1.0] * 5, 'joint_limits.upper': [1.0] * 5}
+    ros.node(IKNode, parameter_overrides=[Parameter(k, value=v) for k, v in narrow.items()])
+    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    response = ros.call(client, request(-0.25, 0.0, 0.05))
+    assert response.error_code == Response.JOINT_LIMITS and 'joint limits' in response.message
+
+
+def test_the_seed_picks_the_nearest_branch(ros):
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    every = ros.call(client, request(0.22, -0.08, 0.12)).alternatives
+    assert len(every) == 4
+    for branch in every:
+        seed_q = np.array(branch.position) + 0.05
+        seed = JointState(name=NAMES[::-1], position=seed_q[::-1].tolist())   # any order
+        answer = ros.call(client, request(0.22, -0.08, 0.12, seed=seed))
+        np.testing.assert_allclose(answer.solution.position, branch.position, atol=1e-12)
+
+
+def pose_request(matrix, frame='base_link'):
+    message = SolvePoseIK.Request()
+    message.target = PoseStamped()
+    message.target.header.frame_id = frame
+    p = message.target.pose.position
+    p.x, p.y, p.z = (float(v) for v in matrix[:3, 3])
+    o = message.target.pose.orientation
+    o.x, o.y, o.z, o.w = matrix_to_quaternion(matrix[:3, :3])
+    return message
+
+
+def matrix_to_quaternion(rotation):
+    """(x, y, z, w) of a rotation matrix (Shepperd), independent of the core."""
+    trace = np.trace(rotation)
+    index = int(np.argmax([trace, *np.diag(rotation)]))
+    if index == 0:
+        w = math.sqrt(1 + trace) / 2
+        return ((rotation[2, 1] - rotation[1, 2]) / (4 * w), (rotation[0, 2] - rotation[2, 0]) / (
+            4 * w), (rotation[1, 0] - rotation[0, 1]) / (4 * w), w)
+    i = index - 1
+    j, k = (i + 1) % 3, (i + 2) % 3
+    v = [0.0, 0.0, 0.0]
+    v[i] = math.sqrt(1 + 2 * rotation[i, i] - trace) / 2
+    v[j] = (rotation[j, i] + rotation[i, j]) / (4 * v[i])
+    v[k] = (rotation[k, i] + rotation[i, k]) / (4 * v[i])
+    return (v[0], v[1], v[2], (rotation[k, j] - rotation[j, k]) / (4 * v[i]))
+
+
+def reached_matrix(response):
+    p, o = response.reached.pose.position, response.reached.pose.orientation
+    matrix = np.eye(4)
+    matrix[:3, :3] = quaternion_to_matrix((o.x, o.y, o.z, o.w))
+    matrix[:3, 3] = (p.x, p.y, p.z)
+    return matrix
+
+
+def test_reachable_poses_come_back_exactly(ros):
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    for q in np.random.default_rng(1).uniform(-math.pi, math.pi, (200, 5)):
+        target = fk_base_to_tool(q, ARM)
+        response = ros.call(client, pose_request(target))
+        assert response.success, response.message
+        assert response.orientation_error < 1e-12
+        np.testing.assert_allclose(fk_base_to_tool(response.solution.position, ARM), target,
+                                   atol=1e-9)
+        np.testing.assert_allclose(reached_matrix(response), target, atol=1e-9)
+
+
+def test_a_pose_tilted_out_of_the_arms_plane_by_alpha_has_error_alpha(ros):
+    """Tilting the tool out of the plane costs exactly alpha, and nothing reachable costs less."""
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        q = rng.uniform(-1.0, 1.0, 5)
+        reachable = fk_base_to_tool(q, ARM)
+        normal = rotation_z(q[0])[:3, 1]                # the arm plane's normal
+        axis = np.cross(normal, reachable[:3, 0])       # in the plane, normal to the tool axis
+        alpha = rng.uniform(0.01, 0.5) * rng.choice([-1, 1])
+        tilt = rotation_about(axis, alpha)
+        target = reachable.copy()
+        target[:3, :3] = tilt @ reachable[:3, :3]
+        response = ros.call(client, pose_request(target))
+        assert response.success, response.message
+        np.testing.assert_allclose(reached_matrix(response)[:3, 3], target[:3, 3], atol=1e-9)
+        yaws = {s.q[0] for s in ik(target[:3, 3], ARM).solutions}   # front and back
+        least = least_reachable_error(target, yaws)
+        assert response.orientation_error <= abs(alpha) + 1e-9
+        assert response.orientation_error <= least + 1e-9
+        if response.orientation_error > abs(alpha) - 1e-9:
+            assert response.orientation_error == pytest.approx(abs(alpha), abs=1e-9)
+
+
+def rotation_about(axis, angle):
+    axis = np.asarray(axis) / np.linalg.norm(axis)
+    skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * skew + (1 - math.cos(angle)) * skew @ skew
+
+
+def least_reachable_error(target, yaws, steps=721):
+    """Brute force: the least angle from target to Rz(yaw) Ry(pitch) Rx(roll) over a grid."""
+    pitch, roll = np.meshgrid(*2 * [np.linspace(-math.pi, math.pi, steps)])
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    zero = np.zeros_like(cp)
+    pitch_roll = np.array([[cp, sp * sr, sp * cr], [zero, cr, -sr], [-sp, cp * sr, cp * cr]])
+    best = math.inf
+    for yaw in yaws:
+        local = rotation_z(yaw)[:3, :3].T @ target[:3, :3]
+        cosine = (np.einsum('ij...,ij->...', pitch_roll, local) - 1) / 2
+        best = min(best, float(np.arccos(np.clip(cosine, -1, 1)).min()))
+    return best + 2 * math.pi / (steps - 1)   # the grid's spacing bounds what it misses
+
+
+def test_bad_pose_targets(ros):
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    target = fk_base_to_tool(np.zeros(5), ARM)
+    response = ros.call(client, pose_request(target, frame='map'))
+    assert response.error_code == SolvePoseIK.Response.INVALID_TARGET and 'map' in response.message
+    zero = pose_request(target)
+    zero.target.pose.orientation.w = 0.0
+    response = ros.call(client, zero)
+    assert response.error_code == SolvePoseIK.Response.INVALID_TARGET and 'zero norm' in (
+        response.message)
+    far = target.copy()
+    far[0, 3] = 2.0
+    response = ros.call(client, pose_request(far))
+    assert response.error_code == SolvePoseIK.Response.OUT_OF_REACH
+
+
+def test_clicked_point_commands_the_arm_only_when_asked(ros):
+    node = ros.node(IKNode)
+    commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
+    clicks = ros.probe.create_publisher(PointStamped, 'clicked_point', 10)
+    ros.wait_for_subscribers(clicks)
+    ros.wait_for_subscribers(node.command_publisher)
+    click = PointStamped(point=Point(x=0.25, y=0.05, z=0.05))
+    click.header.frame_id = 'base_link'
+    clicks.publish(click)
+    ros.spin_for(0.3)
+    assert commands == []                      # command_on_click is false by default
+    node.set_parameters([Parameter('command_on_click', value=True)])
+    clicks.publish(click)
+    assert ros.spin_until(lambda: len(commands) == 1)
+    np.testing.assert_allclose(fk_position(commands[0].data, ARM), [0.25, 0.05, 0.05], atol=1e-9)
+    click.header.frame_id = 'camera_link'      # refused: not base_link
+    clicks.publish(click)
+    ros.spin_for(0.3)
+    assert len(commands) == 1
+    result = node.set_parameters([Parameter('click_pitch', value=math.nan)])[0]
+    assert not result.successful and 'finite' in result.reason
+    result = node.set_parameters([Parameter('geometry.l1', value=0.5)])[0]
+    assert not result.successful                # geometry is read-only
+
+
+def test_calls_stay_fast_over_thousands_of_calls(ros):
+    """Sequential calls on one executor do not slow down (no done-callback pile-up)."""
+    ros.node(IKNode)
+    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    message = request(0.25, 0.0, 0.05)
+    durations = []
+    for _ in range(3000):
+        start = time.perf_counter()
+        ros.call(client, message)
+        durations.append(time.perf_counter() - start)
+    first, last = np.median(durations[:1000]), np.median(durations[-1000:])
+    assert last < 3 * first, f'median per call grew from {first * 1e3:.3f} to {last * 1e3:.3f} ms'
+
+
+def test_installed_ik_node_answers_from_its_own_process(ros):
+    node = NodeProcess('ik_node')
+    try:
+        client = ros.probe.create_client(SolveIK, 'solve_ik')
+        response = ros.call(client, request(0.25, 0.05, 0.05))
+        assert response.success
+        np.testing.assert_allclose(fk_position(response.solution.position, ARM),
+                                   [0.25, 0.05, 0.05], atol=1e-9)
+    finally:
+        code, err = node.stop()
+    assert code == 0, err
+    assert 'Traceback' not in err
