@@ -44,6 +44,9 @@ debian_install() {
     > "$stamps/apt.log" 2>&1 || { tail -n 20 "$stamps/apt.log" >&2; return 1; }
 }
 mkdir -p "$stamps"
+# One bootstrap at a time per checkout (parallel make targets would race on .venv and install/).
+exec 9> "$stamps/lock"
+flock 9
 
 # (a) The venv. A missing one invalidates every stamp made with it.
 if [ ! -x "$venv/bin/python" ]; then

@@ -1,0 +1,115 @@
+"""
+Per-joint dynamics of the arm, the derivation's model (plain numpy, no ROS).
+
+Each joint i, independently::
+
+    tau = I * qdd + B * qd + G(q) + Fc * sign(qd),     G(q) = gc * cos(q) + gs * sin(q)
+
+tau [N m] is the motor torque, q [rad], qd [rad/s], qdd [rad/s^2]; I [kg m^2] inertia, B
+[N m s/rad] viscous friction, G [N m] the torque that holds the joint still against gravity,
+Fc [N m] Coulomb friction (optional, 0 when not modelled). The model is linear in
+(I, B, gc, gs, Fc), which is what identification fits (:func:`regressor`).
+
+Arrays: per-joint parameters have shape (5,); states (5,) or (N, 5), in joint_names order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+from typing import Any, Mapping
+
+from arm_kinematics.config import (
+    ConfigError, default_config_path, JOINT_COUNT, load_parameter_file)
+import numpy as np
+
+PARAMETER_NAMES = ('inertia', 'damping', 'gravity_cos', 'gravity_sin', 'coulomb')
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmDynamics:
+    """The model's parameters per joint, each a tuple in joint_names order (SI units)."""
+
+    inertia: tuple[float, ...]       # I [kg m^2], > 0
+    damping: tuple[float, ...]       # B [N m s/rad], >= 0
+    gravity_cos: tuple[float, ...]   # gc [N m]
+    gravity_sin: tuple[float, ...]   # gs [N m]
+    coulomb: tuple[float, ...]       # Fc [N m], >= 0
+
+    def __post_init__(self) -> None:
+        for name in PARAMETER_NAMES:
+            values = tuple(getattr(self, name))
+            if len(values) != JOINT_COUNT:
+                raise ConfigError(
+                    f'dynamics.{name} needs {JOINT_COUNT} values, got {len(values)}')
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in values):
+                raise ConfigError(f'dynamics.{name} must hold finite numbers, got {values!r}')
+            object.__setattr__(self, name, tuple(float(v) for v in values))
+        if min(self.inertia) <= 0.0:
+            raise ConfigError(f'dynamics.inertia must be > 0 kg m^2, got {self.inertia}')
+        for name in ('damping', 'coulomb'):
+            if min(getattr(self, name)) < 0.0:
+                raise ConfigError(f'dynamics.{name} must be >= 0, got {getattr(self, name)}')
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any]) -> 'ArmDynamics':
+        """Build from flat parameter names ``dynamics.inertia`` and so on."""
+        missing = [n for n in PARAMETER_NAMES if 'dynamics.' + n not in params]
+        if missing:
+            names = ', '.join('dynamics.' + n for n in missing)
+            raise ConfigError(f'missing parameter(s) {names}')
+        return cls(**{name: tuple(params['dynamics.' + name]) for name in PARAMETER_NAMES})
+
+    def to_parameters(self) -> dict[str, list[float]]:
+        """Return flat parameter names and values, the inverse of :meth:`from_parameters`."""
+        return {'dynamics.' + name: list(getattr(self, name)) for name in PARAMETER_NAMES}
+
+    def as_array(self) -> np.ndarray:
+        """Return the parameters as (5 joints, 5 params), columns in PARAMETER_NAMES order."""
+        return np.array([getattr(self, name) for name in PARAMETER_NAMES]).T
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Return the holding torque G(q) [N m] for q [rad], shape (5,) or (N, 5)."""
+        return np.asarray(self.gravity_cos) * np.cos(q) + np.asarray(self.gravity_sin) * np.sin(q)
+
+    def torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Return the motor torque [N m] that gives acceleration qdd at state (q, qd)."""
+        return (np.asarray(self.inertia) * qdd + np.asarray(self.damping) * qd
+                + self.gravity(q) + np.asarray(self.coulomb) * np.sign(qd))
+
+    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Return the acceleration qdd [rad/s^2] under motor torque tau [N m] at (q, qd)."""
+        friction = np.asarray(self.damping) * qd + np.asarray(self.coulomb) * np.sign(qd)
+        return (tau - friction - self.gravity(q)) / np.asarray(self.inertia)
+
+
+def regressor(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, coulomb: bool = False) -> np.ndarray:
+    """
+    Build the regressor Y of one joint, so that tau = Y @ (I, B, gc, gs[, Fc]).
+
+    q, qd, qdd have shape (N,); returns (N, 4), or (N, 5) with the Coulomb column sign(qd).
+    """
+    columns = [qdd, qd, np.cos(q), np.sin(q)]
+    if coulomb:
+        columns.append(np.sign(qd))
+    return np.column_stack(columns)
+
+
+def default_dynamics_path() -> pathlib.Path:
+    """Return the packaged mock arm parameter file (``config/mock_hardware.yaml``)."""
+    return default_config_path().parent / 'mock_hardware.yaml'
+
+
+def load_dynamics(path: str | pathlib.Path | None = None,
+                  node_key: str = 'mock_hardware') -> ArmDynamics:
+    """Load the ``dynamics.*`` parameters of ``node_key`` (or ``/**``) from a parameter file."""
+    path = path or default_dynamics_path()
+    for key in (node_key, '/' + node_key, '/**'):
+        try:
+            return ArmDynamics.from_parameters(load_parameter_file(path, node_key=key))
+        except ConfigError as error:
+            if 'ros__parameters' not in str(error):
+                raise
+    raise ConfigError(f"{path} has no '{node_key}: ros__parameters:' section")
