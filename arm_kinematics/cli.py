@@ -2,7 +2,9 @@
 ``arm-kinematics``: the command line of the package.
 
 Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for a tool
-position), ``urdf`` (the configured arm as URDF). Units: metres and radians, frame base_link.
+position), ``urdf`` (the configured arm as URDF); and, talking to running nodes over ROS (in
+place of ``ros2 service call`` / ``ros2 topic echo``): ``call-ik`` and ``echo-pose``.
+Units: metres and radians, frame base_link.
 Exit codes: 0 success, 1 no solution / the request failed, 2 bad arguments (a message names
 the problem on stderr).
 """
@@ -22,6 +24,8 @@ from arm_kinematics.urdf import arm_urdf
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+# Default wait for a service and its answer [s].
+DEFAULT_TIMEOUT_S = 5.0
 
 
 class UsageError(Exception):
@@ -67,6 +71,27 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument('--all', action='store_true', help='print every solution branch')
     ik.add_argument('--json', action='store_true', help='machine-readable output')
     ik.set_defaults(run=run_ik)
+
+    call_ik = commands.add_parser('call-ik', help='call the running ik_node (/solve_ik)')
+    call_ik.add_argument('xyz', nargs=3, type=float, metavar='XYZ', help='tool position [m]')
+    call_ik.add_argument('--pitch', type=float, default=kinematics.TOOL_DOWN_PITCH,
+                         help='approach pitch [rad] (default pi/2: tool down)')
+    call_ik.add_argument('--roll', type=float, default=0.0, help='wrist roll [rad]')
+    call_ik.add_argument('--service', default='solve_ik', help='service name (default solve_ik)')
+    call_ik.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
+                         help=f'seconds to wait for the service and its answer '
+                              f'(default {DEFAULT_TIMEOUT_S:g})')
+    call_ik.add_argument('--json', action='store_true', help='machine-readable output')
+    call_ik.set_defaults(run=run_call_ik)
+
+    echo = commands.add_parser('echo-pose', help='print tool poses from /ee_pose (fk_node)')
+    echo.add_argument('--count', type=int, default=0,
+                      help='stop after N poses (default 0: until Ctrl-C)')
+    echo.add_argument('--topic', default='ee_pose', help='topic (default ee_pose)')
+    echo.add_argument('--timeout', type=float, default=None,
+                      help='give up (exit 1) after this many seconds without a pose')
+    echo.add_argument('--json', action='store_true', help='one JSON object per line')
+    echo.set_defaults(run=run_echo_pose)
 
     urdf = commands.add_parser('urdf', help='print the URDF of the configured arm')
     urdf.add_argument('--output', '-o', metavar='FILE', help='write to FILE instead of stdout')
@@ -123,6 +148,82 @@ def run_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
             for name, value in zip(arm.joint_names, solution.q):
                 print(f'  {name:<{width}} {value: .12f} rad')
     return EXIT_OK if result.ok else EXIT_FAILED
+
+
+def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
+    """Call /solve_ik of a running ik_node and print its answer."""
+    from arm_kinematics.ros_client import ClientTimeout, RosClient
+    from arm_kinematics_interfaces.srv import SolveIK
+    from geometry_msgs.msg import Point
+
+    if not args.timeout > 0:
+        raise UsageError(f'--timeout must be > 0 s, got {args.timeout}')
+    x, y, z = args.xyz
+    request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=args.pitch, roll=args.roll)
+    with RosClient('arm_kinematics_call_ik') as ros:
+        try:
+            response = ros.call(ros.client(SolveIK, args.service), request, args.timeout)
+        except ClientTimeout as error:
+            print(f'arm-kinematics call-ik: {error}', file=sys.stderr)
+            return EXIT_FAILED
+    code_name = error_code_name(SolveIK.Response, response.error_code)
+    if args.json:
+        print(json.dumps({
+            'success': response.success,
+            'error_code': response.error_code,
+            'status': code_name,
+            'message': response.message,
+            'joint_names': list(response.solution.name),
+            'positions': list(response.solution.position),
+            'alternatives': [list(a.position) for a in response.alternatives],
+        }))
+    elif response.success:
+        for name, value in zip(response.solution.name, response.solution.position):
+            print(f'{name:<12} {value: .12f} rad')
+    else:
+        print(f'arm-kinematics call-ik: {code_name}: {response.message}', file=sys.stderr)
+    return EXIT_OK if response.success else EXIT_FAILED
+
+
+def error_code_name(response_type, code: int) -> str:
+    """Name of a service response's error-code constant (as defined in the .srv file)."""
+    for name in dir(response_type):
+        if name.isupper() and getattr(response_type, name) == code:
+            return name
+    return f'UNKNOWN_{code}'
+
+
+def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
+    """Print poses from the pose topic, one per line."""
+    from arm_kinematics.ros_client import RosClient
+    from geometry_msgs.msg import PoseStamped
+
+    if args.count < 0:
+        raise UsageError(f'--count must be >= 0, got {args.count}')
+
+    def show(message: PoseStamped) -> None:
+        p, o = message.pose.position, message.pose.orientation
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        if args.json:
+            print(json.dumps({'stamp': stamp, 'frame_id': message.header.frame_id,
+                              'position': {'x': p.x, 'y': p.y, 'z': p.z},
+                              'orientation': {'x': o.x, 'y': o.y, 'z': o.z, 'w': o.w}}),
+                  flush=True)
+        else:
+            print(f'{stamp:.6f} {message.header.frame_id} position [m] '
+                  f'{p.x: .6f} {p.y: .6f} {p.z: .6f} orientation (x y z w) '
+                  f'{o.x: .6f} {o.y: .6f} {o.z: .6f} {o.w: .6f}', flush=True)
+
+    with RosClient('arm_kinematics_echo_pose') as ros:
+        poses = ros.collect(PoseStamped, args.topic, callback=show)
+        while args.count == 0 or len(poses) < args.count:
+            seen = len(poses)
+            if not ros.spin_until(lambda: len(poses) > seen,
+                                  args.timeout if args.timeout else float('inf')):
+                print(f'arm-kinematics echo-pose: no pose on {args.topic} within '
+                      f'{args.timeout:g} s', file=sys.stderr)
+                return EXIT_FAILED
+    return EXIT_OK
 
 
 def run_urdf(args: argparse.Namespace, arm: ArmConfig) -> int:

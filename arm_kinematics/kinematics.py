@@ -309,14 +309,21 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
     facings = ((reach, front_yaw, _BRANCH_PAIRS[0]), (-reach, back_yaw, _BRANCH_PAIRS[1]))
     if abs(front_yaw - back_yaw) <= DUPLICATE_TOLERANCE:
         facings = facings[:1]
+    four_l1_l2 = 4.0 * l1 * l2
+    reach_slack = 0.5 * REACH_TOLERANCE * four_l1_l2   # |cos(elbow)| <= 1 + REACH_TOLERANCE
     for facing, q0, pair in facings:
         forward = facing - tool_forward                     # wrist distance along the plane
-        cos_elbow = (forward * forward + drop * drop - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-        if cos_elbow > 1.0 + REACH_TOLERANCE or cos_elbow < -1.0 - REACH_TOLERANCE:
+        # Elbow angle from the half-angle terms (accurate when folded or stretched, where the
+        # law of cosines loses digits): 4 l1 l2 = stretch + fold, cos = (fold - stretch) / ...
+        wrist_sq = forward * forward + drop * drop
+        stretch = (l1 + l2) * (l1 + l2) - wrist_sq
+        fold = wrist_sq - (l1 - l2) * (l1 - l2)
+        if stretch < -reach_slack or fold < -reach_slack:
             continue
         reachable = True
-        cos_elbow = min(1.0, max(-1.0, cos_elbow))
-        sin_elbow = math.sqrt(1.0 - cos_elbow * cos_elbow)
+        stretch, fold = max(stretch, 0.0), max(fold, 0.0)
+        cos_elbow = (fold - stretch) / four_l1_l2
+        sin_elbow = 2.0 * math.sqrt(stretch * fold) / four_l1_l2
         if forward < 0.0:                                   # elbow above the shoulder-wrist line
             sin_elbow = -sin_elbow
         line = math.atan2(drop, forward)
@@ -338,7 +345,7 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
             break
     if found:
         rows = np.array(found)
-        solutions = [IKSolution(row, branch) for row, branch in zip(rows, branches)]
+        solutions = list(map(IKSolution, rows, branches))
         if seed is not None:
             distances = np.sum((rows - np.array(seed)) ** 2, axis=1)
             solutions = [solutions[i] for i in np.argsort(distances, kind='stable')]
@@ -448,20 +455,23 @@ def _nearest_orientation(yaw: float, rotation: np.ndarray) -> tuple[float, float
     return pitch, roll, math.atan2(sine, 0.5 * (np.trace(residual) - 1.0))
 
 
-def _into_limits(q: Sequence[float], arm: ArmConfig) -> Optional[tuple[float, ...]]:
+def _into_limits(q: tuple[float, ...], arm: ArmConfig) -> Optional[tuple[float, ...]]:
     """Move each angle by whole turns into its limits (clamped within LIMIT_TOLERANCE), or None."""
+    lo, hi = arm.lower, arm.upper
+    if (lo[0] <= q[0] <= hi[0] and lo[1] <= q[1] <= hi[1] and lo[2] <= q[2] <= hi[2]
+            and lo[3] <= q[3] <= hi[3] and lo[4] <= q[4] <= hi[4]):
+        return q   # the common case, checked without a loop
     out = []
-    for value, lo, hi in zip(q, arm.lower, arm.upper):
-        if lo <= value <= hi:
-            out.append(value)
-            continue
-        value = (value + math.pi) % TWO_PI - math.pi
-        for candidate in (value, value + TWO_PI, value - TWO_PI):
-            if lo - LIMIT_TOLERANCE <= candidate <= hi + LIMIT_TOLERANCE:
-                out.append(min(hi, max(lo, candidate)))
-                break
-        else:
-            return None
+    for value, low, high in zip(q, lo, hi):
+        if not low <= value <= high:
+            value = (value + math.pi) % TWO_PI - math.pi
+            for candidate in (value, value + TWO_PI, value - TWO_PI):
+                if low - LIMIT_TOLERANCE <= candidate <= high + LIMIT_TOLERANCE:
+                    value = min(high, max(low, candidate))
+                    break
+            else:
+                return None
+        out.append(value)
     return tuple(out)
 
 
@@ -534,14 +544,19 @@ def _ik_rows(targets: np.ndarray, pitch: float | np.ndarray, roll: float | np.nd
         tool_forward = arm.l3 * cp + arm.d2 * sp
         drop = arm.l0 - z - arm.l3 * sp + arm.d2 * cp
         geometric = np.empty_like(valid)
+        four_l1_l2 = 4.0 * l1 * l2
+        reach_slack = 0.5 * REACH_TOLERANCE * four_l1_l2
         for index, (facing, q0) in enumerate(((reach, rho - offset),
                                               (-reach, rho + offset - np.pi))):
             forward = facing - tool_forward
-            cos_elbow = (forward * forward + drop * drop - (l1 * l1 + l2 * l2)) / (
-                2.0 * l1 * l2)
-            inside = usable & (np.abs(cos_elbow) <= 1.0 + REACH_TOLERANCE)
-            np.clip(cos_elbow, -1.0, 1.0, out=cos_elbow)
-            sin_elbow = np.sqrt(1.0 - cos_elbow * cos_elbow)
+            wrist_sq = forward * forward + drop * drop   # half-angle terms, as in ik()
+            stretch = (l1 + l2) * (l1 + l2) - wrist_sq
+            fold = wrist_sq - (l1 - l2) * (l1 - l2)
+            inside = usable & (stretch >= -reach_slack) & (fold >= -reach_slack)
+            np.maximum(stretch, 0.0, out=stretch)
+            np.maximum(fold, 0.0, out=fold)
+            cos_elbow = (fold - stretch) / four_l1_l2
+            sin_elbow = np.sqrt(stretch * fold) * (2.0 / four_l1_l2)
             np.negative(sin_elbow, out=sin_elbow, where=forward < 0.0)
             elbow = np.arctan2(sin_elbow, cos_elbow)
             line = np.arctan2(drop, forward)
@@ -571,18 +586,22 @@ def _ik_rows(targets: np.ndarray, pitch: float | np.ndarray, roll: float | np.nd
 
 def _into_limits_batch(q: np.ndarray, arm: ArmConfig) -> np.ndarray:
     """Vectorised :func:`_into_limits` on q (..., 5), in place; returns the in-limits mask."""
-    lower, upper = np.asarray(arm.lower), np.asarray(arm.upper)
-    fits = (q >= lower) & (q <= upper)
-    if fits.all():
-        return np.ones(q.shape[:-1], dtype=bool)
-    wrapped = (q + np.pi) % TWO_PI - np.pi
-    for shift in (0.0, TWO_PI, -TWO_PI):
-        candidate = wrapped + shift
-        take = ~fits & (candidate >= lower - LIMIT_TOLERANCE) & (
-            candidate <= upper + LIMIT_TOLERANCE)
-        q[take] = np.clip(candidate, lower, upper)[take]
-        fits |= take
-    return fits.all(axis=-1)
+    fits = np.ones(q.shape[:-1], dtype=bool)
+    for joint, (lo, hi) in enumerate(zip(arm.lower, arm.upper)):
+        column = q[..., joint]
+        outside = (column < lo) | (column > hi)
+        if not outside.any():
+            continue
+        wrapped = (column[outside] + np.pi) % TWO_PI - np.pi
+        moved = np.full_like(wrapped, np.nan)
+        for shift in (0.0, TWO_PI, -TWO_PI):
+            candidate = wrapped + shift
+            take = np.isnan(moved) & (candidate >= lo - LIMIT_TOLERANCE) & (
+                candidate <= hi + LIMIT_TOLERANCE)
+            moved[take] = np.clip(candidate[take], lo, hi)
+        column[outside] = moved
+        fits[outside] &= ~np.isnan(moved)
+    return fits
 
 
 # Rows per chunk of batched work: small enough to stay in cache, large enough that numpy's

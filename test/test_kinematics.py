@@ -15,7 +15,7 @@ import pytest
 ARM = default_config()
 CASES = 3000
 # Round-trip tolerances: positions [m], angles [rad], matrix entries [1].
-POSITION_TOL = 1e-9
+POSITION_TOL = 1e-12
 ANGLE_TOL = 1e-9
 MATRIX_TOL = 1e-14
 PITCHES = (TOOL_DOWN_PITCH, 0.0, math.pi / 4, -math.pi / 4, math.pi / 3, 2.5, -2.0)
@@ -196,6 +196,18 @@ def test_seed_picks_the_nearest_branch():
         assert ordered[0].branch is solution.branch
         distances = [np.sum((s.q - seed) ** 2) for s in ordered]
         assert distances == sorted(distances)
+
+
+@pytest.mark.parametrize('elbow', [math.pi - 1e-7, -math.pi + 1e-9, 1e-8, math.pi])
+def test_nearly_folded_or_stretched_elbows_stay_exact(elbow):
+    """Near the elbow's ends the law of cosines loses digits; the half-angle form does not."""
+    for q in random_joints(200, seed=13):
+        q[2] = elbow
+        q[3] = TOOL_DOWN_PITCH - q[1] - q[2]
+        target = fk_position(q, ARM)
+        for solution in ik(target, ARM, roll=q[4]).solutions:
+            np.testing.assert_allclose(fk_position(solution.q, ARM), target, rtol=0,
+                                       atol=POSITION_TOL)
 
 
 def test_degenerate_targets_give_no_duplicate_solutions():
