@@ -1,0 +1,74 @@
+"""arm-kinematics call-ik / echo-pose against running nodes, as separate processes."""
+
+import json
+import subprocess
+
+from arm_kinematics.config import default_config
+from arm_kinematics.kinematics import fk_position
+from arm_kinematics.ros_common import JOINT_STATE_QOS
+import numpy as np
+import pytest
+from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, RosHarness
+from sensor_msgs.msg import JointState
+
+ARM = default_config()
+CLI = str(INSTALL_LIB / 'arm-kinematics')
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def cli(*args, wait=DEADLINE_S):
+    return subprocess.run([CLI, *map(str, args)], capture_output=True, text=True, timeout=wait)
+
+
+def test_call_ik_answers_from_the_running_node():
+    node = NodeProcess('ik_node')
+    try:
+        done = cli('call-ik', 0.25, 0.05, 0.05, '--json', '--timeout', DEADLINE_S,
+                   wait=2 * DEADLINE_S)
+        unreachable = cli('call-ik', 0.9, 0.0, 0.0, '--timeout', DEADLINE_S, wait=2 * DEADLINE_S)
+    finally:
+        node.stop()
+    assert done.returncode == 0, done.stderr
+    answer = json.loads(done.stdout)
+    assert answer['success'] and answer['status'] == 'SUCCESS'
+    np.testing.assert_allclose(fk_position(answer['positions'], ARM), [0.25, 0.05, 0.05],
+                               atol=1e-9)
+    assert unreachable.returncode == 1 and 'OUT_OF_REACH' in unreachable.stderr
+
+
+def test_call_ik_without_a_node_times_out_with_a_message():
+    done = cli('call-ik', 0.25, 0.0, 0.05, '--service', 'no_such_service', '--timeout', 0.5)
+    assert done.returncode == 1
+    assert 'no_such_service is not available (waited 0.5 s)' in done.stderr
+    assert cli('call-ik', 0.25, 0.0, 0.05, '--timeout', 0).returncode == 2
+
+
+def test_echo_pose_prints_the_poses_fk_node_publishes(ros):
+    node = NodeProcess('fk_node')
+    echo = subprocess.Popen([CLI, 'echo-pose', '--count', '2', '--json'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        state = JointState(name=list(ARM.joint_names), position=[0.1, -0.2, 0.3, 0.4, 0.5])
+        assert ros.publish_until(publisher, state, lambda: echo.poll() is not None)
+        out, err = echo.communicate(timeout=DEADLINE_S)
+    finally:
+        if echo.poll() is None:
+            echo.kill()
+        node.stop()
+    assert echo.returncode == 0, err
+    lines = [json.loads(line) for line in out.splitlines()]
+    assert len(lines) == 2 and lines[0]['frame_id'] == 'base_link'
+    position = [lines[0]['position'][k] for k in 'xyz']
+    np.testing.assert_allclose(position, fk_position(state.position, ARM), atol=1e-12)
+
+
+def test_echo_pose_gives_up_after_its_timeout():
+    done = cli('echo-pose', '--topic', 'nobody_publishes', '--timeout', 0.3)
+    assert done.returncode == 1 and 'no pose on nobody_publishes within 0.3 s' in done.stderr

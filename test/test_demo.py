@@ -1,0 +1,15 @@
+"""make demo's job runs end to end and reports every reachable target exactly."""
+
+import subprocess
+import sys
+
+from ros_harness import DEADLINE_S
+
+
+def test_demo_runs_end_to_end():
+    done = subprocess.run([sys.executable, '-m', 'arm_kinematics.demo'], capture_output=True,
+                          text=True, timeout=6 * DEADLINE_S)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'demo: done' in done.stdout
+    assert 'out of reach' in done.stdout          # the unreachable target is answered, not lost
+    assert 'Traceback' not in done.stderr
