@@ -5,18 +5,24 @@ Subscribes ``joint_states`` (sensor_msgs/JointState, sensor-data QoS; joints mat
 Publishes ``ee_pose`` (geometry_msgs/PoseStamped in ``base_frame``, stamped as the joint state).
 Serves ``compute_fk`` (arm_kinematics_interfaces/ComputeFK). A joint state missing a joint,
 with mismatched lengths or a non-finite value gives no pose and a throttled warning.
+Publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics_period`` s:
+WARN, naming the input, when no good joint state came for ``stale_timeout`` s (no pose is
+published for input that is not there); OK again as soon as joint states return.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 from arm_kinematics import kinematics
 from arm_kinematics.joint_state import JointStateError, select_positions
+from arm_kinematics.monitor import StreamMonitor, WARN
 from arm_kinematics.ros_common import (
-    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS,
-    pose_stamped, run_node, WARN_THROTTLE_S)
+    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, diagnostic_array,
+    JOINT_STATE_QOS, pose_stamped, run_node, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import ComputeFK
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -36,18 +42,42 @@ class FKNode(Node):
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
                                  JOINT_STATE_QOS)
         self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
+        stale_timeout = declare_parameter(
+            self, 'stale_timeout', 0.5,
+            'seconds without a good joint state before /diagnostics warns', read_only=True)
+        period = declare_parameter(self, 'diagnostics_period', 1.0,
+                                   'seconds between /diagnostics reports', read_only=True)
+        self.input_monitor = StreamMonitor('joint_states', stale_timeout)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # A steady clock: reports go on when sim time stops or jumps backwards.
+        self.create_timer(period, self.publish_diagnostics, clock=steady_clock())
+        self.was_stale = False
 
     def on_joint_state(self, message: JointState) -> None:
         """Publish the pose of one joint state, or warn (throttled) why not."""
         try:
             q = select_positions(message.name, message.position, self.arm.joint_names)
         except JointStateError as error:
+            self.input_monitor.refused(str(error))
             self.get_logger().warning(f'joint_states: {error}; no pose published',
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
+        self.input_monitor.good(time.monotonic())
         position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
         self.pose_publisher.publish(
             pose_stamped(position, quaternion, message.header.stamp, self.base_frame))
+
+    def publish_diagnostics(self) -> None:
+        """Report the joint_states input on /diagnostics; log when it goes stale or returns."""
+        report = self.input_monitor.report(time.monotonic())
+        stale = report.level == WARN
+        if stale and not self.was_stale:
+            self.get_logger().warning(report.message)
+        elif self.was_stale and not stale:
+            self.get_logger().info(report.message)
+        self.was_stale = stale
+        self.diagnostics_publisher.publish(diagnostic_array(
+            f'{self.get_name()}: joint_states input', report, self.get_clock().now().to_msg()))
 
     def on_compute_fk(self, request: ComputeFK.Request,
                       response: ComputeFK.Response) -> ComputeFK.Response:

@@ -12,9 +12,12 @@ import sys
 from typing import Any, Callable, Mapping, Sequence
 
 from arm_kinematics.config import ArmConfig, ConfigError, default_config
+from arm_kinematics.monitor import OK, StreamReport
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -93,6 +96,23 @@ def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: 
     point.x, point.y, point.z = (float(v) for v in position)
     orientation.x, orientation.y, orientation.z, orientation.w = (float(v) for v in quaternion)
     return message
+
+
+def steady_clock() -> Clock:
+    """Return a monotonic clock, for timers that must run whatever ROS time does."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def diagnostic_array(name: str, report: StreamReport, stamp: Any,
+                     hardware_id: str = 'arm') -> DiagnosticArray:
+    """Build a DiagnosticArray holding one status from a stream report."""
+    level = DiagnosticStatus.OK if report.level == OK else DiagnosticStatus.WARN
+    status = DiagnosticStatus(
+        level=level, name=name, message=report.message, hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in report.values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array
 
 
 def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:

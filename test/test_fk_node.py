@@ -111,3 +111,32 @@ def test_installed_fk_node_runs_as_a_process_and_stops_cleanly(ros):
         code, err = node.stop()
     assert code == 0, err
     assert 'Traceback' not in err
+
+
+def test_stale_input_is_diagnosed_and_recovery_is_automatic(ros):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.parameter import Parameter
+    settings = {'stale_timeout': 0.3, 'diagnostics_period': 0.1}
+    node = ros.node(FKNode, parameter_overrides=[Parameter(k, value=v)
+                                                 for k, v in settings.items()])
+    reports = ros.collect(DiagnosticArray, '/diagnostics')
+    publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+    ros.wait_for_subscribers(publisher)
+    ros.wait_for_subscribers(node.diagnostics_publisher)
+
+    def latest():
+        return reports[-1].status[0] if reports else None
+
+    def stream_for(seconds):
+        for _ in range(int(seconds / 0.02)):
+            publisher.publish(joint_state(NAMES, [0.0] * 5))
+            ros.spin_for(0.02)
+
+    assert ros.spin_until(lambda: latest() and latest().level == DiagnosticStatus.WARN)
+    assert 'no joint_states received yet' in latest().message
+    stream_for(0.5)
+    assert latest().level == DiagnosticStatus.OK and 'receiving joint_states' in latest().message
+    assert ros.spin_until(lambda: latest().level == DiagnosticStatus.WARN)   # the input stops
+    assert 'joint_states stale' in latest().message and latest().name.startswith('fk_node')
+    stream_for(0.5)                                                           # and comes back
+    assert latest().level == DiagnosticStatus.OK

@@ -1,0 +1,70 @@
+"""
+Health of an input stream: is it arriving, how fast, how much of it is refused (no ROS).
+
+Times are seconds on a monotonic clock, so sim-time resets and bag replays (time jumping
+backwards) cannot make a stream look fresh or stuck.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional
+
+OK = 'OK'
+WARN = 'WARN'
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamReport:
+    """One look at a stream: level OK or WARN, a sentence, and figures for diagnostics."""
+
+    level: str
+    message: str
+    values: dict
+
+
+class StreamMonitor:
+    """Counts good and refused messages of one stream and says when it went stale."""
+
+    def __init__(self, topic: str, stale_after_s: float) -> None:
+        if not stale_after_s > 0.0:
+            raise ValueError(f'stale_after_s must be > 0 s, got {stale_after_s}')
+        self.topic = topic
+        self.stale_after_s = stale_after_s
+        self.good_count = 0
+        self.refused_count = 0
+        self.last_problem = ''
+        self._last_good: Optional[float] = None
+        self._reported_at: Optional[float] = None
+        self._good_at_report = 0
+
+    def good(self, now: float) -> None:
+        """Note a message that was used, received at ``now`` [s]."""
+        self.good_count += 1
+        self._last_good = now
+
+    def refused(self, problem: str) -> None:
+        """Note a message that was refused, and why."""
+        self.refused_count += 1
+        self.last_problem = problem
+
+    def is_stale(self, now: float) -> bool:
+        """True when no good message came for longer than ``stale_after_s``."""
+        return self._last_good is None or now - self._last_good > self.stale_after_s
+
+    def report(self, now: float) -> StreamReport:
+        """Summarise the stream since the previous report."""
+        span = None if self._reported_at is None else now - self._reported_at
+        rate = (self.good_count - self._good_at_report) / span if span else 0.0
+        self._reported_at, self._good_at_report = now, self.good_count
+        values = {'rate_hz': f'{rate:.1f}', 'received': str(self.good_count),
+                  'refused': str(self.refused_count), 'last_problem': self.last_problem}
+        if self._last_good is None:
+            return StreamReport(WARN, f'no {self.topic} received yet', values)
+        age = now - self._last_good
+        values['age_s'] = f'{age:.3f}'
+        if age > self.stale_after_s:
+            return StreamReport(
+                WARN, f'{self.topic} stale: none for {age:.2f} s (limit {self.stale_after_s:g} s)',
+                values)
+        return StreamReport(OK, f'receiving {self.topic} at {rate:.1f} Hz', values)
