@@ -49,7 +49,7 @@ class StreamMonitor:
         self.last_problem = problem
 
     def is_stale(self, now: float) -> bool:
-        """True when no good message came for longer than ``stale_after_s``."""
+        """Return True when no good message came for longer than ``stale_after_s``."""
         return self._last_good is None or now - self._last_good > self.stale_after_s
 
     def report(self, now: float) -> StreamReport:
