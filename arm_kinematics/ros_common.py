@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 # Joint states: sensor data (best effort, volatile), with room for bursts at 1-3 kHz. A
 # best-effort subscription also receives from reliable publishers (ros2_control's broadcaster).
@@ -33,6 +34,10 @@ JOINT_STATE_QOS = QoSProfile(
 # Commands, poses and targets: reliable, the last 10 kept (as ros2_control's controllers).
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE)
+
+# Lets users override history, depth and reliability per topic with parameters
+# qos_overrides./<topic>.<publisher|subscription>.<policy> (read at start-up).
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 BASE_FRAME = 'base_link'
 # Seconds between repeats of the same warning about bad input.

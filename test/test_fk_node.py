@@ -140,3 +140,14 @@ def test_stale_input_is_diagnosed_and_recovery_is_automatic(ros):
     assert 'joint_states stale' in latest().message and latest().name.startswith('fk_node')
     stream_for(0.5)                                                           # and comes back
     assert latest().level == DiagnosticStatus.OK
+
+
+def test_joint_state_qos_can_be_made_reliable_by_parameter(ros):
+    from rclpy.parameter import Parameter
+    from rclpy.qos import ReliabilityPolicy
+    override = 'qos_overrides./joint_states.subscription.reliability'
+    node = ros.node(FKNode, parameter_overrides=[Parameter(override, value='reliable')])
+    assert ros.spin_until(lambda: ros.probe.get_subscriptions_info_by_topic('/joint_states'))
+    (info,) = [i for i in ros.probe.get_subscriptions_info_by_topic('/joint_states')
+               if i.node_name == node.get_name()]
+    assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
