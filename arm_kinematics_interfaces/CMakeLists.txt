@@ -11,6 +11,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SolveIK.srv"
   "srv/SolvePoseIK.srv"
   "srv/ComputeFK.srv"
+  "srv/FitDynamics.srv"
+  "srv/RunExperiments.srv"
+  "msg/JointEstimate.msg"
+  "msg/DynamicsEstimates.msg"
   DEPENDENCIES geometry_msgs sensor_msgs std_msgs
 )
 

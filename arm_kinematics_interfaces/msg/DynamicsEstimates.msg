@@ -1,0 +1,5 @@
+# Identified dynamics of the arm's joints (published on /sysid/estimates, answered by services).
+std_msgs/Header header
+# "ls" (least squares over the motion) or "experiments" (the derivation's three experiments).
+string method
+JointEstimate[] joints
