@@ -28,6 +28,7 @@ setup(
             'arm-kinematics = arm_kinematics.cli:main',
             'fk_node = arm_kinematics.fk_node:main',
             'ik_node = arm_kinematics.ik_node:main',
+            'mock_hardware = arm_kinematics.mock_hardware:main',
         ],
     },
 )

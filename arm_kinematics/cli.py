@@ -2,7 +2,8 @@
 ``arm-kinematics``: the command line of the package.
 
 Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for a tool
-position), ``urdf`` (the configured arm as URDF); and, talking to running nodes over ROS (in
+position), ``urdf`` (the configured arm as URDF), ``sysid fit`` (joint dynamics from a log,
+see :mod:`arm_kinematics.cli_sysid`); and, talking to running nodes over ROS (in
 place of ``ros2 service call`` / ``ros2 topic echo``): ``call-ik`` and ``echo-pose``.
 Units: metres and radians, frame base_link.
 Exit codes: 0 success, 1 no solution / the request failed, 2 bad arguments (a message names
@@ -17,7 +18,7 @@ import math
 import sys
 from typing import Optional, Sequence
 
-from arm_kinematics import kinematics
+from arm_kinematics import cli_sysid, kinematics
 from arm_kinematics.config import ArmConfig, ConfigError, default_config
 from arm_kinematics.urdf import arm_urdf
 
@@ -40,7 +41,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         arm = ArmConfig.from_yaml(args.config) if args.config else default_config()
         return args.run(args, arm)
     except (ConfigError, UsageError) as error:
-        print(f'arm-kinematics {args.command}: error: {error}', file=sys.stderr)
+        command = ' '.join(filter(None, (args.command, getattr(args, 'action', None))))
+        print(f'arm-kinematics {command}: error: {error}', file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
@@ -92,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help='give up (exit 1) after this many seconds without a pose')
     echo.add_argument('--json', action='store_true', help='one JSON object per line')
     echo.set_defaults(run=run_echo_pose)
+
+    cli_sysid.add_commands(commands)
 
     urdf = commands.add_parser('urdf', help='print the URDF of the configured arm')
     urdf.add_argument('--output', '-o', metavar='FILE', help='write to FILE instead of stdout')

@@ -20,7 +20,7 @@ from arm_kinematics.joint_state import JointStateError, select_positions
 from arm_kinematics.monitor import StreamMonitor, WARN
 from arm_kinematics.ros_common import (
     BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, diagnostic_array,
-    JOINT_STATE_QOS, pose_stamped, QOS_OVERRIDES, run_node, steady_clock, WARN_THROTTLE_S)
+    JOINT_STATE_QOS, overridable, pose_stamped, run_node, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -40,10 +40,10 @@ class FKNode(Node):
             self, 'base_frame', BASE_FRAME, 'frame_id of the published poses', read_only=True)
         # QoS overridable at start-up, e.g. -p qos_overrides./joint_states.subscription.
         # reliability:=reliable for a lossless path from a reliable publisher.
-        self.pose_publisher = self.create_publisher(
-            PoseStamped, 'ee_pose', COMMAND_QOS, qos_overriding_options=QOS_OVERRIDES)
+        self.pose_publisher = self.create_publisher(PoseStamped, 'ee_pose',
+                                                    **overridable(COMMAND_QOS))
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
-                                 JOINT_STATE_QOS, qos_overriding_options=QOS_OVERRIDES)
+                                 **overridable(JOINT_STATE_QOS))
         self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
         stale_timeout = declare_parameter(
             self, 'stale_timeout', 0.5,

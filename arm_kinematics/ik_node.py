@@ -19,7 +19,7 @@ from arm_kinematics import kinematics
 from arm_kinematics.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.ros_common import (
     BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
-    JOINT_STATE_QOS, pose_stamped, QOS_OVERRIDES, run_node, WARN_THROTTLE_S)
+    JOINT_STATE_QOS, overridable, pose_stamped, run_node, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -63,7 +63,7 @@ class IKNode(Node):
         self.create_subscription(PointStamped, 'clicked_point', self.on_clicked_point,
                                  COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
-                                 JOINT_STATE_QOS, qos_overriding_options=QOS_OVERRIDES)
+                                 **overridable(JOINT_STATE_QOS))
 
     # --- services ------------------------------------------------------------------------------
 

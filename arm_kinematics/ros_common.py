@@ -7,6 +7,7 @@ The math lives in the pure modules; this module only turns ROS parameters into a
 
 from __future__ import annotations
 
+import copy
 import math
 import sys
 from typing import Any, Callable, Mapping, Sequence
@@ -18,6 +19,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,9 +37,6 @@ JOINT_STATE_QOS = QoSProfile(
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE)
 
-# Lets users override history, depth and reliability per topic with parameters
-# qos_overrides./<topic>.<publisher|subscription>.<policy> (read at start-up).
-QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 BASE_FRAME = 'base_link'
 # Seconds between repeats of the same warning about bad input.
@@ -103,6 +102,18 @@ def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: 
     return message
 
 
+def overridable(profile: QoSProfile) -> dict:
+    """
+    Keyword arguments giving a publisher or subscription ``profile``, overridable by users.
+
+    Parameters ``qos_overrides./<topic>.<publisher|subscription>.<policy>`` change history,
+    depth and reliability at start-up. rclpy writes the overrides into the profile object it
+    is given, so each entity gets its own copy and the module's profiles stay as declared.
+    """
+    return {'qos_profile': copy.copy(profile),
+            'qos_overriding_options': QoSOverridingOptions.with_default_policies()}
+
+
 def steady_clock() -> Clock:
     """Return a monotonic clock, for timers that must run whatever ROS time does."""
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -146,7 +157,7 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ConfigError as error:
+    except (ConfigError, ParameterException) as error:   # e.g. -p publish_rate:=50 (an int)
         print(f'{getattr(node_class, "NODE_NAME", "node")}: configuration error: {error}',
               file=sys.stderr)
         return 1

@@ -1,0 +1,354 @@
+"""
+mock_hardware: the simulated arm, speaking ros2_control's topics (glue around the simulation).
+
+Publishes ``joint_states`` (sensor_msgs/JointState: name, position [rad], velocity [rad/s],
+effort = the motor torque applied [N m]) every ``1/publish_rate`` of simulated time, stamped with
+the sample's time; best effort (JOINT_STATE_QOS), or reliable like ros2_control's broadcaster
+with ``qos_overrides./joint_states.publisher.reliability:=reliable``. Subscribes
+``forward_position_controller/commands`` and ``forward_effort_controller/commands``
+(std_msgs/Float64MultiArray, joint order) and
+``joint_trajectory_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory, joints by
+name, timed from header.stamp, or from now when it is zero). The last command kind accepted wins.
+A command of the wrong length, with NaN/inf, outside the limits or naming an unknown joint is
+refused with a warning naming the problem (throttled per topic and kind); the state is
+unaffected.
+
+Time. By default the simulation runs in real time: a wall timer ticks every ``1/publish_rate``
+and each tick integrates, in physics steps, the ROS time elapsed since the last one, publishing
+the samples that fell due; stamps are ROS (system) time. With ``use_sim_time`` the node owns the
+time: stamps are simulated time from 0 and each sample also goes out on ``/clock``. A wall timer
+then ticks TICKS_PER_SAMPLE times per sample at the requested pace (period: sample period /
+real_time_factor / 2; 0, always ready, for a factor of 0 or inf: as fast as possible) and each
+tick integrates ``real_time_factor`` times the wall time since the last one, but never past the
+next sample. So a tick publishes at most one sample and returns: an executor shared with other
+nodes hands each of their subscriptions one message per round, so they keep up at any factor;
+when the executor cannot keep up, simulated time runs slower than asked (no catch-up bursts).
+The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+from arm_kinematics.config import ConfigError
+from arm_kinematics.dynamics import ArmDynamics, load_dynamics
+from arm_kinematics.ros_common import (
+    COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
+    run_node, steady_clock, WARN_THROTTLE_S)
+from arm_kinematics.simulation import (
+    ArmSimulation, CommandError, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+JOINT_STATES_TOPIC = 'joint_states'
+POSITION_COMMAND_TOPIC = 'forward_position_controller/commands'
+EFFORT_COMMAND_TOPIC = 'forward_effort_controller/commands'
+TRAJECTORY_TOPIC = 'joint_trajectory_controller/joint_trajectory'
+CLOCK_TOPIC = '/clock'
+# As rclcpp::ClockQoS (and rclpy's time source subscription): best effort, the last one.
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+# What rclpy raises when publishing on a context that Ctrl-C has just shut down.
+RCLError = rclpy_implementation.RCLError
+
+PUBLISH_RATE_HZ = 100.0
+NS_PER_S = 10 ** 9
+MIN_TICK_S = 0.001        # real time: shortest wall timer period [s]
+TICKS_PER_SAMPLE = 2      # sim time: wall ticks per sample period at the requested factor
+MAX_LAG_S = 0.5           # real time: further behind than this, the simulation skips ahead [s]
+TRUTH_TIMEOUT_S = 5.0     # read_true_dynamics: wait for the node's answer at most this [s]
+
+# name: (default, description, read_only)
+PARAMETERS = {
+    'physics_rate': (PHYSICS_RATE_HZ, 'physics steps per second of simulated time [Hz]', True),
+    'publish_rate': (PUBLISH_RATE_HZ, 'joint_states per second of simulated time [Hz]; a '
+                     'whole number of physics steps apart', True),
+    'seed': (0, 'seed of the noise and fault generators', True),
+    'initial_positions': ([0.0] * 5, 'joint positions at start, held under position control '
+                          '[rad]', True),
+    'real_time_factor': (1.0, 'with use_sim_time: simulated seconds per wall second (0 or inf: '
+                         'as fast as possible); ignored in real time', False),
+    'noise_position': (0.0, 'std dev of the Gaussian noise on published positions [rad]', False),
+    'noise_velocity': (0.0, 'std dev of the noise on published velocities [rad/s]', False),
+    'noise_effort': (0.0, 'std dev of the noise on published efforts [N m]', False),
+    'fault_drop_fraction': (0.0, 'fault: share of joint_states dropped at random, 0..1', False),
+    'fault_freeze': (False, 'fault: publish no joint_states while true', False),
+    'fault_freeze_duration': (0.0, 'fault: setting it > 0 stops joint_states for that long '
+                              'from now [s]', False),
+    'fault_latency': (0.0, 'fault: publish each joint_state this long after its stamp [s] '
+                      '(rounded up to a tick)', False),
+}
+NON_NEGATIVE = ('noise_position', 'noise_velocity', 'noise_effort', 'fault_freeze_duration',
+                'fault_latency')
+DYNAMICS_DESCRIPTIONS = {
+    'dynamics.inertia': 'true inertia I per joint [kg m^2]',
+    'dynamics.damping': 'true viscous friction B per joint [N m s/rad]',
+    'dynamics.gravity_cos': 'true gravity torque gc per joint, G = gc cos q + gs sin q [N m]',
+    'dynamics.gravity_sin': 'true gravity torque gs per joint [N m]',
+    'dynamics.coulomb': 'true Coulomb friction Fc per joint [N m]',
+}
+
+
+class MockHardware(Node):
+    """The simulated arm: commands in, joint states (and, in sim time, /clock) out."""
+
+    NODE_NAME = 'mock_hardware'
+
+    def __init__(self, **node_options) -> None:
+        super().__init__(self.NODE_NAME, **node_options)
+        self.arm = declare_arm_parameters(self)
+        self.dynamics = self.declare_dynamics()
+        p = {name: declare_parameter(self, name, default, text, read_only)
+             for name, (default, text, read_only) in PARAMETERS.items()}
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.sim = self.make_simulation(p)
+        self.faults = PublishFaults(seed=p['seed'])
+        self.steps_per_sample = max(1, round(p['physics_rate'] / p['publish_rate']))
+        self.timer = None
+        self.apply_parameters([Parameter(name, value=p[name]) for name, (_, _, read_only)
+                               in PARAMETERS.items() if not read_only])
+        self.origin_ns = 0 if self.sim_time else self.get_clock().now().nanoseconds
+        self.names = list(self.arm.joint_names)
+        self.warned: dict[tuple[str, str], float] = {}
+        self.step_credit, self.last_wall = 0.0, time.monotonic()
+
+        self.state_publisher = self.create_publisher(
+            JointState, JOINT_STATES_TOPIC, **overridable(JOINT_STATE_QOS))
+        self.clock_publisher = (self.create_publisher(ClockMessage, CLOCK_TOPIC, CLOCK_QOS)
+                                if self.sim_time else None)
+        self.create_subscription(Float64MultiArray, POSITION_COMMAND_TOPIC,
+                                 self.on_position_command, COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, EFFORT_COMMAND_TOPIC,
+                                 self.on_effort_command, COMMAND_QOS)
+        self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.on_trajectory,
+                                 COMMAND_QOS)
+        self.add_on_set_parameters_callback(self.check_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
+        self.timer = self.create_timer(self.tick_period(), self.on_tick, clock=steady_clock())
+        self.get_logger().info(
+            f'{p["physics_rate"]:g} Hz physics, joint_states at '
+            f'{p["physics_rate"] / self.steps_per_sample:g} Hz, '
+            + (f'sim time x {p["real_time_factor"]:g} (/clock)' if self.sim_time
+               else 'real time'))
+
+    def declare_dynamics(self) -> ArmDynamics:
+        """Declare the true dynamics as read-only parameters (defaults from the packaged file)."""
+        values = {name: declare_parameter(self, name, default, DYNAMICS_DESCRIPTIONS[name],
+                                          read_only=True)
+                  for name, default in load_dynamics().to_parameters().items()}
+        return ArmDynamics.from_parameters(values)
+
+    def make_simulation(self, p: dict[str, Any]) -> ArmSimulation:
+        """Build the simulation from the start-up parameters; ConfigError names a bad one."""
+        if not 0.0 < p['publish_rate'] <= p['physics_rate']:
+            raise ConfigError(f'publish_rate must be > 0 and <= physics_rate '
+                              f'({p["physics_rate"]} Hz), got {p["publish_rate"]}')
+        try:
+            return ArmSimulation(self.arm, self.dynamics, p['physics_rate'],
+                                 p['initial_positions'], Noise(), p['seed'])
+        except ValueError as error:     # CommandError included: initial positions
+            raise ConfigError(str(error)) from None
+
+    # --- parameters ----------------------------------------------------------------------------
+
+    def check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse negative noise or durations, a drop fraction outside 0..1, a NaN rate."""
+        for parameter in parameters:
+            name, value = parameter.name, parameter.value
+            if name in NON_NEGATIVE and not (math.isfinite(value) and value >= 0.0):
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} must be finite and >= 0')
+            if name == 'fault_drop_fraction' and not 0.0 <= value <= 1.0:
+                return SetParametersResult(successful=False, reason=f'{name} must be in 0..1')
+            if name == 'real_time_factor' and not value >= 0.0:
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} must be >= 0 (0 or inf: fastest)')
+            if name == 'use_sim_time' and bool(value) != self.sim_time:
+                return SetParametersResult(successful=False,
+                                           reason='use_sim_time is read at start-up only')
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Take the new noise, time factor and fault settings."""
+        for parameter in parameters:
+            name, value = parameter.name, parameter.value
+            if name.startswith('noise_'):
+                self.sim.noise = self.sim.noise._replace(**{name[len('noise_'):]: value})
+            elif name == 'real_time_factor':
+                self.real_time_factor = value
+                if self.timer is not None:
+                    self.timer.timer_period_ns = round(self.tick_period() * NS_PER_S)
+            elif name == 'fault_drop_fraction':
+                self.faults.drop_fraction = value
+            elif name == 'fault_freeze':
+                self.faults.frozen = value
+            elif name == 'fault_freeze_duration' and value > 0.0:
+                self.faults.freeze_for(self.sim.time, value)
+            elif name == 'fault_latency':
+                self.faults.latency = value
+
+    # --- commands ------------------------------------------------------------------------------
+
+    def on_position_command(self, message: Float64MultiArray) -> None:
+        """Track the commanded joint positions [rad]."""
+        self.command(POSITION_COMMAND_TOPIC, self.sim.command_positions, message.data)
+
+    def on_effort_command(self, message: Float64MultiArray) -> None:
+        """Apply the commanded joint torques [N m]."""
+        self.command(EFFORT_COMMAND_TOPIC, self.sim.command_efforts, message.data)
+
+    def on_trajectory(self, message: JointTrajectory) -> None:
+        """Follow a joint trajectory, timed from header.stamp (zero: now)."""
+        stamp = message.header.stamp
+        stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
+        start = None if stamp_ns == 0 else (stamp_ns - self.origin_ns) / NS_PER_S
+        points = message.points
+        self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
+                     [p.time_from_start.sec + p.time_from_start.nanosec / NS_PER_S
+                      for p in points],
+                     [p.positions for p in points], [p.velocities for p in points], start)
+
+    def command(self, topic: str, apply, *args: Any) -> None:
+        """Apply a command, or refuse it with a warning throttled per topic and problem kind."""
+        try:
+            apply(*args)
+        except CommandError as error:
+            now, key = time.monotonic(), (topic, error.kind)
+            if now - self.warned.get(key, -math.inf) >= WARN_THROTTLE_S:
+                self.warned[key] = now
+                self.get_logger().warning(f'{topic}: command refused: {error}')
+
+    # --- stepping and publishing ---------------------------------------------------------------
+
+    def on_tick(self) -> None:
+        """Step the physics to now (real time) or by the time factor (sim time), publishing."""
+        wall = time.monotonic()
+        try:
+            if self.sim_time:
+                self.tick_sim_time(wall)
+            else:
+                self.tick_real_time()
+        except RCLError:
+            if self.context.ok():
+                raise
+            # Shut down (Ctrl-C) in the middle of a tick: nothing left to publish to.
+        self.last_wall = wall
+
+    def tick_period(self) -> float:
+        """Return the wall timer's period [s] (0: always ready)."""
+        sample_period = self.steps_per_sample * self.sim.dt
+        if not self.sim_time:
+            return max(MIN_TICK_S, sample_period)
+        factor = self.real_time_factor
+        if factor == 0.0 or math.isinf(factor):
+            return 0.0
+        return sample_period / factor / TICKS_PER_SAMPLE
+
+    def tick_real_time(self) -> None:
+        """Integrate up to the ROS time now, skipping ahead if far behind (a stalled process)."""
+        now_ns = self.get_clock().now().nanoseconds
+        due = math.floor((now_ns - self.origin_ns) / NS_PER_S * self.sim.physics_rate)
+        lag = due - self.sim.steps
+        if lag > MAX_LAG_S * self.sim.physics_rate:
+            self.get_logger().warning(f'{lag * self.sim.dt:.3f} s behind real time: skipped',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self.origin_ns += round(lag * self.sim.dt * NS_PER_S)
+            lag = 0
+        self.advance(lag)
+        self.publish_due((now_ns - self.origin_ns) / NS_PER_S)
+
+    def tick_sim_time(self, wall: float) -> None:
+        """Advance real_time_factor x the wall time since the last tick, up to the next sample."""
+        to_sample = self.steps_per_sample - self.sim.steps % self.steps_per_sample
+        factor = self.real_time_factor
+        if factor == 0.0 or math.isinf(factor):
+            self.advance(to_sample)
+        else:
+            credit = self.step_credit + factor * (wall - self.last_wall) * self.sim.physics_rate
+            steps = min(int(credit), to_sample)
+            self.step_credit = min(credit - steps, self.steps_per_sample)   # no debt piles up
+            self.advance(steps)
+        self.publish_due(self.sim.time)
+
+    def advance(self, steps: int) -> None:
+        """Take ``steps`` physics steps, publishing each sample that falls due on the way."""
+        while steps > 0 and self.context.ok():
+            count = min(steps, self.steps_per_sample - self.sim.steps % self.steps_per_sample)
+            self.sim.step(count)
+            steps -= count
+            if self.sim.steps % self.steps_per_sample == 0:
+                self.on_sample()
+
+    def on_sample(self) -> None:
+        """Publish /clock (sim time) and offer the noisy joint state to the fault injection."""
+        stamp = self.stamp(self.sim.steps)
+        if self.clock_publisher is not None:
+            self.clock_publisher.publish(ClockMessage(clock=stamp))
+        self.faults.offer(self.sim.time, self.joint_state(self.sim.sample(), stamp))
+        self.publish_due(self.sim.time)
+
+    def publish_due(self, now: float) -> None:
+        """Publish the joint states that the injected latency lets out by ``now`` [s]."""
+        for message in self.faults.release(now):
+            self.state_publisher.publish(message)
+
+    def stamp(self, steps: int) -> Time:
+        """Return the ROS time of the simulation after ``steps`` physics steps."""
+        ns = self.origin_ns + round(steps * NS_PER_S / self.sim.physics_rate)
+        return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+    def joint_state(self, sample: Sample, stamp: Time) -> JointState:
+        """Build the JointState message of one sample."""
+        message = JointState(name=self.names, position=sample.position.tolist(),
+                             velocity=sample.velocity.tolist(), effort=sample.effort.tolist())
+        message.header.stamp = stamp
+        return message
+
+
+def read_true_dynamics(node: Node, target: str = '/' + MockHardware.NODE_NAME,
+                       timeout: float = TRUTH_TIMEOUT_S) -> ArmDynamics:
+    """
+    Ask a running mock_hardware for its true dynamics (its read-only ``dynamics.*``).
+
+    ``node`` must not be spinning in another executor (this spins it until the answer, at most
+    ``timeout`` [s]). Raises ConfigError if the node does not answer or the values are invalid.
+    """
+    client = node.create_client(GetParameters, f'{target}/get_parameters')
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise ConfigError(f'{target} is not running (no {client.srv_name})')
+        names = list(DYNAMICS_DESCRIPTIONS)
+        future = client.call_async(GetParameters.Request(names=names))
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        if not future.done() or future.result() is None:
+            raise ConfigError(f'{target} did not answer {client.srv_name} within {timeout} s')
+        values = [value.double_array_value.tolist() for value in future.result().values]
+        return ArmDynamics.from_parameters(dict(zip(names, values)))
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_client(client)
+
+
+def main(args=None) -> int:
+    """Entry point of ``mock_hardware``."""
+    return run_node(MockHardware, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

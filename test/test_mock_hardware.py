@@ -1,0 +1,355 @@
+"""mock_hardware over real DDS: joint states, commands, sim time, bad input, faults, processes."""
+
+import copy
+import math
+
+from arm_kinematics.config import ConfigError, default_config, load_parameter_file
+from arm_kinematics.dynamics import ArmDynamics, default_dynamics_path, load_dynamics
+from arm_kinematics.mock_hardware import (
+    CLOCK_QOS, CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, MockHardware, PARAMETERS,
+    POSITION_COMMAND_TOPIC, read_true_dynamics, TRAJECTORY_TOPIC)
+from arm_kinematics.ros_common import COMMAND_QOS, JOINT_STATE_QOS
+from arm_kinematics.simulation import Trajectory
+from builtin_interfaces.msg import Duration, Time
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import GetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
+from ros_harness import DEADLINE_S, NodeProcess, RosHarness
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+import yaml
+
+ARM = default_config()
+NAMES = list(ARM.joint_names)
+DYNAMICS = load_dynamics()
+GC, GS = np.array(DYNAMICS.gravity_cos), np.array(DYNAMICS.gravity_sin)
+B = np.array(DYNAMICS.damping)
+NS = 10 ** 9
+SETTLED_RAD = 1e-3
+HOLD = [0.1, 0.2, 0.3, 0.4, 0.5]
+FREE_JOINTS = {'joint_limits.lower': [-1e3] * 5, 'joint_limits.upper': [1e3] * 5}
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def mock(ros, sim_time=True, **parameters):
+    """Start mock_hardware in the harness; sim time as fast as possible unless told otherwise."""
+    if sim_time:
+        parameters = {'use_sim_time': True, 'real_time_factor': 0.0, **parameters}
+    return ros.node(MockHardware, parameter_overrides=[
+        Parameter(name, value=value) for name, value in parameters.items()])
+
+
+def stamp_ns(message):
+    return message.header.stamp.sec * NS + message.header.stamp.nanosec
+
+
+def gravity(q):
+    return GC * np.cos(q) + GS * np.sin(q)
+
+
+def reached(states, target, tolerance=SETTLED_RAD):
+    """Return a predicate: the latest joint state is within tolerance of target [rad]."""
+    return lambda: bool(states) and np.max(np.abs(np.subtract(states[-1].position,
+                                                              target))) < tolerance
+
+
+def until_stamp(states, seconds):
+    """Return a predicate: a joint state stamped at or after ``seconds`` [s] has arrived."""
+    return lambda: bool(states) and stamp_ns(states[-1]) >= seconds * NS
+
+
+def test_real_time_joint_states_hold_the_initial_pose_with_gravity_torque(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    node = mock(ros, sim_time=False, initial_positions=HOLD)
+    assert ros.spin_until(lambda: len(states) >= 30)
+    start_ns = node.origin_ns
+    for message in states:
+        assert list(message.name) == NAMES
+        assert list(message.position) == HOLD
+        assert list(message.velocity) == [0.0] * 5
+        np.testing.assert_allclose(message.effort, gravity(np.array(HOLD)), atol=1e-12)
+        assert (stamp_ns(message) - start_ns) % (NS // 100) == 0   # on the 100 Hz grid
+    assert {stamp_ns(b) - stamp_ns(a) for a, b in zip(states, states[1:])} == {NS // 100}
+    assert stamp_ns(states[0]) > 1_000_000_000 * NS                 # ROS (system) time
+
+
+def test_joint_states_are_best_effort_unless_overridden_to_reliable(ros):
+    assert JOINT_STATE_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
+    shared = copy.copy(JOINT_STATE_QOS)
+    mock(ros, sim_time=False)
+    node = ros.node(MockHardware, namespace='reliable', parameter_overrides=[
+        Parameter('qos_overrides./reliable/joint_states.publisher.reliability',
+                  value='reliable')])
+    assert node.state_publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+
+    def offered(topic):
+        return [i.qos_profile.reliability for i in ros.probe.get_publishers_info_by_topic(topic)]
+
+    assert ros.spin_until(lambda: offered('/joint_states') and offered('/reliable/joint_states'))
+    assert offered('/joint_states') == [ReliabilityPolicy.BEST_EFFORT]
+    assert offered('/reliable/joint_states') == [ReliabilityPolicy.RELIABLE]
+    assert JOINT_STATE_QOS == shared          # the overrides went into the node's own copy
+
+
+def test_true_dynamics_are_read_only_parameters_and_overridable_at_start(ros):
+    node = mock(ros, sim_time=False)
+    for name, value in DYNAMICS.to_parameters().items():
+        assert node.get_parameter(name).value == value
+    result = node.set_parameters([Parameter('dynamics.inertia', value=[1.0] * 5)])[0]
+    assert not result.successful
+    damping = [0.1, 0.2, 0.3, 0.04, 0.05]
+    other = mock(ros, sim_time=False, **{'dynamics.damping': damping})
+    assert other.sim.dynamics.damping == tuple(damping)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('noise_position', -0.1, 'finite and >= 0'),
+    ('fault_latency', math.inf, 'finite and >= 0'),
+    ('fault_drop_fraction', 1.5, 'in 0..1'),
+    ('real_time_factor', math.nan, '>= 0'),
+    ('use_sim_time', True, 'start-up'),
+])
+def test_parameters_are_validated(ros, name, value, words):
+    node = mock(ros, sim_time=False)
+    result = node.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and words in result.reason
+    assert node.set_parameters([Parameter('noise_effort', value=0.5)])[0].successful
+    assert node.sim.noise.effort == 0.5
+
+
+def test_a_position_command_settles_in_sim_time_with_clock(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    clocks = ros.collect(Clock, CLOCK_TOPIC, CLOCK_QOS)
+    mock(ros)
+    commands = ros.probe.create_publisher(Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(commands)
+    target = [1.0, -0.5, 1.2, -0.3, 2.0]
+    commands.publish(Float64MultiArray(data=target))
+    assert ros.spin_until(reached(states, target))
+    settled = stamp_ns(states[-1])
+    assert ros.spin_until(until_stamp(states, settled / NS + 1.0))
+    assert all(np.max(np.abs(np.subtract(m.position, target))) < SETTLED_RAD
+               for m in states if stamp_ns(m) >= settled)
+    assert settled < 100 * NS                                        # simulated time from 0
+    clock_ns = {c.clock.sec * NS + c.clock.nanosec for c in clocks}
+    assert len(clock_ns) > 10 and max(clock_ns) <= stamp_ns(states[-1]) + NS
+    assert all(t % (NS // 100) == 0 for t in clock_ns)              # the samples' times
+
+
+def test_an_effort_command_reaches_the_terminal_velocity(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    mock(ros, **FREE_JOINTS)
+    commands = ros.probe.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(commands)
+    tau = gravity(np.zeros(5)) + [0.1, 0.0, 0.0, 0.0, -0.02]
+    commands.publish(Float64MultiArray(data=tau.tolist()))
+    terminal = [0.1 / B[0], -0.02 / B[4]]
+    assert ros.spin_until(lambda: bool(states) and np.allclose(
+        np.array(states[-1].velocity)[[0, 4]], terminal, rtol=1e-6, atol=0))
+    last = states[-1]
+    assert list(last.effort) == tau.tolist()
+    assert list(last.position)[1:4] == [0.0, 0.0, 0.0]             # held by their gravity torque
+
+
+def trajectory_message(start_ns, points, names=NAMES):
+    message = JointTrajectory(joint_names=list(names))
+    message.header.stamp = Time(sec=start_ns // NS, nanosec=start_ns % NS)
+    for t, positions, velocities in points:
+        message.points.append(JointTrajectoryPoint(
+            positions=list(positions), velocities=list(velocities),
+            time_from_start=Duration(sec=int(t), nanosec=round((t % 1) * NS))))
+    return message
+
+
+def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    mock(ros, real_time_factor=5.0)
+    trajectories = ros.probe.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(trajectories)
+    assert ros.spin_until(lambda: bool(states))
+    start_ns = stamp_ns(states[-1]) + 3 * NS          # 0.6 s of wall time to get there first
+    times = [0.0, 1.0, 2.0]
+    positions = np.array([[0.0] * 5, [0.5, -0.4, 0.8, 0.3, -1.0], [1.0, 0.2, 0.4, -0.2, 0.5]])
+    velocities = np.array([[0.0] * 5, [0.6, 0.1, -0.3, -0.4, 1.2], [0.0] * 5])
+    order = [4, 2, 0, 3, 1]
+    trajectories.publish(trajectory_message(start_ns, [
+        (t, p[order], v[order]) for t, p, v in zip(times, positions, velocities)],
+        names=[NAMES[i] for i in order]))
+    assert ros.spin_until(until_stamp(states, start_ns / NS + 3.0))
+    path = Trajectory(start_ns / NS + np.array(times), positions, velocities)
+    followed = [m for m in states if stamp_ns(m) >= start_ns - NS]
+    assert len(followed) > 300
+    for message in followed:
+        expected = path.sample(stamp_ns(message) / NS)[0]
+        np.testing.assert_allclose(message.position, expected, atol=2e-3)
+    np.testing.assert_allclose(states[-1].position, positions[-1], atol=SETTLED_RAD)
+
+
+BAD = [
+    (POSITION_COMMAND_TOPIC, Float64MultiArray(data=[0.0] * 4), '4 values, expected 5'),
+    (POSITION_COMMAND_TOPIC, Float64MultiArray(data=[0.0, math.nan, 0.0, 0.0, 0.0]),
+     'not finite'),
+    (POSITION_COMMAND_TOPIC, Float64MultiArray(data=[0.0, 0.0, 4.0, 0.0, 0.0]),
+     'elbow 4 outside the position limits'),
+    (EFFORT_COMMAND_TOPIC, Float64MultiArray(data=[0.0] * 6), '6 values, expected 5'),
+    (EFFORT_COMMAND_TOPIC, Float64MultiArray(data=[math.inf, 0.0, 0.0, 0.0, 0.0]),
+     'not finite'),
+    (EFFORT_COMMAND_TOPIC, Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0, 1.5]),
+     'wrist_roll 1.5 beyond the effort limits'),
+    (TRAJECTORY_TOPIC, trajectory_message(0, [(1.0, [0.0] * 5, [])],
+                                          names=NAMES[:4] + ['gripper']),
+     'unknown joint(s) gripper'),
+    (TRAJECTORY_TOPIC, trajectory_message(0, [(1.0, [0.0] * 5, []), (0.5, [0.0] * 5, [])]),
+     'strictly increasing'),
+    (TRAJECTORY_TOPIC, trajectory_message(0, [(1.0, [0.0, 9.0, 0.0, 0.0, 0.0], [])]),
+     'shoulder 9 outside the position limits'),
+]
+
+
+def test_bad_commands_are_refused_with_a_warning_and_change_nothing(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    logs = ros.collect(Log, '/rosout', 100)
+    node = mock(ros, sim_time=False, initial_positions=HOLD)
+    publishers = {topic: ros.probe.create_publisher(type(message), topic, COMMAND_QOS)
+                  for topic, message, _ in BAD}
+    for publisher in publishers.values():
+        ros.wait_for_subscribers(publisher)
+
+    def warnings(topic, words):
+        return [log for log in logs if log.name == MockHardware.NODE_NAME
+                and log.level == Log.WARN and log.msg.startswith(topic) and words in log.msg]
+
+    for topic, message, words in BAD:
+        publishers[topic].publish(message)
+        assert ros.spin_until(lambda: warnings(topic, words)), f'no warning "{words}" on {topic}'
+    topic, message, words = BAD[0]
+    publishers[topic].publish(message)                   # the same problem again: throttled
+    ros.spin_for(0.3)
+    assert len(warnings(topic, words)) == 1
+    assert states and all(list(m.position) == HOLD for m in states)
+    assert node.sim.target.tolist() == HOLD
+    publishers[POSITION_COMMAND_TOPIC].publish(Float64MultiArray(data=[0.0] * 5))
+    assert ros.spin_until(reached(states, [0.0] * 5)), 'the node stopped obeying'
+
+
+def record_run(seed, seconds=3.0):
+    """Run a noisy mock in its own context; return {stamp [ns]: (position, velocity, effort)}."""
+    ros = RosHarness()
+    try:
+        states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+        mock(ros, seed=seed, initial_positions=HOLD, noise_position=1e-3, noise_velocity=1e-2,
+             noise_effort=0.05)
+        assert ros.spin_until(until_stamp(states, seconds))
+        return {stamp_ns(m): (tuple(m.position), tuple(m.velocity), tuple(m.effort))
+                for m in states}
+    finally:
+        ros.close()
+
+
+def test_two_runs_with_the_same_seed_publish_identical_joint_states():
+    first, second, other = record_run(seed=5), record_run(seed=5), record_run(seed=6)
+    common = first.keys() & second.keys()
+    assert len(common) > 250                         # 300 published; discovery may miss a few
+    assert all(first[t] == second[t] for t in common)
+    assert all(first[t] != other[t] for t in first.keys() & other.keys())
+
+
+def test_dropped_frozen_and_resumed_joint_states(ros):
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    clocks = ros.collect(Clock, CLOCK_TOPIC, CLOCK_QOS)
+    node = mock(ros, fault_drop_fraction=0.5)
+    assert ros.spin_until(until_stamp(states, 4.0))
+    span = (stamp_ns(states[-1]) - stamp_ns(states[0])) / (NS // 100)
+    assert 0.35 * span < len(states) < 0.65 * span
+
+    node.set_parameters([Parameter('fault_drop_fraction', value=0.0),
+                         Parameter('fault_freeze', value=True)])
+    frozen_at = node.sim.time
+    assert ros.spin_until(lambda: clocks and clocks[-1].clock.sec >= frozen_at + 1.0)
+    assert stamp_ns(states[-1]) <= (frozen_at + 0.01) * NS            # the clock went on
+    node.set_parameters([Parameter('fault_freeze', value=False)])
+    assert ros.spin_until(until_stamp(states, frozen_at + 1.5))
+
+    node.set_parameters([Parameter('fault_freeze_duration', value=0.5)])
+    frozen_at = node.sim.time
+    assert ros.spin_until(until_stamp(states, frozen_at + 1.0))
+    after = [stamp_ns(m) / NS for m in states if stamp_ns(m) > frozen_at * NS]
+    assert after[0] == pytest.approx(frozen_at + 0.5, abs=0.011)
+    assert np.allclose(np.diff(after), 0.01)                          # every one after it
+
+
+def test_injected_latency_holds_each_joint_state_back(ros):
+    arrivals = []
+    ros.probe.create_subscription(
+        JointState, 'joint_states',
+        lambda m: arrivals.append((ros.probe.get_clock().now().nanoseconds, stamp_ns(m))),
+        JOINT_STATE_QOS)
+    mock(ros, sim_time=False, fault_latency=0.2)
+    assert ros.spin_until(lambda: len(arrivals) >= 20)
+    held_back_ns = [received - stamp for received, stamp in arrivals]
+    assert min(held_back_ns) >= 0.2 * NS
+    assert {b[1] - a[1] for a, b in zip(arrivals, arrivals[1:])} == {NS // 100}
+
+
+def test_the_packaged_file_holds_the_nodes_defaults():
+    packaged = load_parameter_file(default_dynamics_path(), node_key='mock_hardware')
+    for name, (default, _, _) in PARAMETERS.items():
+        assert packaged[name] == default, name
+
+
+def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ros, tmp_path):
+    damping = [0.06, 0.09, 0.05, 0.02, 0.006]
+    params = tmp_path / 'mock.yaml'
+    params.write_text(yaml.safe_dump({'mock_hardware': {'ros__parameters': {
+        'dynamics': {'damping': damping}, 'publish_rate': 50.0}}}))
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    node = NodeProcess('mock_hardware', '--params-file', str(params))
+    try:
+        reader = Node('truth_reader', context=ros.context)      # spun by read_true_dynamics
+        truth = read_true_dynamics(reader, timeout=DEADLINE_S)
+        reader.destroy_node()
+        assert truth == ArmDynamics(**{**vars(DYNAMICS), 'damping': tuple(damping)})
+        client = ros.probe.create_client(GetParameters, '/mock_hardware/get_parameters')
+        response = ros.call(client, GetParameters.Request(names=['publish_rate']))
+        assert response.values[0].double_value == 50.0
+        assert ros.spin_until(lambda: len(states) >= 3)
+        assert stamp_ns(states[-1]) - stamp_ns(states[-2]) == NS // 50
+    finally:
+        code, err = node.stop()
+    assert code == 0, err
+    assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('setting, words', [
+    ('initial_positions:=[9.0, 0.0, 0.0, 0.0, 0.0]', 'initial positions: base_yaw 9 outside'),
+    ('publish_rate:=2000.0', 'publish_rate must be > 0 and <= physics_rate'),
+    ('publish_rate:=50', "type 'INTEGER', expecting type 'DOUBLE'"),
+])
+def test_installed_mock_refuses_a_bad_configuration(setting, words):
+    node = NodeProcess('mock_hardware', '-p', setting)
+    try:
+        node.process.wait(timeout=3 * DEADLINE_S)
+    finally:
+        code, err = node.stop()
+    assert code == 1
+    assert 'mock_hardware: configuration error: ' in err and words in err, err
+    assert 'Traceback' not in err
+
+
+def test_reading_the_truth_of_no_running_mock_is_a_configuration_error(ros):
+    reader = Node('truth_reader', context=ros.context)
+    with pytest.raises(ConfigError, match='is not running'):
+        read_true_dynamics(reader, target='/no_such_mock', timeout=0.5)
+    reader.destroy_node()
