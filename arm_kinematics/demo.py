@@ -1,9 +1,12 @@
 """
-``make demo``: the arm's nodes end to end, over real DDS on this machine.
+``make demo``: the whole picture, over real DDS on this machine.
 
-Starts fk_node and ik_node as their own processes (the installed executables, as ``ros2 run``
-would), asks ``/solve_ik`` for a few targets, publishes each solution as a JointState and prints
-the pose fk_node answers on ``/ee_pose`` beside the target, with the error in millimetres.
+Starts the mock arm (mock_hardware), fk_node and ik_node (with ``command_on_click``) as their own
+processes, the installed executables as ``ros2 run`` would start them. For each target it
+clicks a point on ``/clicked_point`` (what RViz's Publish Point tool sends), waits for the arm
+to settle, and prints the target, the joint solution ik_node commanded, and fk_node's
+``/ee_pose`` with the error in millimetres. An unreachable target is answered by ``/solve_ik``
+with its reason and nothing moves.
 """
 
 from __future__ import annotations
@@ -13,32 +16,103 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Optional
 
 from ament_index_python.packages import get_package_prefix
+from arm_kinematics.ik_node import POSITION_COMMAND_TOPIC
 from arm_kinematics.ros_client import ClientTimeout, RosClient
-from arm_kinematics.ros_common import JOINT_STATE_QOS
 from arm_kinematics_interfaces.srv import SolveIK
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from std_msgs.msg import Float64MultiArray
 
-# Tool targets in base_link [m] and approach pitches [rad]; the last one is out of reach.
+# Tool targets in base_link [m], tool pointing down; the last one is out of reach.
 TARGETS = (
-    ((0.25, 0.05, 0.05), math.pi / 2),
-    ((0.15, -0.20, 0.10), math.pi / 2),
-    ((-0.20, 0.15, 0.02), math.pi / 2),
-    ((0.30, 0.00, 0.25), 0.0),
-    ((0.80, 0.00, 0.10), math.pi / 2),
+    (0.25, 0.05, 0.05),
+    (0.15, -0.20, 0.10),
+    (-0.20, 0.15, 0.02),
+    (0.30, 0.10, 0.20),
+    (0.80, 0.00, 0.10),
 )
-NODES = ('fk_node', 'ik_node')
-# Deadlines [s]: nodes up and answering, one pose after a joint state, a node's clean exit.
-START_TIMEOUT_S = 15.0
-POSE_TIMEOUT_S = 5.0
+NODES = (
+    ('mock_hardware', ()),
+    ('fk_node', ()),
+    ('ik_node', ('-p', 'command_on_click:=true')),
+)
+# Deadlines [s]: the nodes up and talking; the arm settled; a node's clean exit.
+START_TIMEOUT_S = 20.0
+SETTLE_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
+# Settled: the tool moved less than this over SETTLE_WINDOW_S [m].
+SETTLE_MOTION_M = 1e-6
+SETTLE_WINDOW_S = 0.3
+# A reached target is within this of the point [mm] (the mock's controller settles to 1 mrad).
+REACHED_MM = 1.0
 
 
-def start_node(executable: str) -> subprocess.Popen:
+class Demo:
+    """The demo's ROS side: a client of the three nodes."""
+
+    def __init__(self, ros: RosClient) -> None:
+        self.ros = ros
+        self.solve = ros.client(SolveIK, 'solve_ik')
+        self.clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
+        self.poses = ros.collect(PoseStamped, 'ee_pose')
+        self.commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
+
+    def wait_until_up(self) -> None:
+        """Wait until poses flow (mock -> fk_node) and ik_node hears clicks and answers."""
+        if not self.ros.spin_until(lambda: len(self.poses) > 0, START_TIMEOUT_S):
+            raise ClientTimeout('no /ee_pose: mock_hardware or fk_node did not come up')
+        if not self.ros.spin_until(lambda: self.clicks.get_subscription_count() > 0,
+                                   START_TIMEOUT_S):
+            raise ClientTimeout('ik_node did not subscribe to /clicked_point')
+        if not self.ros.spin_until(self.solve.service_is_ready, START_TIMEOUT_S):
+            raise ClientTimeout('ik_node does not serve /solve_ik')
+
+    def settled_pose(self) -> Optional[PoseStamped]:
+        """Wait until the tool stops moving; the last pose, or None at the deadline."""
+        deadline = time.monotonic() + SETTLE_TIMEOUT_S
+        while time.monotonic() < deadline:
+            start = len(self.poses)
+            self.ros.spin_until(lambda: False, SETTLE_WINDOW_S)
+            window = self.poses[start:]
+            if len(window) > 1 and max(distance(p, window[-1]) for p in window) < SETTLE_MOTION_M:
+                return window[-1]
+        return None
+
+    def click(self, target: tuple[float, float, float]) -> tuple[str, bool]:
+        """Click one target and describe the outcome; (line, reached)."""
+        where = ' '.join(f'{v:6.3f}' for v in target)
+        answer = self.ros.call(self.solve, SolveIK.Request(
+            target=Point(x=target[0], y=target[1], z=target[2])), START_TIMEOUT_S)
+        if not answer.success:
+            return f'{where}  no solution, the arm stays: {answer.message}', True
+        commanded = len(self.commands)
+        click = PointStamped(point=Point(x=target[0], y=target[1], z=target[2]))
+        click.header.frame_id = 'base_link'
+        self.clicks.publish(click)
+        if not self.ros.spin_until(lambda: len(self.commands) > commanded, START_TIMEOUT_S):
+            return f'{where}  ik_node commanded nothing', False
+        pose = self.settled_pose()
+        if pose is None:
+            return f'{where}  the arm did not settle within {SETTLE_TIMEOUT_S:g} s', False
+        p = pose.pose.position
+        error_mm = 1e3 * math.dist((p.x, p.y, p.z), target)
+        solution = ' '.join(f'{v:6.3f}' for v in self.commands[-1].data)
+        reached = ' '.join(f'{v:6.3f}' for v in (p.x, p.y, p.z))
+        return f'{where}  {solution}  {reached}  {error_mm:8.1e} mm', error_mm <= REACHED_MM
+
+
+def distance(a: PoseStamped, b: PoseStamped) -> float:
+    """Distance between two poses' positions [m]."""
+    p, q = a.pose.position, b.pose.position
+    return math.dist((p.x, p.y, p.z), (q.x, q.y, q.z))
+
+
+def start_node(executable: str, ros_args: tuple[str, ...]) -> subprocess.Popen:
     """Start an installed executable of this package, as ``ros2 run arm_kinematics <exe>``."""
     path = f'{get_package_prefix("arm_kinematics")}/lib/arm_kinematics/{executable}'
-    return subprocess.Popen([path], stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen([path, '--ros-args', *ros_args], stderr=subprocess.PIPE, text=True)
 
 
 def stop_nodes(processes: list[subprocess.Popen]) -> None:
@@ -53,63 +127,29 @@ def stop_nodes(processes: list[subprocess.Popen]) -> None:
             process.kill()
 
 
-def run(ros: RosClient) -> int:
-    """Solve each target, publish the solution, compare fk_node's pose; returns failures."""
-    from sensor_msgs.msg import JointState
-
-    solve = ros.client(SolveIK, 'solve_ik')
-    joint_states = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
-    poses = ros.collect(PoseStamped, 'ee_pose')
-    if not ros.spin_until(lambda: joint_states.get_subscription_count() > 0, START_TIMEOUT_S):
-        raise ClientTimeout('fk_node did not subscribe to /joint_states')
-    print(f'{"target [m]":>24} {"pitch":>6}  {"solution [rad]":<44} {"/ee_pose [m]":>24} '
-          f'{"error":>9}')
-    failures = 0
-    for index, (target, pitch) in enumerate(TARGETS):
-        request = SolveIK.Request(target=Point(x=target[0], y=target[1], z=target[2]),
-                                  pitch=pitch)
-        response = ros.call(solve, request, START_TIMEOUT_S)
-        where = ' '.join(f'{v:7.3f}' for v in target)
-        if not response.success:
-            print(f'{where:>24} {pitch:6.3f}  no solution: {response.message}')
-            continue
-        state = JointState(name=list(response.solution.name),
-                           position=list(response.solution.position))
-        state.header.stamp.sec = index + 1   # to match the pose fk_node answers with
-        matching = [p for p in poses if p.header.stamp.sec == index + 1]
-        deadline = time.monotonic() + POSE_TIMEOUT_S
-        while not matching and time.monotonic() < deadline:
-            joint_states.publish(state)
-            ros.spin_until(lambda: any(p.header.stamp.sec == index + 1 for p in poses), 0.2)
-            matching = [p for p in poses if p.header.stamp.sec == index + 1]
-        if not matching:
-            print(f'{where:>24} {pitch:6.3f}  no pose from fk_node within {POSE_TIMEOUT_S} s')
-            failures += 1
-            continue
-        p = matching[0].pose.position
-        error_mm = 1e3 * math.dist((p.x, p.y, p.z), target)
-        solution = ' '.join(f'{v:7.3f}' for v in response.solution.position)
-        reached = ' '.join(f'{v:7.3f}' for v in (p.x, p.y, p.z))
-        print(f'{where:>24} {pitch:6.3f}  {solution:<44} {reached:>24} {error_mm:6.1e} mm')
-        failures += error_mm > 1e-6
-    return failures
-
-
 def main() -> int:
-    """Run the demo; exit 0 when every reachable target came back exactly."""
-    print('arm_kinematics demo: fk_node + ik_node over DDS (localhost only)')
-    processes = [start_node(name) for name in NODES]
+    """Run the demo; exit 0 when every reachable target was reached within 1 mm."""
+    print('arm_kinematics demo: mock_hardware + fk_node + ik_node over DDS (localhost only)')
+    processes = [start_node(name, args) for name, args in NODES]
+    failures = 0
     try:
         with RosClient('arm_kinematics_demo') as ros:
-            failures = run(ros)
+            demo = Demo(ros)
+            demo.wait_until_up()
+            print(f'{"target [m]":<20}  {"joints commanded [rad]":<34}  '
+                  f'{"/ee_pose settled [m]":<20}  error')
+            for target in TARGETS:
+                line, reached = demo.click(target)
+                print(line, flush=True)
+                failures += not reached
     except ClientTimeout as error:
         print(f'demo: {error}', file=sys.stderr)
-        failures = 1
+        failures += 1
     except KeyboardInterrupt:
-        failures = 1
+        failures += 1
     finally:
         stop_nodes(processes)
-    for name, process in zip(NODES, processes):
+    for (name, _), process in zip(NODES, processes):
         errors = process.stderr.read() if process.stderr else ''
         if process.returncode not in (0, None) or 'Traceback' in errors:
             print(f'demo: {name} exited with {process.returncode}:\n{errors}', file=sys.stderr)
