@@ -6,7 +6,7 @@ SHELL := /bin/bash
 ENV := export ARM_KINEMATICS_REPO='$(CURDIR)' && . '$(CURDIR)/tools/env.sh'
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench lint clean distclean
+.PHONY: setup test demo bench soak lint clean distclean
 
 setup:
 	@$(ENV) && tools/bootstrap.sh
@@ -21,6 +21,12 @@ demo: setup
 
 bench: setup
 	@$(ENV) && tools/bootstrap.sh bench && python bench/run.py
+
+# The load of test/test_load.py, longer (fk_node 60 s at 1 kHz, ik_node 100 000 requests):
+# figures printed, exit 1 when a check fails. SOAK_ARGS, e.g. --fk-seconds 600.
+SOAK_ARGS ?=
+soak: setup
+	@$(ENV) && python test/soak_load.py $(SOAK_ARGS)
 
 lint: setup
 	@$(ENV) && python -m pytest test -m linter $(PYTEST_ARGS)

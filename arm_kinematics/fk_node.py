@@ -19,8 +19,9 @@ from arm_kinematics import kinematics
 from arm_kinematics.joint_state import JointStateError, select_positions
 from arm_kinematics.monitor import StreamMonitor, WARN
 from arm_kinematics.ros_common import (
-    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, diagnostic_array,
-    JOINT_STATE_QOS, overridable, pose_stamped, run_node, steady_clock, WARN_THROTTLE_S)
+    BASE_FRAME, declare_arm_parameters, declare_parameter, diagnostic_array,
+    JOINT_STATE_QOS, overridable, POSE_QOS, pose_stamped, run_node, steady_clock,
+    WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -41,7 +42,7 @@ class FKNode(Node):
         # QoS overridable at start-up, e.g. -p qos_overrides./joint_states.subscription.
         # reliability:=reliable for a lossless path from a reliable publisher.
         self.pose_publisher = self.create_publisher(PoseStamped, 'ee_pose',
-                                                    **overridable(COMMAND_QOS))
+                                                    **overridable(POSE_QOS))
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
                                  **overridable(JOINT_STATE_QOS))
         self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
@@ -66,7 +67,12 @@ class FKNode(Node):
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         self.input_monitor.good(time.monotonic())
-        position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
+        try:
+            position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
+        except Exception as error:   # noqa: B902 - a bug must not stop the node
+            self.get_logger().error(f'joint_states: FK failed: {error!r}',
+                                    throttle_duration_sec=WARN_THROTTLE_S)
+            return
         self.pose_publisher.publish(
             pose_stamped(position, quaternion, message.header.stamp, self.base_frame))
 
@@ -87,11 +93,16 @@ class FKNode(Node):
         """Answer the pose for the requested joint positions, or success=false and why."""
         try:
             q = select_positions(request.joint_names, request.positions, self.arm.joint_names)
+            position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
         except JointStateError as error:
             response.success = False
             response.message = str(error)
             return response
-        position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
+        except Exception as error:   # noqa: B902 - a bug must not stop the node
+            self.get_logger().error(f'compute_fk failed: {error!r}')
+            response.success = False
+            response.message = f'internal error: {error!r}'
+            return response
         response.pose = pose_stamped(position, quaternion, self.get_clock().now().to_msg(),
                                      self.base_frame)
         response.success = True

@@ -11,7 +11,6 @@ success=false, an error code and the reason; nothing a client sends stops the no
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Optional
 
@@ -96,14 +95,15 @@ class IKNode(Node):
             target = (position.x, position.y, position.z)
             o = request.target.pose.orientation
             quaternion = np.array((o.x, o.y, o.z, o.w))
-            norm = float(np.linalg.norm(quaternion))
-            if not math.isfinite(norm):
+            if not np.isfinite(quaternion).all():
                 return self.fail(response, SolvePoseIK.Response.NOT_FINITE,
                                  f'orientation {quaternion.tolist()} is not finite')
-            if norm < 1e-9:
+            scale = float(np.max(np.abs(quaternion)))   # scaled first: the norm may overflow
+            if scale == 0.0:
                 return self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
                                  'orientation quaternion has zero norm')
-            rotation = kinematics.quaternion_to_matrix(quaternion / norm)
+            quaternion /= scale
+            rotation = kinematics.quaternion_to_matrix(quaternion / np.linalg.norm(quaternion))
             result = kinematics.ik_pose(target, rotation, self.arm, seed=seed)
             self.fill_answer(response, result.ik)
             if result.ik.ok:

@@ -289,6 +289,8 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
         seed = tuple(float(v) for v in seed)
         if len(seed) != 5 or not all(map(math.isfinite, seed)):
             raise ValueError(f'seed must be 5 finite joint values [rad], got {seed!r}')
+    # Whole turns off first (exactly): a huge pitch would take the wrist angle's digits with it.
+    pitch, roll = math.remainder(pitch, TWO_PI), math.remainder(roll, TWO_PI)
     side = 2.0 * arm.d1
     radius_sq = x * x + y * y
     if radius_sq < side * side * (1.0 - REACH_TOLERANCE):
@@ -397,33 +399,34 @@ def ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
 
     A 5-joint arm reaches at a position only the orientations ``Rz(q0) Ry(pitch) Rx(roll)``
     with q0 fixed by the position (front or back). For each base yaw, the requested tool axis
-    (x column) projected into the arm's vertical plane gives the pitch, and the roll is the one
-    nearest the requested rotation about that axis. The base yaw with the smaller orientation
-    error wins (ties: nearest the seed, else facing the target). Raises ValueError for a
-    non-finite rotation or seed.
+    (x column) projected into the arm's vertical plane gives the pitch (or, where the arm
+    cannot take that pitch at this position, the nearest pitch it can take), and the roll is the
+    one nearest the requested rotation about that axis. The base yaw with the smaller
+    orientation error wins (ties: nearest the seed, else facing the target). Raises ValueError
+    for a non-finite rotation or seed.
     """
     rotation = np.asarray(rotation, dtype=float)
     if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
         raise ValueError(f'rotation must be a finite (3, 3) matrix, got {rotation!r}')
-    x, y = float(target[0]), float(target[1])
+    x, y, z = (float(v) for v in target)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan)
+    reach, front_yaw, back_yaw = _arm_planes(x, y, arm)
     candidates = []
-    if math.isfinite(x) and math.isfinite(y):
-        _, front_yaw, back_yaw = _arm_planes(x, y, arm)
-        for yaw, facing in ((front_yaw, (Branch.FRONT_UP, Branch.FRONT_DOWN)),
-                            (back_yaw, (Branch.BACK_UP, Branch.BACK_DOWN))):
-            pitch, roll, error = _nearest_orientation(yaw, rotation)
-            result = ik(target, arm, pitch=pitch, roll=roll, seed=seed)
-            solutions = tuple(s for s in result.solutions if s.branch in facing)
-            if solutions:
-                result = result._replace(solutions=solutions)
-            elif result.ok:
-                continue   # only the other facing reaches this pitch: judged with its own
-            candidates.append(PoseIKResult(result, pitch, roll, error))
-    else:
-        candidates.append(PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan))
+    for yaw, forward, facing in ((front_yaw, reach, (Branch.FRONT_UP, Branch.FRONT_DOWN)),
+                                 (back_yaw, -reach, (Branch.BACK_UP, Branch.BACK_DOWN))):
+        pitch = _reachable_pitch(_pitch_toward(yaw, rotation), forward, arm.l0 - z, arm)
+        roll, error = _roll_and_error(yaw, pitch, rotation)
+        result = ik(target, arm, pitch=pitch, roll=roll, seed=seed)
+        solutions = tuple(s for s in result.solutions if s.branch in facing)
+        if result.ok and not solutions:
+            continue   # only the other facing reaches this pitch: judged with its own
+        candidates.append(PoseIKResult(result._replace(solutions=solutions) if solutions
+                                       else result, pitch, roll, error))
     solved = [c for c in candidates if c.ik.ok]
     if not solved:
-        return candidates[0]
+        return candidates[0] if candidates else PoseIKResult(
+            ik(target, arm, seed=seed), math.nan, math.nan, math.nan)
     least = min(c.orientation_error for c in solved)
     tied = [c for c in solved if c.orientation_error <= least + ORIENTATION_TIE_TOLERANCE]
     if seed is not None and len(tied) > 1:
@@ -432,19 +435,48 @@ def ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
     return tied[0]
 
 
-def _nearest_orientation(yaw: float, rotation: np.ndarray) -> tuple[float, float, float]:
-    """
-    Pitch, roll [rad] of the orientation Rz(yaw) Ry(pitch) Rx(roll) nearest ``rotation``.
+def _pitch_toward(yaw: float, rotation: np.ndarray) -> float:
+    """Pitch [rad] of the requested tool axis (column 0) projected into the plane of ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    axis = rotation[:, 0]
+    return math.atan2(-axis[2], c * axis[0] + s * axis[1])
 
-    Also returns the angle [rad] between the two.
+
+def _reachable_pitch(pitch: float, forward: float, rise: float, arm: ArmConfig) -> float:
+    """
+    The pitch nearest ``pitch`` [rad] at which the wrist is within the arm's span.
+
+    ``forward`` [m] is the target along the arm's plane, ``rise`` = l0 - z [m] its depth below
+    the shoulder. The wrist lies on a circle of radius hypot(l3, d2) about the target, so its
+    squared distance to the shoulder is ``A - 2 rho h cos(delta)``, delta the pitch's angle on
+    that circle: the reachable pitches are |delta| in one interval. Returns ``pitch`` when it
+    is reachable, or when no pitch is (ik() then says why).
+    """
+    rho = math.hypot(arm.l3, arm.d2)
+    h = math.hypot(forward, rise)
+    if rho * h == 0.0:
+        return pitch
+    offset = math.atan2(arm.d2, arm.l3) + math.atan2(rise, forward)
+    spread = forward * forward + rise * rise + rho * rho
+    cos_near = (spread - (arm.l1 - arm.l2) ** 2) / (2.0 * rho * h)   # wrist folded in
+    cos_far = (spread - (arm.l1 + arm.l2) ** 2) / (2.0 * rho * h)    # wrist stretched out
+    if cos_far > 1.0 or cos_near < -1.0:
+        return pitch
+    low, high = math.acos(min(1.0, cos_near)), math.acos(max(-1.0, cos_far))
+    delta = math.remainder(pitch - offset, TWO_PI)
+    nearest = math.copysign(min(max(abs(delta), low), high), delta)
+    return pitch if nearest == delta else nearest + offset
+
+
+def _roll_and_error(yaw: float, pitch: float, rotation: np.ndarray) -> tuple[float, float]:
+    """
+    Roll [rad] making Rz(yaw) Ry(pitch) Rx(roll) nearest ``rotation``, and the angle between.
     """
     c, s = math.cos(yaw), math.sin(yaw)
-    # The request seen in the frame Rz(yaw): its tool axis is column 0.
-    local = np.array(((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))) @ rotation
-    pitch = math.atan2(-local[2, 0], local[0, 0])
     cp, sp = math.cos(pitch), math.sin(pitch)
-    # M = Ry(pitch)^T local; the best roll maximises trace(Rx(roll)^T M).
-    m = np.array(((cp, 0.0, -sp), (0.0, 1.0, 0.0), (sp, 0.0, cp))) @ local
+    # M = Ry(pitch)^T Rz(yaw)^T rotation; the best roll maximises trace(Rx(roll)^T M).
+    m = (np.array(((cp, 0.0, -sp), (0.0, 1.0, 0.0), (sp, 0.0, cp)))
+         @ np.array(((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))) @ rotation)
     roll = math.atan2(m[2, 1] - m[1, 2], m[1, 1] + m[2, 2])
     cr, sr = math.cos(roll), math.sin(roll)
     residual = np.array(((1.0, 0.0, 0.0), (0.0, cr, sr), (0.0, -sr, cr))) @ m   # Rx(roll)^T M
@@ -452,7 +484,7 @@ def _nearest_orientation(yaw: float, rotation: np.ndarray) -> tuple[float, float
     sine = 0.5 * math.sqrt((residual[2, 1] - residual[1, 2]) ** 2
                            + (residual[0, 2] - residual[2, 0]) ** 2
                            + (residual[1, 0] - residual[0, 1]) ** 2)
-    return pitch, roll, math.atan2(sine, 0.5 * (np.trace(residual) - 1.0))
+    return roll, math.atan2(sine, 0.5 * (np.trace(residual) - 1.0))
 
 
 def _into_limits(q: tuple[float, ...], arm: ArmConfig) -> Optional[tuple[float, ...]]:
@@ -514,6 +546,8 @@ def ik_batch(targets: np.ndarray, arm: ArmConfig, pitch: float | np.ndarray = TO
     count = targets.shape[0]
     pitch = _scalar_or_rows(pitch, count, 'pitch')
     roll = _scalar_or_rows(roll, count, 'roll')
+    with np.errstate(invalid='ignore'):   # whole turns off, as in ik(); inf stays NaN
+        pitch, roll = np.remainder(pitch, TWO_PI), np.remainder(roll, TWO_PI)
     solutions = np.empty((count, BRANCH_COUNT, 5))
     valid = np.empty((count, BRANCH_COUNT), dtype=bool)
     status = np.empty(count, dtype=np.int8)

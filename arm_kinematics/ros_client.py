@@ -12,6 +12,7 @@ import os
 import time
 from typing import Any, Callable, Optional
 
+from arm_kinematics.ros_common import SERVICE_CLIENT_QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -57,8 +58,8 @@ class RosClient:
         return True
 
     def client(self, service_type: Any, name: str):
-        """Create (once) a client of ``name``."""
-        return self.node.create_client(service_type, name)
+        """Create a client of ``name`` (deep history: see SERVICE_CLIENT_QOS)."""
+        return self.node.create_client(service_type, name, qos_profile=SERVICE_CLIENT_QOS)
 
     def call(self, client, request: Any, timeout: float) -> Any:
         """Wait for the service, call it and return the response; ClientTimeout if none."""

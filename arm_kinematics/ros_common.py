@@ -33,9 +33,16 @@ JOINT_STATE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=qos_profile_sensor_data.reliability,
     durability=qos_profile_sensor_data.durability)
-# Commands, poses and targets: reliable, the last 10 kept (as ros2_control's controllers).
+# Commands and targets: reliable, the last 10 kept (as ros2_control's controllers).
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE)
+# Poses, one per joint state: reliable, with room for 0.1 s of a 1 kHz stream.
+POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE)
+# Service clients: Fast DDS hands every client every answer, so concurrent clients need a
+# deeper history than the default 10 not to lose their own.
+SERVICE_CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE)
 
 
 BASE_FRAME = 'base_link'

@@ -24,6 +24,10 @@ def test_any_order_and_extra_joints():
     (JOINTS, [0.0, math.inf, 0.0, math.nan, 0.0], NonFiniteJointError,
      'position of shoulder, wrist_pitch is not finite'),
     (['j%d' % i for i in range(MAX_JOINT_NAMES + 1)], [], JointStateError, 'more than the'),
+    (JOINTS, [0.0, 1e308, 1e308, 0.0, 0.0], JointStateError,
+     'position of shoulder, elbow is beyond +-1e+06'),
+    (['x' * 10**6], [0.0], JointStateError, 'got ' + 'x' * 40 + '...)'),
+    ([f'extra{i}' for i in range(20)], [0.0] * 20, JointStateError, 'extra7 and 12 more'),
 ])
 def test_malformed_states_are_named(names, values, error, words):
     with pytest.raises(error) as info:

@@ -60,3 +60,53 @@ def test_unreachable_positions_keep_their_reason():
     assert result.ik.status is IKStatus.NOT_FINITE
     with pytest.raises(ValueError, match='finite'):
         ik_pose((0.25, 0.0, 0.1), np.full((3, 3), math.nan), ARM)
+
+
+def random_rotations(count, rng):
+    """Uniform random rotations (from normalised Gaussian quaternions)."""
+    from arm_kinematics.kinematics import quaternion_to_matrix
+    quats = rng.normal(size=(count, 4))
+    return [quaternion_to_matrix(q / np.linalg.norm(q)) for q in quats]
+
+
+def angle_between(a, b):
+    return math.acos(min(1.0, max(-1.0, (np.trace(a.T @ b) - 1) / 2)))
+
+
+def test_any_orientation_gets_the_nearest_reachable_one():
+    """
+    Arbitrary orientations, even ones whose projected pitch the arm cannot take there.
+
+    Brute force over every pitch (a fine grid) at both base yaws, each with its best roll,
+    keeping only what ik() can reach on that facing: nothing beats the answer.
+    """
+    from arm_kinematics.kinematics import ik, rotation_x, rotation_y
+    rng = np.random.default_rng(4)
+    grid = np.linspace(-math.pi, math.pi, 361)
+    step = grid[1] - grid[0]
+    rolls = np.array([rotation_x(r)[:3, :3] for r in grid])
+    for rotation in random_rotations(60, rng) + [rotation_z(math.pi)[:3, :3]]:
+        position = rng.uniform([0.1, -0.3, -0.1], [0.45, 0.3, 0.3])
+        result = ik_pose(position, rotation, ARM)
+        if not result.ik.ok:
+            continue
+        reached = fk_base_to_tool(result.ik.best, ARM)
+        np.testing.assert_allclose(reached[:3, 3], position, atol=1e-12)
+        assert angle_between(reached[:3, :3], rotation) == pytest.approx(
+            result.orientation_error, abs=1e-7)
+        best = math.inf
+        for pitch in grid:
+            for yaw in {round(s.q[0], 12) for s in ik(position, ARM, pitch=pitch).solutions}:
+                candidates = (rotation_z(yaw) @ rotation_y(pitch))[:3, :3] @ rolls
+                cosine = (np.einsum('nij,ij->n', candidates, rotation) - 1) / 2
+                best = min(best, float(np.arccos(np.clip(cosine, -1, 1)).min()))
+        assert result.orientation_error <= best + 1e-9
+        assert result.orientation_error >= best - 2 * step   # the grid is that coarse
+
+
+def test_the_backward_tool_found_by_fuzzing():
+    """(0.375, 0, 0) with the tool turned back: its projected pitch is out of reach there."""
+    result = ik_pose((0.375, 0.0, 0.0), rotation_z(math.pi)[:3, :3], ARM)
+    assert result.ik.ok
+    np.testing.assert_allclose(fk_base_to_tool(result.ik.best, ARM)[:3, 3], (0.375, 0, 0),
+                               atol=1e-12)
