@@ -444,7 +444,7 @@ def _pitch_toward(yaw: float, rotation: np.ndarray) -> float:
 
 def _reachable_pitch(pitch: float, forward: float, rise: float, arm: ArmConfig) -> float:
     """
-    The pitch nearest ``pitch`` [rad] at which the wrist is within the arm's span.
+    Return the pitch nearest ``pitch`` [rad] at which the wrist is within the arm's span.
 
     ``forward`` [m] is the target along the arm's plane, ``rise`` = l0 - z [m] its depth below
     the shoulder. The wrist lies on a circle of radius hypot(l3, d2) about the target, so its
@@ -469,9 +469,7 @@ def _reachable_pitch(pitch: float, forward: float, rise: float, arm: ArmConfig) 
 
 
 def _roll_and_error(yaw: float, pitch: float, rotation: np.ndarray) -> tuple[float, float]:
-    """
-    Roll [rad] making Rz(yaw) Ry(pitch) Rx(roll) nearest ``rotation``, and the angle between.
-    """
+    """Return the roll [rad] putting Rz(yaw) Ry(pitch) Rx(roll) nearest ``rotation``; the angle."""
     c, s = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
     # M = Ry(pitch)^T Rz(yaw)^T rotation; the best roll maximises trace(Rx(roll)^T M).
