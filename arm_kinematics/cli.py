@@ -2,7 +2,8 @@
 ``arm-kinematics``: the command line of the package.
 
 Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for a tool
-position), ``urdf`` (the configured arm as URDF), ``sysid fit`` (joint dynamics from a log,
+position), ``urdf`` (the configured arm as URDF), ``mock-params`` (the mock arm's true
+dynamics), ``sysid fit`` (joint dynamics from a log,
 see :mod:`arm_kinematics.cli_sysid`); and, talking to running nodes over ROS (in
 place of ``ros2 service call`` / ``ros2 topic echo``): ``call-ik`` and ``echo-pose``.
 Units: metres and radians, frame base_link.
@@ -94,6 +95,17 @@ def build_parser() -> argparse.ArgumentParser:
                       help='give up (exit 1) after this many seconds without a pose')
     echo.add_argument('--json', action='store_true', help='one JSON object per line')
     echo.set_defaults(run=run_echo_pose)
+
+    truth = commands.add_parser(
+        'mock-params', help="the mock arm's true dynamics (ground truth for identification)")
+    truth.add_argument('--from-file', metavar='YAML', nargs='?', const='',
+                       help='read a parameter file instead of asking the running mock '
+                            '(default file: the packaged config/mock_hardware.yaml)')
+    truth.add_argument('--node', default='/mock_hardware', help='the mock node to ask')
+    truth.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
+                       help=f'seconds to wait for the node (default {DEFAULT_TIMEOUT_S:g})')
+    truth.add_argument('--json', action='store_true', help='machine-readable output')
+    truth.set_defaults(run=run_mock_params)
 
     cli_sysid.add_commands(commands)
 
@@ -227,6 +239,36 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
                 print(f'arm-kinematics echo-pose: no pose on {args.topic} within '
                       f'{args.timeout:g} s', file=sys.stderr)
                 return EXIT_FAILED
+    return EXIT_OK
+
+
+def run_mock_params(args: argparse.Namespace, arm: ArmConfig) -> int:
+    """Print the true dynamics of the running mock (or of a parameter file)."""
+    from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
+    from arm_kinematics.simulation import format_ground_truth
+
+    if args.from_file is not None:
+        dynamics = load_dynamics(args.from_file or None)
+    else:
+        from arm_kinematics.mock_hardware import read_true_dynamics
+        import rclpy
+        from rclpy.node import Node
+
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        try:
+            node = Node('arm_kinematics_mock_params', context=context)
+            dynamics = read_true_dynamics(node, target=args.node, timeout=args.timeout)
+        except ConfigError as error:
+            print(f'arm-kinematics mock-params: {error}', file=sys.stderr)
+            return EXIT_FAILED
+        finally:
+            rclpy.try_shutdown(context=context)
+    if args.json:
+        print(json.dumps({'joint_names': list(arm.joint_names),
+                          **{name: list(getattr(dynamics, name)) for name in PARAMETER_NAMES}}))
+    else:
+        print(format_ground_truth(dynamics, arm))
     return EXIT_OK
 
 

@@ -72,3 +72,20 @@ def test_echo_pose_prints_the_poses_fk_node_publishes(ros):
 def test_echo_pose_gives_up_after_its_timeout():
     done = cli('echo-pose', '--topic', 'nobody_publishes', '--timeout', 0.3)
     assert done.returncode == 1 and 'no pose on nobody_publishes within 0.3 s' in done.stderr
+
+
+def test_mock_params_prints_the_running_mocks_truth():
+    from arm_kinematics.dynamics import load_dynamics
+    node = NodeProcess('mock_hardware', '-p', 'dynamics.damping:=[0.05, 0.09, 0.04, 0.01, 0.005]')
+    try:
+        done = cli('mock-params', '--json', '--timeout', DEADLINE_S, wait=2 * DEADLINE_S)
+    finally:
+        node.stop()
+    assert done.returncode == 0, done.stderr
+    answer = json.loads(done.stdout)
+    assert answer['damping'] == [0.05, 0.09, 0.04, 0.01, 0.005]   # the node's, overrides included
+    assert answer['inertia'] == list(load_dynamics().inertia)
+    text = cli('mock-params', '--from-file')
+    assert text.returncode == 0 and 'shoulder' in text.stdout and '0.882' in text.stdout
+    absent = cli('mock-params', '--node', '/no_such_mock', '--timeout', 0.5)
+    assert absent.returncode == 1 and '/no_such_mock is not running' in absent.stderr
