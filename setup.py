@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/msg_examples', glob('msg_examples/*.yaml')),
+        ('share/' + PACKAGE + '/msg_examples/mock_log', glob('msg_examples/mock_log/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -29,6 +30,7 @@ setup(
             'fk_node = arm_kinematics.fk_node:main',
             'ik_node = arm_kinematics.ik_node:main',
             'mock_hardware = arm_kinematics.mock_hardware:main',
+            'sysid_node = arm_kinematics.sysid_node:main',
         ],
     },
 )

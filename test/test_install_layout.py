@@ -15,7 +15,7 @@ PACKAGE = 'arm_kinematics'
 REPO = Path(__file__).resolve().parents[1]
 # Console scripts under <prefix>/lib/arm_kinematics/, where `ros2 run arm_kinematics <exe>`
 # looks; add each new entry point of setup.py here.
-EXECUTABLES = ['arm-kinematics', 'fk_node', 'ik_node', 'mock_hardware']
+EXECUTABLES = ['arm-kinematics', 'fk_node', 'ik_node', 'mock_hardware', 'sysid_node']
 SRV_FILES = sorted((REPO / 'arm_kinematics_interfaces' / 'srv').glob('*.srv'))
 CONSTANT = re.compile(r'^\s*(u?int\d+|float\d+)\s+([A-Z][A-Z0-9_]*)\s*=\s*(\S+)')
 

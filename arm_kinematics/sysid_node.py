@@ -1,0 +1,828 @@
+"""
+sysid_node: each joint's I, B and G from the live joint states, a recorded log, or experiments.
+
+Subscribes ``joint_states`` (sensor_msgs/JointState, JOINT_STATE_QOS, overridable; joints by
+name; the header stamp is the sample time, or the receive time when it is zero) and keeps the
+latest ``window_samples`` in a sliding window. The torque is JointState.effort, or with
+``effort_from_command`` the latest command on ``forward_effort_controller/commands``
+(std_msgs/Float64MultiArray, joint order; samples before the first one are dropped).
+
+Publishes ``sysid/estimates`` (arm_kinematics_interfaces/DynamicsEstimates; reliable,
+transient local, depth 1, so a late subscriber gets the latest): every ``publish_period`` s of
+wall time, once the window holds ``min_samples``, a least-squares fit of the window, done in a
+worker thread (one at a time, a period skipped while one runs); a fit that fails (LogError,
+ValueError) is logged, throttled, and nothing is published. With ``log_path`` the node fits
+that log at start and publishes the result first; a log it cannot fit stops it (exit 1).
+
+Services (their callbacks hand the work to worker threads and await it, so a long call never
+stops the single-threaded executor from taking in the joint states):
+
+* ``sysid/fit`` (FitDynamics): fit the window or ``log_path`` now (``method`` 'ls' when
+  empty; ``topic`` in a bag); success=false with the reason for a bad log or option.
+* ``sysid/run_experiments`` (RunExperiments): drive the arm through the derivation's
+  experiments (:mod:`arm_kinematics.experiments`) from where it stands, over
+  ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands`` and
+  ``forward_position_controller/commands``, announcing each phase on ``sysid/phase``
+  (std_msgs/String, '' between phases), optionally a Fourier excitation; it records the joint
+  states, fits by 'experiments' and by 'ls' and answers both tables (and writes the whole
+  recording as a rosbag2 mcap at ``record_path``). Least squares leaves out each torque step
+  and its braking (from the effort command to the end of ``experiment.return_time``): the
+  arm takes a command when it arrives, between two joint states, and a torque jump that the
+  samples cannot place in time biases I by about 10 % at 100 Hz. Waits are on the stream's own
+  stamps, so it works in real and simulated time alike, and the arm rests while the
+  excitation is designed (from a fit of the holds and velocity runs, in a worker during the
+  steps). Refused with a reason: another run going on, unknown joints,
+  ``effort_from_command`` (the holds and runs are under position control, whose torque only
+  JointState.effort carries), an existing record_path, a plan outside the limits, no joint
+  states for ``sample_timeout`` s (then the arm is told to hold where it is, as it is when the
+  node stops in the middle of a run). The window is not fitted on the timer during a run.
+
+Every fit treats a step between joint states longer than ``gap_factor`` median steps as a gap
+(a dropped message makes two steps): nothing is differentiated across it. Parameters are
+declared with descriptors (``PARAMETERS``); run-time changes are validated and refused with a
+reason. :func:`comparison_rows` puts a run's two tables beside the truth and the derivation's
+figures (for the demo).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import pathlib
+import signal
+import sys
+import threading
+from typing import Any, Callable, Optional, Sequence
+
+from arm_kinematics import experiments as ex
+from arm_kinematics.config import ConfigError, default_config
+from arm_kinematics.dynamics import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification import (
+    DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow)
+from arm_kinematics.joint_state import JointStateError, NonFiniteJointError, select_positions
+from arm_kinematics.logs import (
+    DEFAULT_TOPIC, EFFORT_COMMAND_TOPIC as LOG_EFFORT_TOPIC, JointLog, LogError, read_log,
+    write_bag)
+from arm_kinematics.mock_hardware import (
+    EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
+from arm_kinematics.ros_common import (
+    COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
+    steady_clock, WARN_THROTTLE_S)
+from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
+from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
+from builtin_interfaces.msg import Duration, Time
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+ESTIMATES_TOPIC = 'sysid/estimates'
+PHASE_TOPIC = 'sysid/phase'
+FIT_SERVICE = 'sysid/fit'
+RUN_SERVICE = 'sysid/run_experiments'
+# Latched: the latest estimates reach subscribers that join later.
+ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
+SPIN_STEP_S = 0.1             # main(): the executor wakes this often to see Ctrl-C [s]
+NS_PER_S = 10 ** 9
+STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
+STOP_TIMEOUT_S = 5.0          # destroy_node waits this long for a run to put the arm on hold
+
+EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
+# name: (default, description, read_only)
+PARAMETERS = {
+    'window_samples': (DEFAULT_WINDOW_SAMPLES, 'live samples kept in the sliding window', True),
+    'min_samples': (1000, 'fewest samples in the window before it is fitted and published',
+                    False),
+    'publish_period': (1.0, 'wall seconds between fits of the window published on '
+                       'sysid/estimates; 0: off', False),
+    'effort_from_command': (False, 'take the torque from forward_effort_controller/commands '
+                            'instead of JointState.effort (live and logs)', True),
+    'gap_factor': (1.5, 'a step between joint states over this many median steps is a gap, not '
+                   'differentiated across (a dropped message makes 2)', False),
+    'coulomb': (False, 'also fit Coulomb friction (least squares)', False),
+    'robust': (False, 'Huber weighting against outliers (least squares)', False),
+    'log_path': ('', 'rosbag2 (mcap, sqlite3) or CSV log to fit at start and publish', True),
+    'log_method': ('ls', "method for log_path: 'ls' or 'experiments'", True),
+    'log_topic': (DEFAULT_TOPIC, 'joint-state topic of log_path in a bag', True),
+    'sample_timeout': (5.0, 'run_experiments gives up after this many wall seconds without a '
+                       'joint state [s]', False),
+    'experiment.hold_offsets': (list(EXPERIMENT_DEFAULTS.hold_offsets),
+                                'hold poses relative to the start pose [rad]', False),
+    'experiment.hold_time': (EXPERIMENT_DEFAULTS.hold_time, 'still at each hold pose, after '
+                             'settling [s]', False),
+    'experiment.settle_time': (EXPERIMENT_DEFAULTS.settle_time, 'settling after each move '
+                               '[s]', False),
+    'experiment.speed_fraction': (EXPERIMENT_DEFAULTS.speed_fraction, 'velocity runs and '
+                                  'moves at this share of each speed limit, (0, 1]', False),
+    'experiment.ramp_time': (EXPERIMENT_DEFAULTS.ramp_time, 'velocity runs: ramp to speed '
+                             '[s]', False),
+    'experiment.cruise_time': (EXPERIMENT_DEFAULTS.cruise_time, 'velocity runs: at constant '
+                               'speed [s]', False),
+    'experiment.step_torque_fraction': (EXPERIMENT_DEFAULTS.step_torque_fraction, 'torque '
+                                        'steps: T_I as a share of each effort limit, (0, 1]',
+                                        False),
+    'experiment.step_time': (EXPERIMENT_DEFAULTS.step_time, 'torque steps: duration [s]',
+                             False),
+    'experiment.return_time': (EXPERIMENT_DEFAULTS.return_time, 'after a torque step: braking '
+                               'and return to the start pose [s]', False),
+    'experiment.excitation_seconds': (EXPERIMENT_DEFAULTS.excitation_seconds, 'Fourier '
+                                      'excitation, rounded up to whole periods [s]', False),
+    'experiment.excitation_seed': (EXPERIMENT_DEFAULTS.excitation_seed, 'seed of the '
+                                   'excitation design', False),
+    'experiment.lead_time': (EXPERIMENT_DEFAULTS.lead_time, 'trajectories start this long '
+                             'after the latest joint state [s]', False),
+    'experiment.initial_window': (INITIAL_WINDOW, 'torque step: I from a quadratic over this '
+                                  'long after the step [s]', False),
+}
+
+
+class RunAborted(Exception):
+    """The experiments cannot go on; the message says why."""
+
+
+class Recorder:
+    """The samples received during a run, in arrival order (strictly increasing stamps)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.positions: list[np.ndarray] = []
+        self.velocities: list[Optional[np.ndarray]] = []
+        self.efforts: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def append(self, time: float, position: np.ndarray, velocity: Optional[np.ndarray],
+               effort: np.ndarray) -> None:
+        """Add one sample (the caller checked that it is newer than the last)."""
+        self.times.append(time)
+        self.positions.append(position)
+        self.velocities.append(velocity)
+        self.efforts.append(effort)
+
+    @property
+    def latest_time(self) -> float:
+        """Return the stamp of the latest sample [s] (-inf when none)."""
+        return self.times[-1] if self.times else -math.inf
+
+    def mean_effort(self, since: float) -> np.ndarray:
+        """Return the mean effort [N m] (J,) of the samples stamped at or after ``since``."""
+        start = int(np.searchsorted(self.times, since))
+        return np.mean(self.efforts[min(start, len(self.times) - 1):], axis=0)
+
+    def log(self, joint_names: Sequence[str], windows: Sequence[ex.PhaseWindow]) -> JointLog:
+        """Return the recording as a JointLog labelled by ``windows`` (LogError if unusable)."""
+        velocity = (np.array(self.velocities) if self.velocities
+                    and all(v is not None for v in self.velocities) else None)
+        return JointLog(np.array(self.times), tuple(joint_names), np.array(self.positions),
+                        velocity, np.array(self.efforts), ex.label_samples(self.times, windows))
+
+
+class SysIdNode(Node):
+    """Joint states in; dynamics estimates out, on a timer and on request; experiments."""
+
+    NODE_NAME = 'sysid_node'
+
+    def __init__(self, **node_options) -> None:
+        super().__init__(self.NODE_NAME, **node_options)
+        self.arm = declare_arm_parameters(self)
+        self.names = list(self.arm.joint_names)
+        p = {name: declare_parameter(self, name, default, text, read_only)
+             for name, (default, text, read_only) in PARAMETERS.items()}
+        self.values = dict(p)
+        self.check_startup(p)
+        self.condition = threading.Condition()
+        self.window = SampleWindow(self.names, p['window_samples'])
+        self.recorder: Optional[Recorder] = None
+        self.commanded: Optional[np.ndarray] = None
+        self.stopping = threading.Event()
+        self.run_lock = threading.Lock()
+        self.fitter = concurrent.futures.ThreadPoolExecutor(
+            max_workers=1, thread_name_prefix='sysid_fit')
+        self.workers = concurrent.futures.ThreadPoolExecutor(
+            max_workers=SERVICE_WORKERS, thread_name_prefix='sysid_service')
+        self.pending: Optional[concurrent.futures.Future] = None
+        self.timer = None
+        self.estimates_publisher = self.create_publisher(DynamicsEstimates, ESTIMATES_TOPIC,
+                                                         ESTIMATES_QOS)
+        self.phase_publisher = self.create_publisher(String, PHASE_TOPIC, COMMAND_QOS)
+        self.trajectory_publisher = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC,
+                                                          COMMAND_QOS)
+        self.effort_publisher = self.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC,
+                                                      COMMAND_QOS)
+        self.position_publisher = self.create_publisher(Float64MultiArray,
+                                                        POSITION_COMMAND_TOPIC, COMMAND_QOS)
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joint_state,
+                                 **overridable(JOINT_STATE_QOS))
+        if p['effort_from_command']:
+            self.create_subscription(Float64MultiArray, EFFORT_COMMAND_TOPIC,
+                                     self.on_effort_command, COMMAND_QOS)
+        # An awaiting callback holds its callback group: the services get their own.
+        services = ReentrantCallbackGroup()
+        self.create_service(FitDynamics, FIT_SERVICE, self.on_fit, callback_group=services)
+        self.create_service(RunExperiments, RUN_SERVICE, self.on_run_experiments,
+                            callback_group=services)
+        self.add_on_set_parameters_callback(self.check_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
+        if p['log_path']:
+            self.publish_log_fit(p)
+        self.reset_timer()
+        self.get_logger().info(
+            f'window of {p["window_samples"]} samples, torque from '
+            + ('forward_effort_controller/commands' if p['effort_from_command']
+               else 'JointState.effort')
+            + (f', fit every {p["publish_period"]:g} s' if p['publish_period'] > 0 else ''))
+
+    # --- parameters ----------------------------------------------------------------------------
+
+    def check_startup(self, p: dict[str, Any]) -> None:
+        """Refuse a bad start-up configuration (ConfigError naming the parameter)."""
+        if p['window_samples'] < 1:
+            raise ConfigError(f'window_samples must be >= 1, got {p["window_samples"]}')
+        if p['log_method'] not in METHODS:
+            raise ConfigError(f'log_method must be one of {", ".join(METHODS)}, got '
+                              f'{p["log_method"]!r}')
+        result = self.check_parameters([Parameter(name, value=p[name]) for name in p])
+        if not result.successful:
+            raise ConfigError(result.reason)
+
+    def check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse non-finite or negative periods, bad counts and bad experiment settings."""
+        values = dict(self.values)
+        for parameter in parameters:
+            name, value = parameter.name, parameter.value
+            values[name] = value
+            if name == 'publish_period' and not (math.isfinite(value) and value >= 0.0):
+                return _refuse(f'{name} must be finite and >= 0 s (0: off)')
+            if name == 'sample_timeout' and not (math.isfinite(value) and value > 0.0):
+                return _refuse(f'{name} must be finite and > 0 s')
+            if name == 'gap_factor' and not (math.isfinite(value) and value > 1.0):
+                return _refuse(f'{name} must be finite and > 1')
+            if name == 'min_samples' and value < 1:
+                return _refuse(f'{name} must be >= 1')
+            if name == 'experiment.initial_window' and not (math.isfinite(value)
+                                                            and value > 0.0):
+                return _refuse(f'{name} must be finite and > 0 s')
+        try:
+            experiment_settings(values)
+        except ValueError as error:
+            return _refuse(f'experiment.{error}')
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Take the new values; restart the publishing timer when its period changed."""
+        for parameter in parameters:
+            self.values[parameter.name] = parameter.value
+            if parameter.name == 'publish_period':
+                self.reset_timer()
+
+    def reset_timer(self) -> None:
+        """(Re)create the timer of the window fits, every publish_period s (0: none)."""
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+            self.timer = None
+        period = self.values['publish_period']
+        if period > 0.0:
+            self.timer = self.create_timer(period, self.on_timer, clock=steady_clock())
+
+    # --- input ---------------------------------------------------------------------------------
+
+    def on_effort_command(self, message: Float64MultiArray) -> None:
+        """Keep the latest commanded torque [N m] (joint order), the torque of what follows."""
+        values = np.asarray(message.data, dtype=float)
+        if values.shape != (len(self.names),) or not np.all(np.isfinite(values)):
+            self.get_logger().warning(
+                f'{EFFORT_COMMAND_TOPIC}: {len(values)} values (expected {len(self.names)}) '
+                'or not finite; ignored', throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self.commanded = values
+
+    def on_joint_state(self, message: JointState) -> None:
+        """Add one sample to the window (and to a run's recording), or warn why not."""
+        try:
+            q = select_positions(message.name, message.position, self.names)
+            qd = None
+            if len(message.velocity):
+                try:
+                    qd = select_positions(message.name, message.velocity, self.names,
+                                          'velocity')
+                except NonFiniteJointError:
+                    pass                # NaN velocities: differentiated from the positions
+            if self.values['effort_from_command']:
+                if self.commanded is None:
+                    return              # no torque known yet
+                tau = self.commanded
+            elif len(message.effort):
+                tau = select_positions(message.name, message.effort, self.names, 'effort')
+            else:
+                raise JointStateError('no effort (the torque): record it, or set '
+                                      'effort_from_command')
+        except JointStateError as error:
+            self.get_logger().warning(f'joint_states: {error}; sample ignored',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        stamp = message.header.stamp
+        time = stamp.sec + stamp.nanosec / NS_PER_S
+        if time == 0.0:
+            time = self.get_clock().now().nanoseconds / NS_PER_S
+        with self.condition:
+            if not self.window.append(time, q, tau, qd):
+                self.get_logger().warning(
+                    f'joint_states: stamp {time:.9f} s is not after the last one; sample '
+                    'ignored', throttle_duration_sec=WARN_THROTTLE_S)
+                return
+            if self.recorder is not None:
+                self.recorder.append(time, q, qd, tau)
+            self.condition.notify_all()
+
+    # --- estimates -----------------------------------------------------------------------------
+
+    def fit_options(self, method: str, **least_squares: Any) -> dict[str, Any]:
+        """Return fit_log's options for ``method`` from the parameters (LS ones overridable)."""
+        if method == 'experiments':     # LS options asked for are passed on, to be refused
+            return {'gap_factor': self.values['gap_factor'],
+                    'initial_window': self.values['experiment.initial_window'],
+                    **{name: value for name, value in least_squares.items() if value}}
+        options = {'coulomb': self.values['coulomb'], 'robust': self.values['robust']}
+        options.update(least_squares)
+        return {'gap_factor': self.values['gap_factor'], **options}
+
+    def on_timer(self) -> None:
+        """Hand a copy of the window to the worker, unless a fit or a run goes on, or too few."""
+        if self.pending is not None and not self.pending.done() or self.run_lock.locked():
+            return
+        with self.condition:
+            if len(self.window) < self.values['min_samples']:
+                return
+            try:
+                log = self.window.log()
+            except LogError as error:
+                self.warn_fit(error)
+                return
+        self.pending = self.fitter.submit(self.fit_and_publish, log, self.fit_options('ls'))
+
+    def fit_and_publish(self, log: JointLog, options: dict[str, Any]) -> None:
+        """Fit the window's copy by least squares and publish it (worker thread)."""
+        try:
+            result = fit_log(log, 'ls', **options)
+        except (LogError, ValueError) as error:
+            self.warn_fit(error)
+            return
+        if not self.stopping.is_set():
+            self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
+
+    def warn_fit(self, error: Exception) -> None:
+        """Log a failed fit of the window, throttled."""
+        self.get_logger().warning(f'window not fitted: {error}',
+                                  throttle_duration_sec=WARN_THROTTLE_S)
+
+    def publish_log_fit(self, p: dict[str, Any]) -> None:
+        """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""
+        try:
+            log = read_log(p['log_path'], **self.log_options(p['log_topic']))
+            result = fit_log(log, p['log_method'], **self.fit_options(p['log_method']))
+        except (LogError, ValueError) as error:
+            raise ConfigError(f'log_path: {error}') from None
+        self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
+        self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted by '
+                               f'{result.method}, published on {ESTIMATES_TOPIC}')
+
+    def log_options(self, topic: str) -> dict[str, Any]:
+        """Return read_log's options for a bag: its topic, the torque source."""
+        options = {'topic': topic or DEFAULT_TOPIC}
+        if self.values['effort_from_command']:
+            options.update(effort_topic=LOG_EFFORT_TOPIC, command_joints=self.names)
+        return options
+
+    async def in_worker(self, work: Callable, request: Any, response: Any) -> Any:
+        """
+        Run ``work(request, response)`` in a worker thread and await its response.
+
+        The executor goes on meanwhile. An unforeseen exception answers success=false with it.
+        """
+        future = Future(executor=self.executor)
+        future.add_done_callback(_wake)     # completion wakes the executor to resume us
+
+        def run() -> None:
+            try:
+                future.set_result(work(request, response))
+            except Exception as error:      # a bug: answer it, keep serving
+                self.get_logger().error(f'{work.__name__}: {type(error).__name__}: {error}')
+                response.success = False
+                response.message = f'internal error: {type(error).__name__}: {error}'
+                future.set_result(response)
+
+        self.workers.submit(run)
+        return await future
+
+    async def on_fit(self, request: FitDynamics.Request,
+                     response: FitDynamics.Response) -> FitDynamics.Response:
+        """Fit the window or a log now, in a worker thread."""
+        return await self.in_worker(self.fit_request, request, response)
+
+    def fit_request(self, request: FitDynamics.Request,
+                    response: FitDynamics.Response) -> FitDynamics.Response:
+        """Fit the window or a log; success=false with the reason when it cannot."""
+        method = request.method or 'ls'
+        try:
+            if request.log_path:
+                log = read_log(request.log_path, **self.log_options(request.topic))
+            else:
+                with self.condition:
+                    log = self.window.log()
+            # The arm's joints that the log has (all of them for the window), else the log's.
+            joints = [name for name in self.names if name in log.joint_names] or None
+            result = fit_log(log, method, joints=joints, **self.fit_options(
+                method, coulomb=request.coulomb, robust=request.robust))
+        except (LogError, ValueError) as error:
+            response.success, response.message = False, str(error)
+            return response
+        response.success = True
+        response.message = '; '.join(result.warnings + log.notes)
+        response.estimates = estimates_message(result, log.times[-1])
+        return response
+
+    # --- experiments ---------------------------------------------------------------------------
+
+    async def on_run_experiments(self, request: RunExperiments.Request,
+                                 response: RunExperiments.Response) -> RunExperiments.Response:
+        """Run the experiments in a worker thread and answer the tables."""
+        if not self.run_lock.acquire(blocking=False):
+            response.success, response.message = False, 'busy: experiments are already running'
+            return response
+        return await self.in_worker(self.run_and_release, request, response)
+
+    def run_and_release(self, request: RunExperiments.Request,
+                        response: RunExperiments.Response) -> RunExperiments.Response:
+        """Run the experiments, then release the run lock (taken by the service callback)."""
+        try:
+            return self.run_experiments(request, response)
+        finally:
+            self.run_lock.release()
+
+    def run_experiments(self, request: RunExperiments.Request,
+                        response: RunExperiments.Response) -> RunExperiments.Response:
+        """Check the request, drive the arm, fit, record; see the module docstring."""
+        joints = list(request.joints) or self.names
+        unknown = [name for name in joints if name not in self.names]
+        problem = (f'unknown joint(s) {", ".join(unknown)} (the arm has '
+                   f'{", ".join(self.names)})' if unknown else
+                   'effort_from_command is set: the experiments need JointState.effort'
+                   if self.values['effort_from_command'] else
+                   f'record_path {request.record_path} exists already'
+                   if request.record_path and pathlib.Path(request.record_path).exists()
+                   else None)
+        if problem is None:
+            try:
+                settings = experiment_settings(self.values)
+            except ValueError as error:
+                problem = f'experiment.{error}'
+        if problem:
+            response.success, response.message = False, problem
+            return response
+        moving = np.array([name in joints for name in self.names])
+        with self.condition:
+            self.recorder = Recorder()
+        try:
+            windows, excluded = self.drive(settings, moving, request.excitation)
+            with self.condition:
+                recording, self.recorder = self.recorder, None
+            log = recording.log(self.names, windows)
+        except (RunAborted, ValueError) as error:
+            with self.condition:
+                self.recorder = None
+            response.success, response.message = False, f'experiments stopped: {error}'
+            return response
+        return self.answer(log, excluded, joints, request.record_path, response)
+
+    def drive(self, settings: ex.ExperimentSettings, moving: np.ndarray,
+              excitation: bool) -> tuple[list[ex.PhaseWindow], list[ex.PhaseWindow]]:
+        """
+        Command the experiments, following them in the stream.
+
+        Returns the phase windows and the stretches least squares leaves out (the torque steps
+        and their braking). The excitation is designed, in a worker, while the steps run: from
+        a least-squares fit of the holds and velocity runs (the packaged model where it has no
+        value) to stay within the torque limits.
+        """
+        self.wait_until(lambda r: len(r) > 0, 'waiting for a first joint state')
+        centre = self.latest()[1]
+        windows: list[ex.PhaseWindow] = []
+        excluded: list[ex.PhaseWindow] = []
+        joints = [name for name, m in zip(self.names, moving) if m]
+        designer = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        try:
+            plan = ex.motion_plan(self.arm, centre, moving, settings, self.latest()[0])
+            self.follow(plan, windows, 'holds and velocity runs')
+            if excitation:
+                design = designer.submit(self.design_excitation, self.recorder_log(windows),
+                                         joints, centre, moving, settings)
+            for direction in (1.0, -1.0):
+                excluded.append(self.torque_step(settings, moving, direction, centre, windows))
+            if excitation:
+                self.follow(ex.excitation_plan(design.result(), settings, self.latest()[0]),
+                            windows, 'the excitation')
+            self.command_positions(centre)
+        except BaseException:
+            self.announce(ex.PHASE_NONE)
+            with self.condition:
+                latest = self.recorder.positions[-1]
+            self.command_positions(np.clip(latest, self.arm.lower, self.arm.upper))
+            raise
+        finally:
+            designer.shutdown(wait=False, cancel_futures=True)
+        return windows, excluded
+
+    def design_excitation(self, log: JointLog, joints: list[str], centre: np.ndarray,
+                          moving: np.ndarray, settings: ex.ExperimentSettings
+                          ) -> ex.FourierExcitation:
+        """Design the excitation with a model fitted to ``log`` (the packaged one as fallback)."""
+        try:
+            fit = fit_log(log, 'ls', joints=joints, **self.fit_options('ls'))
+        except (LogError, ValueError):
+            fit = None
+        model = ex.model_for_excitation(fit, load_dynamics(), self.names)
+        return ex.design_excitation(self.arm, model, centre, moving, settings)
+
+    def recorder_log(self, windows: Sequence[ex.PhaseWindow]) -> JointLog:
+        """Return the recording so far as a labelled log."""
+        with self.condition:
+            return self.recorder.log(self.names, windows)
+
+    def torque_step(self, settings: ex.ExperimentSettings, moving: np.ndarray,
+                    direction: float, centre: np.ndarray,
+                    windows: list[ex.PhaseWindow]) -> ex.PhaseWindow:
+        """From rest at the centre, step the torque, brake, come back; returns the stretch."""
+        rest = self.latest()[0] + settings.settle_time
+        self.wait_until(lambda r: r.latest_time >= rest, 'settling before a torque step')
+        with self.condition:
+            holding = self.recorder.mean_effort(rest - settings.settle_time / 2.0)
+            first = len(self.recorder)
+        command = ex.step_torques(self.arm, holding, moving, settings, direction)
+        sent = self.latest()[0]
+        self.effort_publisher.publish(Float64MultiArray(data=command.tolist()))
+
+        def stepped(r: Recorder) -> bool:
+            if r.latest_time > sent + STEP_RESPONSE_TIMEOUT_S and not any(
+                    ex.step_started(e, holding, command, moving) for e in r.efforts[first:]):
+                raise RunAborted(f'the arm did not take the effort command on '
+                                 f'{EFFORT_COMMAND_TOPIC} within {STEP_RESPONSE_TIMEOUT_S} s '
+                                 '(is an effort controller active?)')
+            return any(ex.step_started(e, holding, command, moving) for e in r.efforts[first:])
+
+        self.wait_until(stepped, 'waiting for the torque step')
+        with self.condition:
+            index = next(i for i in range(first, len(self.recorder))
+                         if ex.step_started(self.recorder.efforts[i], holding, command, moving))
+            begin = self.recorder.times[index]
+        window = ex.step_window(begin, settings)
+        self.announce(window.label)
+        self.wait_until(lambda r: r.latest_time >= window.end, 'the torque step')
+        self.command_positions(centre)
+        self.announce(ex.PHASE_NONE)
+        windows.append(window)
+        back = window.end + settings.return_time
+        self.wait_until(lambda r: r.latest_time >= back, 'braking after a torque step')
+        return ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
+
+    def follow(self, plan: ex.TrajectoryPlan, windows: list[ex.PhaseWindow],
+               what: str) -> None:
+        """Send a trajectory plan and follow it to its end, announcing its phases."""
+        self.trajectory_publisher.publish(trajectory_message(plan, self.names))
+        for window in plan.phases:
+            self.wait_until(lambda r: r.latest_time >= window.begin, what)
+            self.announce(window.label)
+            self.wait_until(lambda r: r.latest_time >= window.end, what)
+            self.announce(ex.PHASE_NONE)
+            windows.append(window)
+        self.wait_until(lambda r: r.latest_time >= plan.end, what)
+
+    def latest(self) -> tuple[float, np.ndarray]:
+        """Return the latest recorded sample's stamp [s] and positions [rad]."""
+        with self.condition:
+            return self.recorder.times[-1], self.recorder.positions[-1]
+
+    def wait_until(self, predicate: Callable[[Recorder], bool], what: str) -> None:
+        """
+        Wait until ``predicate(recording)`` holds, re-checked at each new sample.
+
+        RunAborted when no sample comes for sample_timeout wall seconds or the node stops.
+        """
+        timeout = self.values['sample_timeout']
+        with self.condition:
+            while not predicate(self.recorder):
+                count = len(self.recorder)
+                self.condition.wait_for(
+                    lambda: len(self.recorder) > count or self.stopping.is_set(), timeout)
+                if self.stopping.is_set():
+                    raise RunAborted('the node is shutting down')
+                if len(self.recorder) == count:
+                    raise RunAborted(f'no joint_states for {timeout:g} s ({what}); is the arm '
+                                     'running?')
+
+    def announce(self, label: str) -> None:
+        """Publish the phase label of the samples from now on."""
+        self.phase_publisher.publish(String(data=label))
+
+    def command_positions(self, positions: np.ndarray) -> None:
+        """Send a position command (hold there)."""
+        self.position_publisher.publish(Float64MultiArray(data=np.asarray(positions).tolist()))
+
+    def answer(self, log: JointLog, excluded: Sequence[ex.PhaseWindow], joints: list[str],
+               record_path: str, response: RunExperiments.Response) -> RunExperiments.Response:
+        """Fit the recording both ways, write it if asked, and fill the response."""
+        problems = []
+        notes = [f'{len(log)} samples over {log.times[-1] - log.times[0]:.3g} s; least squares '
+                 f'leaves out the {len(excluded)} torque steps and their braking (a torque '
+                 'jump between two samples cannot be placed in time)']
+        rest = log.rows(ex.outside(log.times, excluded))
+        for method, field in (('experiments', 'experiments'), ('ls', 'least_squares')):
+            try:
+                result = fit_log(log if method == 'experiments' else rest, method,
+                                 joints=joints, **self.fit_options(method))
+            except (LogError, ValueError) as error:
+                problems.append(f'{method}: {error}')
+                continue
+            setattr(response, field, estimates_message(result, log.times[-1]))
+            notes += [f'{method}: {warning}' for warning in result.warnings]
+        if record_path:
+            try:
+                write_bag(log, record_path)
+                notes.append(f'recorded to {record_path}')
+            except LogError as error:
+                problems.append(str(error))
+        response.success = not problems
+        response.message = '; '.join(problems + notes)
+        return response
+
+    # --- shutdown ------------------------------------------------------------------------------
+
+    def destroy_node(self) -> None:
+        """Stop a run (the arm is told to hold) and the fitting worker, then the node."""
+        self.stopping.set()
+        with self.condition:
+            self.condition.notify_all()
+        if self.run_lock.acquire(timeout=STOP_TIMEOUT_S):
+            self.run_lock.release()
+        self.fitter.shutdown(wait=True, cancel_futures=True)
+        self.workers.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+
+def experiment_settings(values: dict[str, Any]) -> ex.ExperimentSettings:
+    """Build the experiment settings from the ``experiment.*`` parameters (ValueError)."""
+    prefix = 'experiment.'
+    fields = {name[len(prefix):]: value for name, value in values.items()
+              if name.startswith(prefix) and name != prefix + 'initial_window'}
+    return ex.ExperimentSettings(**fields)
+
+
+def _wake(_: Future) -> None:
+    """Do nothing: being scheduled wakes the executor."""
+
+
+def _refuse(reason: str) -> SetParametersResult:
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def _time(seconds: float) -> Time:
+    ns = max(0, int(round(seconds * NS_PER_S)))
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def trajectory_message(plan: ex.TrajectoryPlan, joint_names: Sequence[str]) -> JointTrajectory:
+    """Build the JointTrajectory of a plan, stamped at its start (the stream's time base)."""
+    message = JointTrajectory(joint_names=list(joint_names))
+    message.header.stamp = _time(plan.start)
+    for t, positions, velocities in zip(plan.times, plan.positions, plan.velocities):
+        ns = int(round(t * NS_PER_S))
+        message.points.append(JointTrajectoryPoint(
+            positions=positions.tolist(), velocities=velocities.tolist(),
+            time_from_start=Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
+    return message
+
+
+def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
+    """
+    Build DynamicsEstimates from a fit, stamped ``stamp`` [s] (its last sample's time).
+
+    A parameter not identified, or Coulomb when not fitted, is NaN with a NaN stderr.
+    """
+    message = DynamicsEstimates(method=result.method)
+    message.header.stamp = _time(stamp)
+    for fit in result.joints:
+        joint = JointEstimate(joint_name=fit.joint, r2=float(fit.r2), rmse=float(fit.rmse),
+                              samples=int(fit.samples), warnings=list(fit.warnings))
+        for name in ('inertia', 'damping', 'gravity_cos', 'gravity_sin', 'coulomb'):
+            estimate = fit.parameters.get(name)
+            setattr(joint, name, estimate.value if estimate else math.nan)
+            setattr(joint, name + '_stderr', estimate.stderr if estimate else math.nan)
+        message.joints.append(joint)
+    return message
+
+
+@dataclasses.dataclass(frozen=True)
+class ComparisonRow:
+    """One parameter of one joint: the truth, the derivation's figure, both estimates."""
+
+    joint: str
+    parameter: str            # one of PARAMETER_NAMES[:4]
+    true: float
+    derivation: Optional[float]   # the seed's table (the shoulder's I, B, G), else None
+    experiments: float
+    least_squares: float
+
+    @property
+    def errors(self) -> tuple[float, float]:
+        """Return the experiments' and least squares' errors: relative, or absolute at 0."""
+        scale = abs(self.true) or 1.0
+        return ((self.experiments - self.true) / scale, (self.least_squares - self.true) / scale)
+
+
+def comparison_rows(response: RunExperiments.Response, truth: ArmDynamics,
+                    joint_names: Optional[Sequence[str]] = None) -> list[ComparisonRow]:
+    """
+    Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
+
+    ``truth``: e.g. :func:`~arm_kinematics.mock_hardware.read_true_dynamics` of the mock, in
+    ``joint_names`` order (default: the packaged arm's). Rows for the joints the run answered,
+    then I, B, gc, gs; a joint missing from one table gives NaN there.
+    """
+    joint_names = list(joint_names or default_config().joint_names)
+    tables = [{joint.joint_name: joint for joint in table.joints}
+              for table in (response.experiments, response.least_squares)]
+    answered = response.experiments.joints or response.least_squares.joints
+    rows = []
+    for name in (joint.joint_name for joint in answered):
+        for parameter in PARAMETER_NAMES[:4]:
+            estimates = [getattr(t[name], parameter) if name in t else math.nan for t in tables]
+            rows.append(ComparisonRow(
+                name, parameter, getattr(truth, parameter)[joint_names.index(name)],
+                ex.DERIVATION_TABLE.get(name, {}).get(parameter), *estimates))
+    return rows
+
+
+def format_comparison(rows: Sequence[ComparisonRow]) -> str:
+    """Return the rows as a text table: errors relative, or absolute [N m] where truth is 0."""
+    lines = [f'{"joint":<12} {"parameter":<12} {"true":>10} {"derivation":>10} '
+             f'{"experiments":>12} {"error":>9} {"least sq.":>10} {"error":>9}']
+    for row in rows:
+        derivation = '' if row.derivation is None else f'{row.derivation:.6g}'
+        e, f = row.errors
+        kind = '%' if row.true else ''
+        lines.append(f'{row.joint:<12} {row.parameter:<12} {row.true:>10.6g} {derivation:>10} '
+                     f'{row.experiments:>12.6g} {_error(e, kind):>9} {row.least_squares:>10.6g} '
+                     f'{_error(f, kind):>9}')
+    return '\n'.join(lines)
+
+
+def _error(value: float, kind: str) -> str:
+    return f'{100 * value:+.2f} %' if kind else f'{value:+.1e}'
+
+
+def main(args=None) -> int:
+    """
+    Entry point of ``sysid_node``: spin until Ctrl-C (SIGINT) or SIGTERM.
+
+    rclpy's own signal handlers would shut the context down at once; with Python's, the node
+    stops first, so a run in progress can still tell the arm to hold.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = SysIdNode()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, ParameterException) as error:
+        print(f'{SysIdNode.NODE_NAME}: configuration error: {error}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

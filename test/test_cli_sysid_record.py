@@ -1,0 +1,132 @@
+"""
+arm-kinematics sysid record: real bags from the installed mock, Ctrl-C, errors; the example log.
+
+The mock runs as its own process in simulated time; the recorder is the CLI (in-process, or as
+the installed console script for Ctrl-C). Every bag is read back with the rosbags reader.
+"""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+from arm_kinematics import cli
+from arm_kinematics.cli_sysid import TRAJECTORY_TOPIC
+from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.logs import read_log
+import numpy as np
+import pytest
+from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, REPO
+from rosbags.rosbag2 import Reader
+
+EXAMPLE = REPO / 'msg_examples' / 'mock_log'
+EXAMPLE_MAX_BYTES = 1_000_000
+TRUTH = load_dynamics()          # the mock's defaults: config/mock_hardware.yaml
+# Least squares on the mock's 100 Hz joint states, noiseless: relative for I and B, [N m] for G.
+LS_TOLERANCE = (0.01, 5e-4)
+STEP_S = 0.01                    # the mock's joint states: 100 Hz
+
+
+@pytest.fixture
+def mock():
+    node = NodeProcess('mock_hardware', '-p', 'use_sim_time:=true', '-p',
+                       'real_time_factor:=10.0')
+    yield node
+    node.stop()               # its own clean exit is test_mock_hardware's to check
+
+
+def run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_fits_the_truth(capsys, path):
+    code, out, err = run(capsys, 'sysid', 'fit', path, '--json')
+    assert code == 0, err
+    truth = TRUTH.as_array()
+    for j, joint in enumerate(json.loads(out)['joints'].values()):
+        for k, name in enumerate(PARAMETER_NAMES[:4]):
+            value, want = joint[name]['value'], truth[j, k]
+            if k < 2:
+                assert abs(value / want - 1.0) < LS_TOLERANCE[0], (j, name, value, want)
+            else:
+                assert abs(value - want) < LS_TOLERANCE[1], (j, name, value, want)
+
+
+def topics(path):
+    with Reader(path) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}
+
+
+def test_record_excites_the_mock_into_a_single_mcap_file_that_fits_its_truth(
+        capsys, tmp_path, mock):
+    out = tmp_path / 'run.mcap'
+    code, _, err = run(capsys, 'sysid', 'record', out, '--excite', '--timeout', DEADLINE_S)
+    assert code == 0, err
+    assert out.is_file() and list(tmp_path.iterdir()) == [out]      # no staging left
+    log = read_log(out)
+    assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
+    assert abs(np.sum(log.phase == 'excitation') - 2000) <= 5       # two 10 s periods
+    assert topics(out)[TRAJECTORY_TOPIC] == 1
+    assert_fits_the_truth(capsys, out)
+
+
+def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):
+    out = tmp_path / 'bag'
+    code, _, err = run(capsys, 'sysid', 'record', out, '--seconds', 2, '--timeout', DEADLINE_S)
+    assert code == 0, err
+    assert (out / 'metadata.yaml').is_file()
+    log = read_log(out)
+    assert log.times[-1] - log.times[0] == pytest.approx(2.0, abs=1e-6)
+    assert f'{len(log)} joint states over 2.000 s written to {out}' in err
+
+
+def test_ctrl_c_ends_the_recording_and_still_writes_the_bag(tmp_path, mock):
+    out = tmp_path / 'bag'
+    process = subprocess.Popen([str(INSTALL_LIB / 'arm-kinematics'), 'sysid', 'record',
+                                str(out), '--timeout', str(DEADLINE_S)],
+                               stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        deadline = time.monotonic() + 3 * DEADLINE_S
+        storage = out / 'bag.mcap'
+        while time.monotonic() < deadline and not (
+                storage.is_file() and storage.stat().st_size > 100_000):
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.1)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=DEADLINE_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    assert 'Traceback' not in err and 'written to' in err
+    assert len(read_log(out)) > 100
+
+
+def test_record_errors_exit_non_zero_with_a_message(capsys, tmp_path):
+    taken = tmp_path / 'taken'
+    taken.mkdir()
+    code, _, err = run(capsys, 'sysid', 'record', taken)
+    assert code == 2 and 'exists already' in err
+    code, _, err = run(capsys, 'sysid', 'record', tmp_path / 'bag', '--seconds', -1)
+    assert code == 2 and '--seconds must be > 0 s' in err
+    code, _, err = run(capsys, 'sysid', 'record', tmp_path / 'nowhere' / 'bag')
+    assert code == 2 and 'is not a directory' in err
+    code, _, err = run(capsys, 'sysid', 'record', tmp_path / 'bag', '--topic', '/silent',
+                       '--timeout', 0.5)            # nobody publishes /silent
+    assert code == 1 and 'no joint state on /silent within 0.5 s' in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['taken']    # nothing written
+
+
+def test_the_example_log_is_a_small_recording_of_the_mock_that_fits_its_truth(capsys):
+    size = sum(p.stat().st_size for p in EXAMPLE.iterdir())
+    assert size < EXAMPLE_MAX_BYTES
+    assert pathlib.Path(EXAMPLE / 'metadata.yaml').read_text().startswith('# A rosbag2')
+    log = read_log(EXAMPLE)
+    assert set(np.round(np.diff(log.times), 6)) == {STEP_S}
+    assert 'excitation' in set(log.phase)
+    assert topics(EXAMPLE)[TRAJECTORY_TOPIC] == 1
+    assert_fits_the_truth(capsys, EXAMPLE)

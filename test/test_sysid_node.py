@@ -1,0 +1,354 @@
+"""
+sysid_node over real DDS: experiments on the mock, live estimates, fits of logs, bad input.
+
+The mock runs in simulated time at REAL_TIME_FACTOR (the sysid node in sim time too): in the
+harness, or for the long runs as its own process (in the test's process its physics would hold
+the interpreter lock against the node's worker threads). Its true dynamics are read back over
+DDS from its read-only ``dynamics.*`` parameters. The figures the
+experiments test prints (pytest -s) are the ones quoted in the sysid reports.
+"""
+
+import math
+import pathlib
+import signal
+
+from arm_kinematics import experiments as ex
+from arm_kinematics.config import default_config
+from arm_kinematics.dynamics import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification import (
+    excitation_log, fit_log, fourier_excitation, INITIAL_WINDOW)
+from arm_kinematics.logs import read_log, write_bag
+from arm_kinematics.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware, TRAJECTORY_TOPIC
+from arm_kinematics.ros_common import COMMAND_QOS
+from arm_kinematics.simulation import ControlMode
+from arm_kinematics.sysid_node import (
+    ESTIMATES_QOS, ESTIMATES_TOPIC, FIT_SERVICE, PARAMETERS, PHASE_TOPIC, RUN_SERVICE,
+    SysIdNode, trajectory_message)
+from arm_kinematics_interfaces.msg import DynamicsEstimates
+from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import GetParameters
+from rclpy.parameter import Parameter
+from ros_harness import DEADLINE_S, NodeProcess, RosHarness
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+
+ARM = default_config()
+NAMES = list(ARM.joint_names)
+REAL_TIME_FACTOR = 10.0
+RUN_DEADLINE_S = 20 * DEADLINE_S      # a whole run of the experiments (about 45 s simulated)
+# The issue's noise: sigma_theta, and the velocity's and torque's.
+NOISE = {'noise_position': 1e-4, 'noise_velocity': 1e-3, 'noise_effort': 1e-3}
+# Tolerances achieved at the mock's 100 Hz joint states. Relative for I and B, absolute for G
+# [N m]. Least squares: its error is the 100 Hz sampling of a 1 kHz simulation (noiseless) and
+# the noise. Experiments: G and B exact but for the noise; I carries the method's own bias.
+LS_TOLERANCE = {'noiseless': (0.01, 5e-4), 'noisy': (0.02, 2e-3)}
+EXPERIMENT_TOLERANCE = {'noiseless': (1e-3, 1e-6), 'noisy': (0.02, 1e-3)}
+BIAS_SPREAD = 0.5     # I by the experiments: within this share of its predicted bias;
+Z = 3.0               # the experiments: within their tolerance plus this many reported stderrs
+PHASES = (['hold', ''] * 3 + ['velocity', ''] * 2 + ['torque_step', ''] * 2
+          + ['excitation', ''])
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def start_mock(ros, **parameters):
+    """Start mock_hardware in simulated time at REAL_TIME_FACTOR."""
+    parameters = {'use_sim_time': True, 'real_time_factor': REAL_TIME_FACTOR, **parameters}
+    return ros.node(MockHardware, parameter_overrides=[
+        Parameter(name, value=value) for name, value in parameters.items()])
+
+
+def mock_arguments(**parameters):
+    """--ros-args of the installed mock_hardware in simulated time at REAL_TIME_FACTOR."""
+    parameters = {'use_sim_time': 'true', 'real_time_factor': REAL_TIME_FACTOR, **parameters}
+    return [a for name, value in parameters.items() for a in ('-p', f'{name}:={value}')]
+
+
+def start_sysid(ros, **parameters):
+    """Start sysid_node in the harness, in sim time, fitting on the timer only when asked."""
+    parameters = {'use_sim_time': True, 'publish_period': 0.0, **parameters}
+    return ros.node(SysIdNode, parameter_overrides=[
+        Parameter(name, value=value) for name, value in parameters.items()])
+
+
+def true_dynamics(ros) -> ArmDynamics:
+    """Read the running mock's true dynamics over DDS (its read-only parameters)."""
+    client = ros.probe.create_client(GetParameters, '/mock_hardware/get_parameters')
+    names = list(DYNAMICS_DESCRIPTIONS)
+    response = ros.call(client, GetParameters.Request(names=names))
+    return ArmDynamics.from_parameters(
+        {name: value.double_array_value.tolist() for name, value in zip(names, response.values)})
+
+
+def table(estimates: DynamicsEstimates) -> np.ndarray:
+    """(joints, 4) of I, B, gc, gs from a DynamicsEstimates message."""
+    return np.array([[getattr(joint, name) for name in PARAMETER_NAMES[:4]]
+                     for joint in estimates.joints])
+
+
+def errors_scale(estimates: DynamicsEstimates, truth: ArmDynamics) -> np.ndarray:
+    """(joints, 4): the reported standard errors, relative for I and B as :func:`errors`."""
+    stderr = np.array([[getattr(joint, name + '_stderr') for name in PARAMETER_NAMES[:4]]
+                       for joint in estimates.joints])
+    stderr[:, :2] /= truth.as_array()[:, :2]
+    return stderr
+
+
+def errors(estimates: np.ndarray, truth: ArmDynamics) -> np.ndarray:
+    """(joints, 4): relative errors of I and B, absolute errors of gc and gs [N m]."""
+    true = truth.as_array()[:, :4]
+    out = estimates - true
+    out[:, :2] /= true[:, :2]
+    return out
+
+
+@pytest.mark.parametrize('case', ['noiseless', 'noisy'])
+def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case):
+    """
+    Both tables against the truth, noiseless and with the issue's noise, at 100 Hz.
+
+    The bag written is the recording: fitting it again gives the same experiments table, and
+    the phases announced on sysid/phase came in the schedule's order.
+    """
+    mock = NodeProcess('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
+    try:
+        start_sysid(ros)
+        phases = ros.collect(String, PHASE_TOPIC, COMMAND_QOS)
+        client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+        bag = tmp_path / 'run'
+        response = ros.call(client, RunExperiments.Request(
+            excitation=True, record_path=str(bag)), timeout=RUN_DEADLINE_S)
+        assert response.success, response.message
+        truth = true_dynamics(ros)
+    finally:
+        mock.stop()           # its own clean exit is test_mock_hardware's to check
+    assert ros.spin_until(lambda: len(phases) >= len(PHASES))
+    assert [p.data for p in phases] == PHASES
+    assert [j.joint_name for j in response.experiments.joints] == NAMES
+    assert response.experiments.method == 'experiments'
+    assert response.least_squares.method == 'ls'
+    experiments = table(response.experiments)
+    by_experiments = errors(experiments, truth)
+    by_ls = errors(table(response.least_squares), truth)
+    print(f'\nrun_experiments on the {case} mock (100 Hz), errors: I, B relative; gc, gs [N m]')
+    for name, e, f in zip(NAMES, by_experiments, by_ls):
+        print(f'  {name:<12} experiments {e[0]:+.2%} {e[1]:+.3%} {e[2]:+.1e} {e[3]:+.1e}   '
+              f'ls {f[0]:+.2%} {f[1]:+.2%} {f[2]:+.1e} {f[3]:+.1e}')
+    print('  experiments I stderr: ' + ' '.join(
+        f'{j.inertia_stderr / i:.2%}' for j, i in zip(response.experiments.joints,
+                                                      truth.inertia)))
+    stderr = errors_scale(response.experiments, truth)
+    bias = np.array(truth.damping) / np.array(truth.inertia) * INITIAL_WINDOW / 2.0
+    assert np.all(np.abs(by_experiments[:, 0] - bias) < BIAS_SPREAD * bias + Z * stderr[:, 0]), (
+        by_experiments[:, 0], bias, stderr[:, 0])
+    relative, absolute = EXPERIMENT_TOLERANCE[case]
+    limit = np.array([relative, relative, absolute, absolute]) + Z * stderr
+    assert np.all(np.abs(by_experiments[:, 1:]) < limit[:, 1:]), (by_experiments, limit)
+    relative, absolute = LS_TOLERANCE[case]
+    assert np.all(np.abs(by_ls[:, :2]) < relative), by_ls[:, :2]
+    assert np.all(np.abs(by_ls[:, 2:]) < absolute), by_ls[:, 2:]
+    recorded = read_log(bag)
+    assert {'hold', 'velocity', 'torque_step', 'excitation'} <= set(recorded.phase)
+    again = fit_log(recorded, 'experiments', gap_factor=PARAMETERS['gap_factor'][0])
+    np.testing.assert_allclose([[again[n][p].value for p in PARAMETER_NAMES[:4]]
+                                for n in NAMES], experiments, rtol=1e-9, atol=1e-12)
+
+
+def test_estimates_of_the_live_window_follow_an_excitation(ros):
+    """A probe excites the mock; the timer's window fits, published, reach the truth."""
+    mock = start_mock(ros)
+    start_sysid(ros, publish_period=0.2, min_samples=500)
+    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    trajectories = ros.probe.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(trajectories)
+    settings = ex.ExperimentSettings(excitation_seconds=10.0)
+    design = fourier_excitation(ARM, load_dynamics(), seed=2, start=mock.sim.q)
+    plan = ex.excitation_plan(design, settings, mock.sim.time)
+    trajectories.publish(trajectory_message(plan, NAMES))
+
+    def stamp(message):
+        return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+    assert ros.spin_until(lambda: estimates and stamp(estimates[-1]) >= plan.end,
+                          RUN_DEADLINE_S)
+    latest = estimates[-1]
+    assert latest.method == 'ls' and [j.joint_name for j in latest.joints] == NAMES
+    assert all(j.samples > 1000 and j.r2 > 0.999 for j in latest.joints)
+    assert all(math.isnan(j.coulomb) for j in latest.joints)        # not fitted
+    e = errors(table(latest), true_dynamics(ros))
+    relative, absolute = LS_TOLERANCE['noiseless']
+    assert np.all(np.abs(e[:, :2]) < relative) and np.all(np.abs(e[:, 2:]) < absolute), e
+    late = []                         # a late subscriber gets the latest (transient local)
+    ros.probe.create_subscription(DynamicsEstimates, ESTIMATES_TOPIC, late.append,
+                                  ESTIMATES_QOS)
+    assert ros.spin_until(lambda: late)
+
+
+def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_published(ros):
+    logs = ros.collect(Log, '/rosout', 100)
+    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    start_mock(ros)
+    node = start_sysid(ros, window_samples=20, min_samples=12, publish_period=0.05)
+
+    def warnings():
+        return [log for log in logs if log.name == SysIdNode.NODE_NAME
+                and log.level == Log.WARN and 'window not fitted: too few samples' in log.msg]
+
+    assert ros.spin_until(lambda: warnings())
+    ros.spin_for(1.0)                 # 20 periods: one warning, no estimates
+    assert len(warnings()) == 1 and not estimates
+    assert len(node.window) == 20
+
+
+def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_path):
+    truth = load_dynamics()
+    log = excitation_log(fourier_excitation(seed=3), truth, seconds=20.0, rate=1000.0)
+    write_bag(log, tmp_path / 'bag')
+    node = start_sysid(ros)
+    client = ros.probe.create_client(FitDynamics, FIT_SERVICE)
+    response = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag')))
+    assert response.success, response.message
+    assert response.estimates.method == 'ls'
+    e = errors(table(response.estimates), truth)
+    assert np.all(np.abs(e[:, :2]) < 1e-3) and np.all(np.abs(e[:, 2:]) < 1e-6), e
+    coulomb = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag'),
+                                                   coulomb=True))
+    assert all(abs(j.coulomb) < 1e-6 for j in coulomb.estimates.joints)
+    for request, words in [
+            (FitDynamics.Request(log_path=str(tmp_path / 'absent')), 'no such file'),
+            (FitDynamics.Request(log_path=str(tmp_path / 'bag'), topic='/other'),
+             "no topic '/other'"),
+            (FitDynamics.Request(log_path=str(tmp_path / 'bag'), method='nope'),
+             "unknown method 'nope'"),
+            (FitDynamics.Request(log_path=str(tmp_path / 'bag'), method='experiments'),
+             'phase labels'),
+            (FitDynamics.Request(), 'too few samples')]:      # no arm: an empty window
+        response = ros.call(client, request)
+        assert not response.success and words in response.message, response.message
+    start_mock(ros)
+    assert ros.spin_until(lambda: len(node.window) >= 500)
+    window = ros.call(client, FitDynamics.Request())        # the arm at rest
+    assert window.success, window.message
+    for joint in window.estimates.joints:
+        assert math.isnan(joint.inertia) and math.isnan(joint.damping)
+        assert any('inertia: not identifiable' in w for w in joint.warnings)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('publish_period', -1.0, 'publish_period must be finite and >= 0'),
+    ('sample_timeout', math.nan, 'sample_timeout must be finite and > 0'),
+    ('min_samples', 0, 'min_samples must be >= 1'),
+    ('experiment.step_time', 0.0, 'experiment.step_time must be finite and > 0'),
+    ('experiment.speed_fraction', 1.5, 'experiment.speed_fraction must be in (0, 1]'),
+    ('experiment.hold_offsets', [math.inf], 'experiment.hold_offsets must be'),
+    ('window_samples', 10, 'read-only'),
+])
+def test_parameters_are_validated_with_reasons(ros, name, value, words):
+    node = start_sysid(ros)
+    result = node.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and words in result.reason, result.reason
+    assert node.set_parameters([Parameter('publish_period', value=0.5)])[0].successful
+    assert node.timer is not None and node.timer.timer_period_ns == 500_000_000
+
+
+def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
+    node = start_sysid(ros, sample_timeout=0.5)
+    client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+    tmp_path.joinpath('taken').mkdir()
+    for request, words in [
+            (RunExperiments.Request(joints=['shoulder', 'gripper']),
+             'unknown joint(s) gripper'),
+            (RunExperiments.Request(record_path=str(tmp_path / 'taken')), 'exists already'),
+            (RunExperiments.Request(), 'no joint_states for 0.5 s')]:   # no arm running
+        response = ros.call(client, request)
+        assert not response.success and words in response.message, response.message
+    node.set_parameters([Parameter('experiment.hold_offsets', value=[0.0, 4.0])])
+    start_mock(ros)
+    response = ros.call(client, RunExperiments.Request(joints=['elbow']))
+    assert not response.success and 'elbow [-0.675, 4.000] rad' in response.message
+    other = ros.node(SysIdNode, namespace='commanded', parameter_overrides=[
+        Parameter('effort_from_command', value=True)])
+    client = ros.probe.create_client(RunExperiments, '/commanded/' + RUN_SERVICE)
+    response = ros.call(client, RunExperiments.Request())
+    assert not response.success and 'effort_from_command' in response.message
+    assert other.window is not None
+
+
+def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp_path):
+    truth = load_dynamics()
+    write_bag(excitation_log(fourier_excitation(seed=4), truth, seconds=20.0, rate=1000.0),
+              tmp_path / 'bag')
+    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    node = NodeProcess('sysid_node', '-p', f'log_path:={tmp_path / "bag"}')
+    try:
+        assert ros.spin_until(lambda: estimates, 3 * DEADLINE_S)
+    finally:
+        code, err = node.stop()
+    assert code == 0 and 'Traceback' not in err, err
+    e = errors(table(estimates[0]), truth)
+    assert np.all(np.abs(e[:, :2]) < 1e-3) and np.all(np.abs(e[:, 2:]) < 1e-6), e
+
+
+@pytest.mark.parametrize('setting, words', [
+    ('log_path:=/no/such/log', 'log_path: /no/such/log: no such file or directory'),
+    ("log_method:='fourier'", 'log_method must be one of ls, experiments'),
+    ('window_samples:=0', 'window_samples must be >= 1'),
+])
+def test_installed_node_refuses_a_bad_start(setting, words):
+    node = NodeProcess('sysid_node', '-p', setting)
+    try:
+        node.process.wait(timeout=3 * DEADLINE_S)
+    finally:
+        code, err = node.stop()
+    assert code == 1 and f'sysid_node: configuration error: {words}' in err, err
+    assert 'Traceback' not in err
+
+
+def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
+    """The installed node is stopped during the velocity runs: the arm is told to hold."""
+    mock = start_mock(ros, real_time_factor=5.0)
+    phases = ros.collect(String, PHASE_TOPIC, COMMAND_QOS)
+    node = NodeProcess('sysid_node', '-p', 'use_sim_time:=true')
+    try:
+        client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+        assert client.wait_for_service(timeout_sec=3 * DEADLINE_S)
+        future = client.call_async(RunExperiments.Request())
+        assert ros.spin_until(lambda: any(p.data == 'velocity' for p in phases),
+                              RUN_DEADLINE_S)
+        node.process.send_signal(signal.SIGINT)
+        assert ros.spin_until(lambda: node.process.poll() is not None)
+    finally:
+        code, err = node.stop()
+    assert code == 0 and 'Traceback' not in err, err
+    assert not future.done() or not future.result().success
+    assert ros.spin_until(lambda: mock.sim.mode is ControlMode.POSITION)
+    assert ros.spin_until(lambda: np.max(np.abs(mock.sim.qd)) < 1e-3)
+
+
+def test_the_schedule_is_within_the_limits_and_labels_what_it_plans():
+    settings = ex.ExperimentSettings()
+    moving = [True, True, False, True, True]
+    plan = ex.motion_plan(ARM, [0.0] * 5, moving, settings, start=10.0)
+    assert plan.times[0] == 0.0 and np.all(np.diff(plan.times) > 0.0)
+    assert [w.label for w in plan.phases] == ['hold'] * 3 + ['velocity'] * 2
+    np.testing.assert_array_equal(plan.positions[:, 2], 0.0)        # elbow stays put
+    np.testing.assert_array_equal(plan.positions[-1], 0.0)          # back at the centre
+    np.testing.assert_array_equal(plan.velocities[-1], 0.0)
+    holds = [ex.label_samples(np.array([w.begin, w.end - 1e-3]), plan.phases) for w in
+             plan.phases]
+    assert all(list(h) == [w.label] * 2 for h, w in zip(holds, plan.phases))
+    with pytest.raises(ValueError, match='wrist_roll'):
+        ex.motion_plan(ARM, [0.0, 0.0, 0.0, 0.0, 2.5], moving, settings, start=0.0)
+    with pytest.raises(ValueError, match='beyond the effort limits'):
+        ex.step_torques(ARM, [0.0, 9.5, 0.0, 0.0, 0.0], moving, settings, 1.0)
+    with pytest.raises(ValueError, match='ramp_time must be finite and > 0'):
+        ex.ExperimentSettings(ramp_time=-1.0)
+    assert pathlib.Path(ex.__file__).read_text().count('import rclpy') == 0
