@@ -7,6 +7,11 @@ clicks a point on ``/clicked_point`` (what RViz's Publish Point tool sends), wai
 to settle, and prints the target, the joint solution ik_node commanded, and fk_node's
 ``/ee_pose`` with the error in millimetres. An unreachable target is answered by ``/solve_ik``
 with its reason and nothing moves.
+
+Then it identifies the arm: a fresh mock in simulated time (10x real time) and sysid_node,
+whose ``/sysid/run_experiments`` drives the arm through the derivation's three experiments and
+a Fourier excitation, and prints each joint's I, B and G by both methods beside the mock's true
+values (read from the running mock) and the derivation's figures.
 """
 
 from __future__ import annotations
@@ -19,10 +24,14 @@ import time
 from typing import Optional
 
 from ament_index_python.packages import get_package_prefix
+from arm_kinematics.config import ConfigError
 from arm_kinematics.ik_node import POSITION_COMMAND_TOPIC
+from arm_kinematics.mock_hardware import read_true_dynamics
 from arm_kinematics.ros_client import ClientTimeout, RosClient
-from arm_kinematics_interfaces.srv import SolveIK
+from arm_kinematics.sysid_node import comparison_rows, format_comparison, RUN_SERVICE
+from arm_kinematics_interfaces.srv import RunExperiments, SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 # Tool targets in base_link [m], tool pointing down; the last one is out of reach.
@@ -38,6 +47,12 @@ NODES = (
     ('fk_node', ()),
     ('ik_node', ('-p', 'command_on_click:=true')),
 )
+IDENTIFICATION_NODES = (
+    ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
+    ('sysid_node', ('-p', 'use_sim_time:=true')),
+)
+# Wall time the experiments may take [s] (about 10 s at 10x real time).
+IDENTIFY_TIMEOUT_S = 180.0
 # Deadlines [s]: the nodes up and talking; the arm settled; a node's clean exit.
 START_TIMEOUT_S = 20.0
 SETTLE_TIMEOUT_S = 10.0
@@ -127,33 +142,71 @@ def stop_nodes(processes: list[subprocess.Popen]) -> None:
             process.kill()
 
 
-def main() -> int:
-    """Run the demo; exit 0 when every reachable target was reached within 1 mm."""
-    print('arm_kinematics demo: mock_hardware + fk_node + ik_node over DDS (localhost only)')
-    processes = [start_node(name, args) for name, args in NODES]
+def move_the_arm(ros: RosClient) -> int:
+    """Click each target; returns the number of targets not reached."""
+    demo = Demo(ros)
+    demo.wait_until_up()
+    print(f'{"target [m]":<20}  {"joints commanded [rad]":<34}  '
+          f'{"/ee_pose settled [m]":<20}  error')
+    failures = 0
+    for target in TARGETS:
+        line, reached = demo.click(target)
+        print(line, flush=True)
+        failures += not reached
+    return failures
+
+
+def identify_the_arm(ros: RosClient) -> int:
+    """Run the identification experiments and print them beside the truth; 1 on failure."""
+    print('\nidentification: sysid_node drives the mock (sim time, 10x) through the '
+          "derivation's experiments and a Fourier excitation", flush=True)
+    response = ros.call(ros.client(RunExperiments, RUN_SERVICE),
+                        RunExperiments.Request(excitation=True), IDENTIFY_TIMEOUT_S)
+    if not response.success:
+        print(f'identification failed: {response.message}')
+        return 1
+    reader = Node('arm_kinematics_demo_truth', context=ros.context)
+    try:
+        truth = read_true_dynamics(reader)
+    except ConfigError as error:
+        print(f'demo: {error}', file=sys.stderr)
+        return 1
+    finally:
+        reader.destroy_node()
+    print(format_comparison(comparison_rows(response, truth)))
+    print('(derivation: the handwritten figures for the shoulder; error: relative, or absolute '
+          '[N m] where the truth is 0)')
+    return 0
+
+
+def run_with(nodes, job) -> int:
+    """Start ``nodes``, run ``job(ros)``, stop them; returns the failures counted."""
+    processes = [start_node(name, args) for name, args in nodes]
     failures = 0
     try:
         with RosClient('arm_kinematics_demo') as ros:
-            demo = Demo(ros)
-            demo.wait_until_up()
-            print(f'{"target [m]":<20}  {"joints commanded [rad]":<34}  '
-                  f'{"/ee_pose settled [m]":<20}  error')
-            for target in TARGETS:
-                line, reached = demo.click(target)
-                print(line, flush=True)
-                failures += not reached
+            failures += job(ros)
     except ClientTimeout as error:
         print(f'demo: {error}', file=sys.stderr)
         failures += 1
-    except KeyboardInterrupt:
-        failures += 1
     finally:
         stop_nodes(processes)
-    for (name, _), process in zip(NODES, processes):
+    for (name, _), process in zip(nodes, processes):
         errors = process.stderr.read() if process.stderr else ''
         if process.returncode not in (0, None) or 'Traceback' in errors:
             print(f'demo: {name} exited with {process.returncode}:\n{errors}', file=sys.stderr)
             failures += 1
+    return failures
+
+
+def main() -> int:
+    """Run the demo; exit 0 when every reachable target was reached and the arm identified."""
+    print('arm_kinematics demo: mock_hardware + fk_node + ik_node over DDS (localhost only)')
+    try:
+        failures = run_with(NODES, move_the_arm)
+        failures += run_with(IDENTIFICATION_NODES, identify_the_arm)
+    except KeyboardInterrupt:
+        return 1
     print('demo: done' if not failures else f'demo: {failures} problem(s)')
     return 1 if failures else 0
 

@@ -12,4 +12,5 @@ def test_demo_runs_end_to_end():
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'demo: done' in done.stdout
     assert 'out of reach' in done.stdout          # the unreachable target is answered, not lost
+    assert 'shoulder     inertia' in done.stdout  # the identification table, beside the truth
     assert 'Traceback' not in done.stderr
