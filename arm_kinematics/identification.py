@@ -854,8 +854,11 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
     """
     Fit a log by ``method`` 'ls' (:func:`fit_least_squares`) or 'experiments'.
 
-    Raises LogError when the log cannot support a fit, ValueError on bad options.
+    Dropped samples (runs of up to MAX_FILLED_SAMPLES) are filled first by
+    :func:`fill_dropped_samples`; longer gaps split the log. Raises LogError when the log cannot
+    support a fit, ValueError on bad options.
     """
+    log = fill_dropped_samples(log)
     if method == 'ls':
         return fit_least_squares(log, joints, coulomb=coulomb, robust=robust, weights=weights,
                                  window=window, order=order, gap_factor=gap_factor,
@@ -866,6 +869,61 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
         return fit_experiments(log, joints, initial_window=initial_window, window=window,
                                order=order, gap_factor=gap_factor, progress=progress)
     raise ValueError(f'unknown method {method!r} (use one of {", ".join(METHODS)})')
+
+
+# Runs of at most this many dropped samples are filled by interpolation before fitting; a
+# longer run is a gap (the log is cut there).
+MAX_FILLED_SAMPLES = 4
+
+
+def fill_dropped_samples(log: JointLog, max_missing: int = MAX_FILLED_SAMPLES) -> JointLog:
+    """
+    Fill short runs of dropped samples so the differentiator sees an even grid.
+
+    Where consecutive stamps are a whole number k (2 <= k <= max_missing + 1) of median steps
+    apart, the k - 1 missing samples are put back: position, velocity and effort by cubic
+    Lagrange interpolation through the two samples on each side (O(h^4) error for smooth
+    motion; linear at the log's ends), the phase label of the sample before. The log's
+    notes say how many were filled. A log without such runs comes back unchanged.
+    """
+    if len(log) < 4:
+        return log
+    dt = float(np.median(np.diff(log.times)))
+    ratio = np.diff(log.times) / dt
+    whole = np.round(ratio)
+    runs = np.flatnonzero((whole >= 2) & (whole <= max_missing + 1)
+                          & (np.abs(ratio - whole) < 0.25))
+    if len(runs) == 0:
+        return log
+    counts = (whole[runs] - 1).astype(int)
+    before = np.repeat(runs, counts)                      # sample i: the gap is (i, i + 1)
+    offset = np.concatenate([np.arange(1, c + 1) for c in counts])
+    times = log.times[before] + offset * (log.times[before + 1] - log.times[before]) / (
+        counts.repeat(counts) + 1)
+    nodes = np.clip(before[:, None] + np.arange(-1, 3), 0, len(log) - 1)   # i-1, i, i+1, i+2
+    x = log.times[nodes]
+    weights = np.ones((len(times), 4))
+    for a in range(4):
+        for b in range(4):
+            if a != b:
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    factor = (times - x[:, b]) / (x[:, a] - x[:, b])
+                # Repeated nodes (clipped at the ends) drop out: linear there.
+                weights[:, a] *= np.where(x[:, a] == x[:, b], 1.0, factor)
+    weights[np.isnan(weights)] = 0.0
+    weights /= weights.sum(axis=1, keepdims=True)
+
+    def filled(values: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        if values is None:
+            return None
+        new = np.einsum('nk,nkj->nj', weights, values[nodes])
+        return np.insert(values, before + 1, new, axis=0)
+
+    phase = None if log.phase is None else np.insert(log.phase, before + 1, log.phase[before])
+    return dataclasses.replace(
+        log, times=np.insert(log.times, before + 1, times), position=filled(log.position),
+        velocity=filled(log.velocity), effort=filled(log.effort), phase=phase,
+        notes=tuple(log.notes) + (f'{len(times)} dropped samples filled by interpolation',))
 
 
 class SampleWindow:

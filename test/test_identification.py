@@ -488,3 +488,21 @@ def test_excitation_refuses_an_impossible_start():
     weak = ARM.replace(effort=(10.0, 0.1, 6.0, 3.0, 1.0))                  # shoulder: 0.882
     with pytest.raises(ValueError, match='torque'):
         idf.fourier_excitation(weak, DYNAMICS)
+
+
+def test_dropped_samples_are_filled_exactly_enough():
+    """Runs of up to MAX_FILLED_SAMPLES dropped samples come back within O(h^4) of the truth."""
+    truth_log = idf.excitation_log(idf.fourier_excitation(seed=7), load_dynamics(),
+                                   seconds=5.0, rate=1000.0, velocity=False)
+    drop = np.zeros(len(truth_log), dtype=bool)
+    longest = idf.MAX_FILLED_SAMPLES
+    drop[100:100 + longest] = True                     # the longest run that is filled
+    drop[300:302] = True
+    drop[1000:1000 + longest + 1] = True               # one longer: a gap, left as it is
+    filled = idf.fill_dropped_samples(truth_log.rows(np.flatnonzero(~drop)))
+    assert len(filled) == len(truth_log) - longest - 1
+    assert 'dropped samples filled' in filled.notes[-1]
+    kept = np.isin(truth_log.times, filled.times)
+    np.testing.assert_allclose(filled.times, truth_log.times[kept], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(filled.position, truth_log.position[kept], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(filled.effort, truth_log.effort[kept], rtol=0, atol=1e-6)

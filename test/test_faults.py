@@ -1,0 +1,100 @@
+"""The mock arm misbehaving: frozen, dropping and delaying; fk_node and identification cope."""
+
+import math
+
+from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.fk_node import FKNode
+from arm_kinematics.identification import (
+    excitation_log, fit_log, fit_window, fourier_excitation, SampleWindow)
+from arm_kinematics.mock_hardware import MockHardware
+from arm_kinematics.ros_common import JOINT_STATE_QOS
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import RosHarness
+from sensor_msgs.msg import JointState
+
+TRUTH = load_dynamics()
+FAST_DIAGNOSTICS = {'stale_timeout': 0.3, 'diagnostics_period': 0.1}
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def overrides(values):
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def stamp_ns(message):
+    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+
+
+def test_a_frozen_mock_is_diagnosed_and_poses_resume_by_themselves(ros):
+    mock = ros.node(MockHardware)
+    fk = ros.node(FKNode, parameter_overrides=overrides(FAST_DIAGNOSTICS))
+    poses = ros.collect(PoseStamped, 'ee_pose')
+    reports = ros.collect(DiagnosticArray, '/diagnostics')
+
+    def level():
+        return reports[-1].status[0].level if reports else None
+
+    assert ros.spin_until(lambda: len(poses) > 20 and level() == DiagnosticStatus.OK)
+    mock.set_parameters([Parameter('fault_freeze_duration', value=2.0)])
+    assert ros.spin_until(lambda: level() == DiagnosticStatus.WARN, timeout=1.5)
+    assert 'joint_states stale' in reports[-1].status[0].message
+    frozen = len(poses)
+    ros.spin_for(0.5)
+    assert len(poses) == frozen                       # no pose for input that is not there
+    assert ros.spin_until(lambda: level() == DiagnosticStatus.OK, timeout=5.0)
+    assert ros.spin_until(lambda: len(poses) > frozen + 20)
+    assert fk.input_monitor.refused_count == 0
+
+
+def test_dropped_and_late_joint_states_each_still_get_their_pose(ros):
+    faults = {'fault_drop_fraction': 0.2, 'fault_latency': 0.02, 'seed': 3}
+    ros.node(MockHardware, parameter_overrides=overrides(faults))
+    ros.node(FKNode)
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    poses = ros.collect(PoseStamped, 'ee_pose')
+    assert ros.spin_until(lambda: len(states) > 300, timeout=20.0)
+    ros.spin_for(0.3)                                 # the last poses in flight
+    sent = {stamp_ns(s) for s in states}
+    answered = {stamp_ns(p) for p in poses}
+    assert len(sent - answered) <= 0.01 * len(sent), 'poses missing for received states'
+    stamps = np.sort(np.array(list(sent))) / 1e9
+    steps = np.round(np.diff(stamps) / 0.01)          # in sample periods (100 Hz)
+    dropped = np.sum(steps - 1) / np.sum(steps)
+    assert 0.1 < dropped < 0.3, f'dropped share {dropped:.2f}, asked 0.2'
+
+
+def test_identification_across_dropped_samples_stays_within_the_noise_figures():
+    """20 % of the samples dropped at random: gaps are not differentiated across."""
+    log = excitation_log(fourier_excitation(seed=5), TRUTH, seconds=60.0, rate=1000.0,
+                         position_noise=1e-4, effort_noise=1e-3, velocity=False, seed=5)
+    keep = np.random.default_rng(5).random(len(log)) > 0.2
+    result = fit_log(log.rows(np.flatnonzero(keep)))
+    truth = TRUTH.as_array()
+    for j, fit in enumerate(result.joints):
+        for k, name in enumerate(PARAMETER_NAMES[:2]):      # I and B: the hard ones
+            assert fit[name].value == pytest.approx(truth[j, k], rel=0.02), (fit.joint, name)
+
+
+def test_a_window_of_a_million_samples_stays_bounded_and_fits():
+    names = ('base_yaw', 'shoulder', 'elbow', 'wrist_pitch', 'wrist_roll')
+    window = SampleWindow(names, max_samples=10**6)
+    footprint = sum(a.nbytes for a in vars(window).values() if isinstance(a, np.ndarray))
+    log = excitation_log(fourier_excitation(seed=6), TRUTH, seconds=1100.0, rate=1000.0,
+                         velocity=False)
+    for t, q, tau in zip(log.times, log.position, log.effort):
+        window.append(t, q, tau)
+    assert len(window) == 10**6
+    assert sum(a.nbytes for a in vars(window).values() if isinstance(a, np.ndarray)) == footprint
+    result = fit_window(window)
+    assert result['shoulder']['inertia'].value == pytest.approx(TRUTH.inertia[1], rel=1e-3)
+    assert math.isfinite(result['wrist_roll']['damping'].value)
