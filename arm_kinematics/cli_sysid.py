@@ -32,6 +32,7 @@ import json
 import math
 import pathlib
 import shutil
+import signal
 import struct
 import sys
 import tempfile
@@ -219,8 +220,12 @@ class BagRecorder:
                 lambda raw, c=connection, f=callback: f(c, raw), qos, raw=True)
 
     def on_message(self, connection, raw: bytes) -> None:
-        """Write one message at its receive time."""
-        self.writer.write(connection, time.time_ns(), raw)
+        """Write one message at its receive time, whole: Ctrl-C waits until it is written."""
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self.writer.write(connection, time.time_ns(), raw)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     def on_joint_state(self, connection, raw: bytes) -> None:
         """Write one joint state and keep its stamp [s] (the first field of its CDR)."""
