@@ -111,14 +111,6 @@ def tcpdump():
         pytest.skip('capturing packets needs root (CAP_NET_RAW); this is not root')
 
 
-@pytest.fixture
-def children():
-    started: list = []
-    yield started
-    for child in started:
-        child.kill()
-
-
 def cli_command():
     """Return the CLI as a user runs it after `. .venv/bin/activate` (a shim sourcing env.sh)."""
     return [str(SHIM)] if SHIM.is_file() else [CLI]

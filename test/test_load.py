@@ -51,15 +51,6 @@ def ros():
     harness.close()
 
 
-@pytest.fixture
-def children():
-    """Start children through this list; each is killed at the end, pass or fail."""
-    started: list = []
-    yield started
-    for child in started:
-        child.kill()
-
-
 def show(capsys, text: str) -> None:
     """Print figures to the terminal, past pytest's capture (they go into the closing note)."""
     with capsys.disabled():
