@@ -802,13 +802,17 @@ def main(args=None) -> int:
     stops first, so a run in progress can still tell the arm to hold.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    # The signals only set a flag: an exception raised at an arbitrary bytecode could land
+    # inside rclpy's message conversion (pybind then fails with a RuntimeError).
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     node = None
     executor = SingleThreadedExecutor()
     try:
         node = SysIdNode()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=SPIN_STEP_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
