@@ -69,55 +69,63 @@ class IKNode(Node):
     def on_solve_ik(self, request: SolveIK.Request,
                     response: SolveIK.Response) -> SolveIK.Response:
         """Solve a position target; every failure is an error code and a reason."""
-        try:
-            seed = self.parse_seed(request.seed)
-            target = (request.target.x, request.target.y, request.target.z)
-            result = kinematics.ik(target, self.arm, pitch=request.pitch, roll=request.roll,
-                                   seed=seed)
-            self.fill_answer(response, result)
-        except SeedError as error:
-            self.fail(response, error.code, f'seed: {error}')
-        except Exception as error:   # noqa: B902 - a bug must not stop the node
-            self.get_logger().error(f'solve_ik failed: {error!r}')
-            self.fail(response, SolveIK.Response.INTERNAL_ERROR, f'internal error: {error!r}')
-        return response
+        return self.guarded('solve_ik', self.solve_position, request, response)
 
     def on_solve_pose(self, request: SolvePoseIK.Request,
                       response: SolvePoseIK.Response) -> SolvePoseIK.Response:
         """Solve a pose target: position exactly, orientation as near as the arm allows."""
+        return self.guarded('solve_ik_pose', self.solve_pose, request, response)
+
+    def guarded(self, service: str, solve, request, response):
+        """Run ``solve(request, response)``: a bad seed or a bug becomes an answer, not a crash."""
         try:
-            seed = self.parse_seed(request.seed)
-            frame = request.target.header.frame_id
-            if frame not in ('', self.base_frame):
-                return self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
-                                 f'target frame {frame!r} is not {self.base_frame!r} (or empty)')
-            position = request.target.pose.position
-            target = (position.x, position.y, position.z)
-            o = request.target.pose.orientation
-            quaternion = np.array((o.x, o.y, o.z, o.w))
-            if not np.isfinite(quaternion).all():
-                return self.fail(response, SolvePoseIK.Response.NOT_FINITE,
-                                 f'orientation {quaternion.tolist()} is not finite')
-            scale = float(np.max(np.abs(quaternion)))   # scaled first: the norm may overflow
-            if scale == 0.0:
-                return self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
-                                 'orientation quaternion has zero norm')
-            quaternion /= scale
-            rotation = kinematics.quaternion_to_matrix(quaternion / np.linalg.norm(quaternion))
-            result = kinematics.ik_pose(target, rotation, self.arm, seed=seed)
-            self.fill_answer(response, result.ik)
-            if result.ik.ok:
-                reached, reached_quaternion = kinematics.fk_position_quaternion(
-                    result.ik.best, self.arm)
-                response.reached = pose_stamped(reached, reached_quaternion,
-                                                self.get_clock().now().to_msg(), self.base_frame)
-                response.orientation_error = result.orientation_error
+            solve(request, response)
         except SeedError as error:
             self.fail(response, error.code, f'seed: {error}')
         except Exception as error:   # noqa: B902 - a bug must not stop the node
-            self.get_logger().error(f'solve_ik_pose failed: {error!r}')
-            self.fail(response, SolvePoseIK.Response.INTERNAL_ERROR, f'internal error: {error!r}')
+            self.get_logger().error(f'{service} failed: {error!r}')
+            self.fail(response, response.INTERNAL_ERROR, f'internal error: {error!r}')
         return response
+
+    def solve_position(self, request: SolveIK.Request, response: SolveIK.Response) -> None:
+        """Fill the answer to a SolveIK request."""
+        seed = self.parse_seed(request.seed)
+        target = (request.target.x, request.target.y, request.target.z)
+        result = kinematics.ik(target, self.arm, pitch=request.pitch, roll=request.roll,
+                               seed=seed)
+        self.fill_answer(response, result)
+
+    def solve_pose(self, request: SolvePoseIK.Request, response: SolvePoseIK.Response) -> None:
+        """Fill the answer to a SolvePoseIK request."""
+        seed = self.parse_seed(request.seed)
+        frame = request.target.header.frame_id
+        if frame not in ('', self.base_frame):
+            self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
+                      f'target frame {frame!r} is not {self.base_frame!r} (or empty)')
+            return
+        position = request.target.pose.position
+        target = (position.x, position.y, position.z)
+        o = request.target.pose.orientation
+        quaternion = np.array((o.x, o.y, o.z, o.w))
+        if not np.isfinite(quaternion).all():
+            self.fail(response, SolvePoseIK.Response.NOT_FINITE,
+                      f'orientation {quaternion.tolist()} is not finite')
+            return
+        scale = float(np.max(np.abs(quaternion)))   # scaled first: the norm may overflow
+        if scale == 0.0:
+            self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
+                      'orientation quaternion has zero norm')
+            return
+        quaternion /= scale
+        rotation = kinematics.quaternion_to_matrix(quaternion / np.linalg.norm(quaternion))
+        result = kinematics.ik_pose(target, rotation, self.arm, seed=seed)
+        self.fill_answer(response, result.ik)
+        if result.ik.ok:
+            reached, reached_quaternion = kinematics.fk_position_quaternion(
+                result.ik.best, self.arm)
+            response.reached = pose_stamped(reached, reached_quaternion,
+                                            self.get_clock().now().to_msg(), self.base_frame)
+            response.orientation_error = result.orientation_error
 
     def parse_seed(self, seed: JointState) -> Optional[np.ndarray]:
         """Return the seed's positions in joint order, None for an empty seed; SeedError if bad."""
