@@ -26,11 +26,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'arm-kinematics = arm_kinematics.cli:main',
-            'fk_node = arm_kinematics.fk_node:main',
-            'ik_node = arm_kinematics.ik_node:main',
-            'mock_hardware = arm_kinematics.mock_hardware:main',
-            'sysid_node = arm_kinematics.sysid_node:main',
+            'arm-kinematics = arm_kinematics.cli.main:main',
+            'fk_node = arm_kinematics.nodes.fk_node:main',
+            'ik_node = arm_kinematics.nodes.ik_node:main',
+            'mock_hardware = arm_kinematics.nodes.mock_hardware:main',
+            'sysid_node = arm_kinematics.nodes.sysid_node:main',
         ],
     },
 )

@@ -24,11 +24,11 @@ import time
 from typing import Optional
 
 from ament_index_python.packages import get_package_prefix
-from arm_kinematics.config import ConfigError
-from arm_kinematics.ik_node import POSITION_COMMAND_TOPIC
-from arm_kinematics.mock_hardware import read_true_dynamics
-from arm_kinematics.ros_client import ClientTimeout, RosClient
-from arm_kinematics.sysid_node import comparison_rows, format_comparison, RUN_SERVICE
+from arm_kinematics.core.config import ConfigError
+from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_SERVICE
+from arm_kinematics.nodes.mock_hardware import read_true_dynamics
+from arm_kinematics.nodes.sysid_node import comparison_rows, format_comparison
+from arm_kinematics.ros.session import ClientTimeout, RosClient
 from arm_kinematics_interfaces.srv import RunExperiments, SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.node import Node
@@ -160,7 +160,7 @@ def identify_the_arm(ros: RosClient) -> int:
     """Run the identification experiments and print them beside the truth; 1 on failure."""
     print('\nidentification: sysid_node drives the mock (sim time, 10x) through the '
           "derivation's experiments and a Fourier excitation", flush=True)
-    response = ros.call(ros.client(RunExperiments, RUN_SERVICE),
+    response = ros.call(ros.client(RunExperiments, SYSID_RUN_SERVICE),
                         RunExperiments.Request(excitation=True), IDENTIFY_TIMEOUT_S)
     if not response.success:
         print(f'identification failed: {response.message}')

@@ -35,9 +35,9 @@ import tempfile
 import time
 from typing import Callable, NamedTuple, Optional
 
-from arm_kinematics.config import default_config
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics
-from arm_kinematics.simulation import ArmSimulation, PHYSICS_RATE_HZ
+from arm_kinematics.core.config import default_config
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+from arm_kinematics.dynamics.simulation import ArmSimulation, PHYSICS_RATE_HZ
 import numpy as np
 
 CORE_STEPS = 20_000          # physics steps per timed core run
@@ -186,7 +186,7 @@ def interval_stats(values: np.ndarray) -> tuple[float, float, float]:
 
 def measure_node(mode: str, ros_args: list[str]) -> NodeRow:
     """Run mock_hardware with ros_args, record joint_states arrivals, and summarise them."""
-    from arm_kinematics.ros_common import JOINT_STATE_QOS
+    from arm_kinematics.ros.common import JOINT_STATE_QOS
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node

@@ -50,6 +50,7 @@ first waits up to QUIET_WAIT_S for the others to use under QUIET_SHARE of a CPU,
 times at most, MAX_REDOS in all, none after BUDGET_S); the quietest try is kept, a note names
 the busiest other processes, and a node row so measured is marked "(machine busy)": its figures,
 loss above all, then say more about the machine than about the node. The rates are measured
+from arm_kinematics.core.names import BASE_FRAME
 from the fastest down (the most sensitive first) and printed in order.
 Children get SIGINT at the end (SIGKILL after STOP_S), and SIGTERM if this process dies
 (``setpriv --pdeathsig``). All processes use ROS_DOMAIN_ID DOMAIN_ID (from our pid, never 42,
@@ -75,10 +76,10 @@ import tempfile
 import time
 from typing import Callable, NamedTuple, Optional
 
-from arm_kinematics import kinematics
-from arm_kinematics.config import default_config
-from arm_kinematics.ros_common import (
-    BASE_FRAME, JOINT_STATE_QOS, overridable, POSE_QOS, run_node)
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.names import BASE_FRAME
+from arm_kinematics.ros.common import JOINT_STATE_QOS, overridable, POSE_QOS, run_node
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]

@@ -3,13 +3,13 @@ System identification benchmark: fit time at 5 joints x 1e6 samples and the bag 
 
 Figures, not asserts. What is measured, in one process:
 
-* Fit: :func:`arm_kinematics.identification.fit_log` on FIT_SAMPLES samples (1 kHz) of the
-  mock's exact response to a Fourier excitation, all five joints, with the velocity in the log
-  and without it (differentiated), and with Coulomb or robust (Huber) fitting on top. Wall
+* Fit: :func:`arm_kinematics.identification.per_joint.fit_log` on FIT_SAMPLES samples (1 kHz)
+  of the mock's exact response to a Fourier excitation, all five joints, with the velocity in the
+  log and without it (differentiated), and with Coulomb or robust (Huber) fitting on top. Wall
   time is the best of FIT_RUNS runs (other processes share this machine), CPU time that run's
   process time; goal FIT_GOAL seconds for the plain fit.
-* Bags: BAG_SAMPLES JointState messages written by :func:`arm_kinematics.logs.write_bag` to a
-  temporary rosbag2 in each storage format, then read back by :func:`read_bag`; samples per
+* Bags: BAG_SAMPLES JointState messages written by :func:`arm_kinematics.logs.joint_log.write_bag`
+  to a temporary rosbag2 in each storage format, then read back by :func:`read_bag`; samples per
   second of wall time, best of BAG_RUNS reads, and of the write.
 
 ``python bench/sysid_bench.py`` runs it alone; bench/run.py runs it when its MODULES lists
@@ -24,9 +24,9 @@ import tempfile
 import time
 from typing import Callable
 
-from arm_kinematics import identification as idf
-from arm_kinematics.dynamics import load_dynamics
-from arm_kinematics.logs import read_bag, write_bag
+from arm_kinematics.dynamics.per_joint import load_dynamics
+from arm_kinematics.identification import per_joint as idf
+from arm_kinematics.logs.joint_log import read_bag, write_bag
 
 FIT_SAMPLES = 1_000_000
 FIT_RATE = 1000.0         # [Hz]

@@ -18,7 +18,7 @@ so does every load generator, so the node competes for the CPU as it would on a 
   stamps received). The node's VmRSS (/proc/<pid>/status) is sampled every RSS_PERIOD_S;
   growth is the largest sample after ``warmup_s`` minus the one at ``warmup_s``.
 * ik_node: ``clients`` child processes, each with its own rclpy context, node and executor
-  (arm_kinematics.ros_client.RosClient), start together (a stdin barrier) and make sequential
+  (arm_kinematics.ros.session.RosClient), start together (a stdin barrier) and make sequential
   ``solve_ik`` calls; every ``BAD_EVERY``-th request is bad (a NaN target, an infinite pitch,
   out of reach, inside the offset cylinder, a seed missing joints, of mismatched lengths, of
   unknown joints only, or with a NaN), each with the error code it must get. Good requests are
@@ -50,8 +50,8 @@ import threading
 import time
 from typing import Callable, Optional, Sequence
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_base_to_tool_batch, fk_position
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_base_to_tool_batch, fk_position
 import numpy as np
 from ros_harness import DEADLINE_S, INSTALL_LIB, RosHarness
 
@@ -410,7 +410,7 @@ def fk_load(seconds: float, rate: float = 1000.0, warmup_s: Optional[float] = No
 
 def publish_main(args: argparse.Namespace) -> int:
     """Child: publish joint_states at args.rate Hz for args.seconds s (after 'go' on stdin)."""
-    from arm_kinematics.ros_client import RosClient
+    from arm_kinematics.ros.session import RosClient
     from builtin_interfaces.msg import Time
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -541,7 +541,7 @@ def check_ik_answer(kind: str, code_name: str, target, response) -> Optional[str
 
 def ik_client_main(args: argparse.Namespace) -> int:
     """Child: say ready, wait for 'go' on stdin, make the calls, print a JSON summary."""
-    from arm_kinematics.ros_client import ClientTimeout, RosClient
+    from arm_kinematics.ros.session import ClientTimeout, RosClient
     from arm_kinematics_interfaces.srv import SolveIK
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 

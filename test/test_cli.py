@@ -3,9 +3,9 @@
 import json
 import math
 
-from arm_kinematics import cli
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_position
+from arm_kinematics.cli import main as cli
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_position
 import numpy as np
 import pytest
 

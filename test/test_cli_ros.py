@@ -3,9 +3,9 @@
 import json
 import subprocess
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_position
-from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.common import JOINT_STATE_QOS
 import numpy as np
 import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, RosHarness
@@ -75,7 +75,7 @@ def test_echo_pose_gives_up_after_its_timeout():
 
 
 def test_mock_params_prints_the_running_mocks_truth():
-    from arm_kinematics.dynamics import load_dynamics
+    from arm_kinematics.dynamics.per_joint import load_dynamics
     node = NodeProcess('mock_hardware', '-p', 'dynamics.damping:=[0.05, 0.09, 0.04, 0.01, 0.005]')
     try:
         done = cli('mock-params', '--json', '--timeout', DEADLINE_S, wait=2 * DEADLINE_S)

@@ -2,10 +2,10 @@
 
 import json
 
-from arm_kinematics import cli
-from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification import excitation_log, fourier_excitation
-from arm_kinematics.logs import write_bag, write_csv
+from arm_kinematics.cli import main as cli
+from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification.per_joint import excitation_log, fourier_excitation
+from arm_kinematics.logs.joint_log import write_bag, write_csv
 import pytest
 
 TRUTH = load_dynamics()

@@ -12,10 +12,10 @@ import signal
 import subprocess
 import time
 
-from arm_kinematics import cli
-from arm_kinematics.cli_sysid import TRAJECTORY_TOPIC
-from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.logs import read_log
+from arm_kinematics.cli import main as cli
+from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
+from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.logs.joint_log import read_log
 import numpy as np
 import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, REPO
@@ -70,7 +70,7 @@ def test_record_excites_the_mock_into_a_single_mcap_file_that_fits_its_truth(
     log = read_log(out)
     assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
     assert abs(np.sum(log.phase == 'excitation') - 2000) <= 5       # two 10 s periods
-    assert topics(out)[TRAJECTORY_TOPIC] == 1
+    assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1
     assert_fits_the_truth(capsys, out)
 
 
@@ -128,5 +128,5 @@ def test_the_example_log_is_a_small_recording_of_the_mock_that_fits_its_truth(ca
     log = read_log(EXAMPLE)
     assert set(np.round(np.diff(log.times), 6)) == {STEP_S}
     assert 'excitation' in set(log.phase)
-    assert topics(EXAMPLE)[TRAJECTORY_TOPIC] == 1
+    assert topics(EXAMPLE)[absolute(TRAJECTORY_TOPIC)] == 1
     assert_fits_the_truth(capsys, EXAMPLE)

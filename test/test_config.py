@@ -2,7 +2,7 @@
 
 import math
 
-from arm_kinematics.config import (
+from arm_kinematics.core.config import (
     ArmConfig, ConfigError, default_config, default_config_path, load_parameter_file)
 import pytest
 import yaml

@@ -31,9 +31,9 @@ import shutil
 import signal
 import subprocess
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_position
-from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.common import JOINT_STATE_QOS
 from arm_kinematics_interfaces.srv import ComputeFK
 from geometry_msgs.msg import PoseStamped
 import numpy as np

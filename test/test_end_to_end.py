@@ -9,9 +9,9 @@ the simulation runs as fast as it can, so seconds of motion take a fraction of t
 
 import math
 
-from arm_kinematics.fk_node import FKNode
-from arm_kinematics.ik_node import IKNode
-from arm_kinematics.mock_hardware import MockHardware
+from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.nodes.ik_node import IKNode
+from arm_kinematics.nodes.mock_hardware import MockHardware
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
 import pytest

@@ -2,12 +2,12 @@
 
 import math
 
-from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.fk_node import FKNode
-from arm_kinematics.identification import (
+from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification.per_joint import (
     excitation_log, fit_log, fit_window, fourier_excitation, SampleWindow)
-from arm_kinematics.mock_hardware import MockHardware
-from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.nodes.mock_hardware import MockHardware
+from arm_kinematics.ros.common import JOINT_STATE_QOS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np

@@ -2,10 +2,10 @@
 
 import math
 
-from arm_kinematics.config import default_config
-from arm_kinematics.fk_node import FKNode
-from arm_kinematics.kinematics import fk_base_to_tool, quaternion_to_matrix
-from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_base_to_tool, quaternion_to_matrix
+from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.ros.common import JOINT_STATE_QOS
 from arm_kinematics_interfaces.srv import ComputeFK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped

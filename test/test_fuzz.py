@@ -14,11 +14,11 @@ sees the same cases every time; the number of cases tried is printed.
 import collections
 import math
 
-from arm_kinematics.config import default_config
-from arm_kinematics.fk_node import FKNode
-from arm_kinematics.ik_node import IKNode
-from arm_kinematics.joint_state import MAX_ABS_VALUE, MAX_JOINT_NAMES
-from arm_kinematics.kinematics import fk_position
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.joint_state import MAX_ABS_VALUE, MAX_JOINT_NAMES
+from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped, PoseStamped

@@ -10,10 +10,10 @@ import dataclasses
 import json
 import math
 
-from arm_kinematics import identification as idf
-from arm_kinematics.config import default_config
-from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.logs import JointLog, LogError, read_bag, write_bag
+from arm_kinematics.core.config import default_config
+from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification import per_joint as idf
+from arm_kinematics.logs.joint_log import JointLog, LogError, read_bag, write_bag
 import numpy as np
 import pytest
 

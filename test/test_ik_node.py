@@ -3,10 +3,11 @@
 import math
 import time
 
-from arm_kinematics.config import default_config
-from arm_kinematics.ik_node import IKNode, POSITION_COMMAND_TOPIC
-from arm_kinematics.kinematics import (
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import (
     fk_base_to_tool, fk_base_to_tool_batch, fk_position, ik, quaternion_to_matrix, rotation_z)
+from arm_kinematics.core.names import POSITION_COMMAND_TOPIC
+from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np

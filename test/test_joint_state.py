@@ -2,7 +2,7 @@
 
 import math
 
-from arm_kinematics.joint_state import (
+from arm_kinematics.core.joint_state import (
     JointStateError, MAX_JOINT_NAMES, NonFiniteJointError, select_positions)
 import numpy as np
 import pytest

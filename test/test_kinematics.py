@@ -3,9 +3,9 @@
 import doctest
 import math
 
-from arm_kinematics import kinematics
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import (
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import (
     Branch, fk_base_to_tool, fk_base_to_tool_batch, fk_position, fk_position_quaternion,
     fk_position_quaternion_batch, fk_seed_product, ik, ik_batch, IKStatus, quaternion_to_matrix,
     rotation_x, rotation_y, rotation_z, TOOL_DOWN_PITCH, translation)

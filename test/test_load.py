@@ -17,10 +17,10 @@ import threading
 import time
 from typing import Any, Callable
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_position
-from arm_kinematics.ros_client import ClientTimeout, RosClient
-from arm_kinematics.ros_common import JOINT_STATE_QOS
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.common import JOINT_STATE_QOS
+from arm_kinematics.ros.session import ClientTimeout, RosClient
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus

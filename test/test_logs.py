@@ -9,8 +9,8 @@ import math
 import pathlib
 import shutil
 
-from arm_kinematics import logs
-from arm_kinematics.logs import JointLog, LogError
+from arm_kinematics.logs import joint_log as logs
+from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -100,14 +100,14 @@ def test_bag_round_trip(storage, velocity, phase, tmp_path):
 @pytest.mark.parametrize('storage', STORAGES)
 def test_effort_from_the_command_topic_by_zero_order_hold(storage, tmp_path):
     messages = states(effort=np.zeros(0))                  # JointState without effort
-    commands = [(logs.EFFORT_COMMAND_TOPIC, logs.COMMAND_TYPE, 10**9 + k * 3 * 10**7 + 5 * 10**5,
+    commands = [(logs.DEFAULT_EFFORT_TOPIC, logs.COMMAND_TYPE, 10**9 + k * 3 * 10**7 + 5 * 10**5,
                  TYPES[logs.COMMAND_TYPE](layout=TYPES['std_msgs/msg/MultiArrayLayout'](
                      dim=[], data_offset=0), data=np.arange(5.0) + 10 * k))
                 for k in range(1, COUNT // 3)]
     path = write_messages(tmp_path / 'run', storage, messages + commands)
     with pytest.raises(LogError, match='missing effort'):
         logs.read_bag(path)
-    log = logs.read_bag(path, effort_topic=logs.EFFORT_COMMAND_TOPIC)
+    log = logs.read_bag(path, effort_topic=logs.DEFAULT_EFFORT_TOPIC)
     # The first command arrives at 1.0305 s: the states received before it are dropped.
     assert log.times[0] == pytest.approx(1.03) and len(log) == COUNT - 3
     assert any('dropped' in note for note in log.notes)
@@ -115,7 +115,7 @@ def test_effort_from_the_command_topic_by_zero_order_hold(storage, tmp_path):
     latest = np.minimum(np.floor((received - 1.0005) / 0.03 + 1e-9), COUNT // 3 - 1)
     np.testing.assert_allclose(log.effort[:, 0], 10 * latest)
     np.testing.assert_allclose(log.effort[:, 4], 10 * latest + 4)
-    reordered = logs.read_bag(path, effort_topic=logs.EFFORT_COMMAND_TOPIC,
+    reordered = logs.read_bag(path, effort_topic=logs.DEFAULT_EFFORT_TOPIC,
                               command_joints=JOINTS[::-1])
     np.testing.assert_allclose(reordered.effort[:, 0], log.effort[:, 4])
 
@@ -130,8 +130,8 @@ def test_read_bag_reports_progress(tmp_path, monkeypatch):
 
 def test_write_bag_with_the_command_topic_reads_back(tmp_path):
     log = sample_log()
-    logs.write_bag(log, tmp_path / 'run', effort_topic=logs.EFFORT_COMMAND_TOPIC)
-    assert_same(log, logs.read_bag(tmp_path / 'run', effort_topic=logs.EFFORT_COMMAND_TOPIC))
+    logs.write_bag(log, tmp_path / 'run', effort_topic=logs.DEFAULT_EFFORT_TOPIC)
+    assert_same(log, logs.read_bag(tmp_path / 'run', effort_topic=logs.DEFAULT_EFFORT_TOPIC))
     with pytest.raises(LogError, match='exists already'):
         logs.write_bag(log, tmp_path / 'run')
 
@@ -246,13 +246,13 @@ def test_bad_bags_are_named(storage, case, words, tmp_path):
 def test_absent_command_topic_and_wrong_command_width(tmp_path):
     path = write_messages(tmp_path / 'run', 'mcap', states())
     with pytest.raises(LogError, match="no topic '/forward_effort_controller/commands'"):
-        logs.read_bag(path, effort_topic=logs.EFFORT_COMMAND_TOPIC)
+        logs.read_bag(path, effort_topic=logs.DEFAULT_EFFORT_TOPIC)
     command = TYPES[logs.COMMAND_TYPE](
         layout=TYPES['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0), data=np.zeros(3))
     path = write_messages(tmp_path / 'short', 'mcap', [(
-        logs.EFFORT_COMMAND_TOPIC, logs.COMMAND_TYPE, 10**8, command)] + states())
+        logs.DEFAULT_EFFORT_TOPIC, logs.COMMAND_TYPE, 10**8, command)] + states())
     with pytest.raises(LogError, match=r'commands have \[3\] values, expected 5'):
-        logs.read_bag(path, effort_topic=logs.EFFORT_COMMAND_TOPIC)
+        logs.read_bag(path, effort_topic=logs.DEFAULT_EFFORT_TOPIC)
 
 
 @pytest.mark.parametrize('storage', STORAGES)

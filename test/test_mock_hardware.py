@@ -3,13 +3,14 @@
 import copy
 import math
 
-from arm_kinematics.config import ConfigError, default_config, load_parameter_file
-from arm_kinematics.dynamics import ArmDynamics, default_dynamics_path, load_dynamics
-from arm_kinematics.mock_hardware import (
-    CLOCK_QOS, CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, MockHardware, PARAMETERS,
-    POSITION_COMMAND_TOPIC, read_true_dynamics, TRAJECTORY_TOPIC)
-from arm_kinematics.ros_common import COMMAND_QOS, JOINT_STATE_QOS
-from arm_kinematics.simulation import Trajectory
+from arm_kinematics.core.config import ConfigError, default_config, load_parameter_file
+from arm_kinematics.core.names import (
+    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
+from arm_kinematics.dynamics.per_joint import ArmDynamics, default_dynamics_path, load_dynamics
+from arm_kinematics.dynamics.simulation import Trajectory
+from arm_kinematics.nodes.mock_hardware import (
+    CLOCK_QOS, MockHardware, PARAMETERS, read_true_dynamics)
+from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
 from builtin_interfaces.msg import Duration, Time
 import numpy as np
 import pytest

@@ -1,6 +1,6 @@
 """StreamMonitor: fresh, stale, refused, and times that jump."""
 
-from arm_kinematics.monitor import OK, StreamMonitor, WARN
+from arm_kinematics.core.monitor import OK, StreamMonitor, WARN
 import pytest
 
 

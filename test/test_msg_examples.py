@@ -2,10 +2,10 @@
 
 import pathlib
 
-from arm_kinematics import kinematics
-from arm_kinematics.config import default_config
-from arm_kinematics.joint_state import select_positions
-from arm_kinematics.ros_common import set_message_fields
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.joint_state import select_positions
+from arm_kinematics.ros.common import set_message_fields
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 import numpy as np
 import pytest

@@ -2,8 +2,8 @@
 
 import math
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import (
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import (
     fk_base_to_tool, ik_pose, IKStatus, rotation_z)
 import numpy as np
 import pytest
@@ -64,7 +64,7 @@ def test_unreachable_positions_keep_their_reason():
 
 def random_rotations(count, rng):
     """Uniform random rotations (from normalised Gaussian quaternions)."""
-    from arm_kinematics.kinematics import quaternion_to_matrix
+    from arm_kinematics.core.kinematics import quaternion_to_matrix
     quats = rng.normal(size=(count, 4))
     return [quaternion_to_matrix(q / np.linalg.norm(q)) for q in quats]
 
@@ -80,7 +80,7 @@ def test_any_orientation_gets_the_nearest_reachable_one():
     Brute force over every pitch (a fine grid) at both base yaws, each with its best roll,
     keeping only what ik() can reach on that facing: nothing beats the answer.
     """
-    from arm_kinematics.kinematics import ik, rotation_x, rotation_y
+    from arm_kinematics.core.kinematics import ik, rotation_x, rotation_y
     rng = np.random.default_rng(4)
     grid = np.linspace(-math.pi, math.pi, 361)
     step = grid[1] - grid[0]

@@ -2,9 +2,9 @@
 
 import math
 
-from arm_kinematics.config import default_config
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics
-from arm_kinematics.simulation import (
+from arm_kinematics.core.config import default_config
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+from arm_kinematics.dynamics.simulation import (
     ArmSimulation, CommandError, ControlMode, critically_damped_gains, format_ground_truth,
     NATURAL_FREQUENCY_RAD_S, Noise, PublishFaults, Trajectory)
 import numpy as np

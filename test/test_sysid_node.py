@@ -12,18 +12,20 @@ import math
 import pathlib
 import signal
 
-from arm_kinematics import experiments as ex
-from arm_kinematics.config import default_config
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification import (
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.names import (
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_SERVICE,
+    TRAJECTORY_TOPIC)
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.dynamics.simulation import ControlMode
+from arm_kinematics.identification import experiments as ex
+from arm_kinematics.identification.per_joint import (
     excitation_log, fit_log, fourier_excitation, INITIAL_WINDOW)
-from arm_kinematics.logs import read_log, write_bag
-from arm_kinematics.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware, TRAJECTORY_TOPIC
-from arm_kinematics.ros_common import COMMAND_QOS
-from arm_kinematics.simulation import ControlMode
-from arm_kinematics.sysid_node import (
-    ESTIMATES_QOS, ESTIMATES_TOPIC, FIT_SERVICE, PARAMETERS, PHASE_TOPIC, RUN_SERVICE,
-    SysIdNode, trajectory_message)
+from arm_kinematics.logs.joint_log import read_log, write_bag
+from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware
+from arm_kinematics.nodes.sysid_node import (
+    ESTIMATES_QOS, PARAMETERS, SysIdNode, trajectory_message)
+from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics_interfaces.msg import DynamicsEstimates
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
 import numpy as np
@@ -121,8 +123,8 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     mock = NodeProcess('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
     try:
         start_sysid(ros)
-        phases = ros.collect(String, PHASE_TOPIC, COMMAND_QOS)
-        client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+        phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
+        client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
         bag = tmp_path / 'run'
         response = ros.call(client, RunExperiments.Request(
             excitation=True, record_path=str(bag)), timeout=RUN_DEADLINE_S)
@@ -166,7 +168,7 @@ def test_estimates_of_the_live_window_follow_an_excitation(ros):
     """A probe excites the mock; the timer's window fits, published, reach the truth."""
     mock = start_mock(ros)
     start_sysid(ros, publish_period=0.2, min_samples=500)
-    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
     trajectories = ros.probe.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(trajectories)
     settings = ex.ExperimentSettings(excitation_seconds=10.0)
@@ -187,14 +189,14 @@ def test_estimates_of_the_live_window_follow_an_excitation(ros):
     relative, absolute = LS_TOLERANCE['noiseless']
     assert np.all(np.abs(e[:, :2]) < relative) and np.all(np.abs(e[:, 2:]) < absolute), e
     late = []                         # a late subscriber gets the latest (transient local)
-    ros.probe.create_subscription(DynamicsEstimates, ESTIMATES_TOPIC, late.append,
+    ros.probe.create_subscription(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, late.append,
                                   ESTIMATES_QOS)
     assert ros.spin_until(lambda: late)
 
 
 def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_published(ros):
     logs = ros.collect(Log, '/rosout', 100)
-    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
     start_mock(ros)
     node = start_sysid(ros, window_samples=20, min_samples=12, publish_period=0.05)
 
@@ -213,7 +215,7 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
     log = excitation_log(fourier_excitation(seed=3), truth, seconds=20.0, rate=1000.0)
     write_bag(log, tmp_path / 'bag')
     node = start_sysid(ros)
-    client = ros.probe.create_client(FitDynamics, FIT_SERVICE)
+    client = ros.probe.create_client(FitDynamics, SYSID_FIT_SERVICE)
     response = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag')))
     assert response.success, response.message
     assert response.estimates.method == 'ls'
@@ -261,7 +263,7 @@ def test_parameters_are_validated_with_reasons(ros, name, value, words):
 
 def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
     node = start_sysid(ros, sample_timeout=0.5)
-    client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+    client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
     tmp_path.joinpath('taken').mkdir()
     for request, words in [
             (RunExperiments.Request(joints=['shoulder', 'gripper']),
@@ -276,7 +278,7 @@ def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
     assert not response.success and 'elbow [-0.675, 4.000] rad' in response.message
     other = ros.node(SysIdNode, namespace='commanded', parameter_overrides=[
         Parameter('effort_from_command', value=True)])
-    client = ros.probe.create_client(RunExperiments, '/commanded/' + RUN_SERVICE)
+    client = ros.probe.create_client(RunExperiments, '/commanded/' + SYSID_RUN_SERVICE)
     response = ros.call(client, RunExperiments.Request())
     assert not response.success and 'effort_from_command' in response.message
     assert other.window is not None
@@ -286,7 +288,7 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     truth = load_dynamics()
     write_bag(excitation_log(fourier_excitation(seed=4), truth, seconds=20.0, rate=1000.0),
               tmp_path / 'bag')
-    estimates = ros.collect(DynamicsEstimates, ESTIMATES_TOPIC, ESTIMATES_QOS)
+    estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
     node = NodeProcess('sysid_node', '-p', f'log_path:={tmp_path / "bag"}')
     try:
         assert ros.spin_until(lambda: estimates, 3 * DEADLINE_S)
@@ -315,10 +317,10 @@ def test_installed_node_refuses_a_bad_start(setting, words):
 def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
     """The installed node is stopped during the velocity runs: the arm is told to hold."""
     mock = start_mock(ros, real_time_factor=5.0)
-    phases = ros.collect(String, PHASE_TOPIC, COMMAND_QOS)
+    phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
     node = NodeProcess('sysid_node', '-p', 'use_sim_time:=true')
     try:
-        client = ros.probe.create_client(RunExperiments, RUN_SERVICE)
+        client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
         assert client.wait_for_service(timeout_sec=3 * DEADLINE_S)
         future = client.call_async(RunExperiments.Request())
         assert ros.spin_until(lambda: any(p.data == 'velocity' for p in phases),

@@ -2,9 +2,10 @@
 
 import xml.etree.ElementTree as ElementTree
 
-from arm_kinematics.config import default_config
-from arm_kinematics.kinematics import fk_base_to_tool
-from arm_kinematics.urdf import arm_urdf, BASE_FRAME, TOOL_FRAME
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_base_to_tool
+from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
+from arm_kinematics.core.urdf import arm_urdf
 import numpy as np
 
 ARM = default_config()

@@ -1,7 +1,7 @@
 """
 System identification of each joint's I, B and G from logged motion (plain numpy, no ROS).
 
-The model, per joint (:mod:`arm_kinematics.dynamics`), is linear in its parameters::
+The model, per joint (:mod:`arm_kinematics.dynamics.per_joint`), is linear in its parameters::
 
     tau = I * qdd + B * qd + gc * cos(q) + gs * sin(q)  [+ Fc * sign(qd)]
 
@@ -48,9 +48,10 @@ import dataclasses
 import math
 from typing import Callable, Optional, Sequence
 
-from arm_kinematics.config import ArmConfig, default_config
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics, PARAMETER_NAMES, regressor
-from arm_kinematics.logs import JointLog, LogError
+from arm_kinematics.core.config import ArmConfig, default_config
+from arm_kinematics.dynamics.per_joint import (
+    ArmDynamics, load_dynamics, PARAMETER_NAMES, regressor)
+from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 
 # --- Differentiation and segments -------------------------------------------------------------

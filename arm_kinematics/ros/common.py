@@ -12,8 +12,9 @@ import math
 import sys
 from typing import Any, Callable, Mapping, Sequence
 
-from arm_kinematics.config import ArmConfig, ConfigError, default_config
-from arm_kinematics.monitor import OK, StreamReport
+from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
+from arm_kinematics.core.monitor import OK, StreamReport
+from arm_kinematics.core.names import BASE_FRAME
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -44,8 +45,6 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 SERVICE_CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                 reliability=ReliabilityPolicy.RELIABLE)
 
-
-BASE_FRAME = 'base_link'
 # Seconds between repeats of the same warning about bad input.
 WARN_THROTTLE_S = 5.0
 

@@ -1,7 +1,7 @@
 """
 The mock arm's simulation core: joint dynamics, its controllers and sensor noise (numpy, no ROS).
 
-Each joint follows the model of :mod:`arm_kinematics.dynamics`::
+Each joint follows the model of :mod:`arm_kinematics.dynamics.per_joint`::
 
     tau = I * qdd + B * qd + G(q) + Fc * sign(qd)
 
@@ -45,8 +45,8 @@ import enum
 import math
 from typing import Any, Deque, NamedTuple, Optional, Sequence
 
-from arm_kinematics.config import ArmConfig
-from arm_kinematics.dynamics import ArmDynamics, PARAMETER_NAMES
+from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 import numpy as np
 
 PHYSICS_RATE_HZ = 1000.0

@@ -18,7 +18,7 @@ positions [m] are (3,) or (N, 3); quaternions are (x, y, z, w) as in geometry_ms
 
 Worked example (default arm, every joint at zero; these numbers are a test case)::
 
-    >>> from arm_kinematics.config import default_config
+    >>> from arm_kinematics.core.config import default_config
     >>> fk_position(np.zeros(5), default_config()).round(6).tolist()
     [0.48, 0.04, 0.13]
 """
@@ -32,7 +32,7 @@ import math
 import os
 from typing import Callable, NamedTuple, Optional, Sequence
 
-from arm_kinematics.config import ArmConfig
+from arm_kinematics.core.config import ArmConfig
 import numpy as np
 
 # Approach pitch that points the tool straight down (the derivation's case) [rad].

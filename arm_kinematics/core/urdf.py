@@ -10,10 +10,9 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-from arm_kinematics.config import ArmConfig
+from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
 
-TOOL_FRAME = 'tool0'
-BASE_FRAME = 'base_link'
 # Radius of the drawn links [m]; visual only.
 LINK_RADIUS = 0.012
 

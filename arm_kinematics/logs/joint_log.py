@@ -4,7 +4,7 @@ Joint logs for system identification: one data structure and its file formats (n
 A :class:`JointLog` holds N samples of J joints in ``joint_names`` order: ``times`` [s] (N,),
 ``position`` [rad], ``velocity`` [rad/s] (None when the log has none) and ``effort`` (the motor
 torque) [N m], each (N, J), and optionally a ``phase`` label per sample (the experiment a sample
-belongs to, '' for none; see :mod:`arm_kinematics.identification`).
+belongs to, '' for none; see :mod:`arm_kinematics.identification.per_joint`).
 
 Formats:
 
@@ -38,14 +38,17 @@ import sqlite3
 import struct
 from typing import Callable, Optional, Sequence
 
+from arm_kinematics.core.names import (
+    absolute, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, SYSID_PHASE_TOPIC)
 import numpy as np
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 
-DEFAULT_TOPIC = '/joint_states'
-EFFORT_COMMAND_TOPIC = '/forward_effort_controller/commands'
-PHASE_TOPIC = '/sysid/phase'
+# Where a log holds the joint states, the effort commands and the experiment phases by default.
+DEFAULT_TOPIC = absolute(JOINT_STATES_TOPIC)
+DEFAULT_EFFORT_TOPIC = absolute(EFFORT_COMMAND_TOPIC)
+DEFAULT_PHASE_TOPIC = absolute(SYSID_PHASE_TOPIC)
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 COMMAND_TYPE = 'std_msgs/msg/Float64MultiArray'
 PHASE_TYPE = 'std_msgs/msg/String'
@@ -53,7 +56,6 @@ STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 BAG_VERSION = 9               # rosbag2 metadata version written (Jazzy's)
 MIN_SAMPLES = 10              # a log with fewer samples is refused
 PROGRESS_EVERY = 10_000       # read_bag calls progress(fraction) after this many messages
-NS_PER_S = 1_000_000_000
 CSV_FLOAT_FORMAT = '%.17g'    # round-trips every float64
 FIELDS = ('position', 'velocity', 'effort')
 # Errors the rosbags reader and deserializer raise on a truncated or corrupt file.
@@ -187,7 +189,7 @@ def read_log(path: str | pathlib.Path, **options) -> JointLog:
 def read_bag(path: str | pathlib.Path, *, topic: str = DEFAULT_TOPIC,
              effort_topic: Optional[str] = None, joint_names: Optional[Sequence[str]] = None,
              command_joints: Optional[Sequence[str]] = None,
-             phase_topic: str = PHASE_TOPIC,
+             phase_topic: str = DEFAULT_PHASE_TOPIC,
              progress: Optional[Callable[[float], None]] = None) -> JointLog:
     """
     Read a rosbag2 (a bag directory, or its ``.mcap`` / ``.db3`` file) into a JointLog.
@@ -351,7 +353,7 @@ def _command_effort(received: np.ndarray, times: list, rows: list, command_joint
 
 def write_bag(log: JointLog, path: str | pathlib.Path, *, storage: str = 'mcap',
               topic: str = DEFAULT_TOPIC, effort_topic: Optional[str] = None,
-              phase_topic: str = PHASE_TOPIC) -> None:
+              phase_topic: str = DEFAULT_PHASE_TOPIC) -> None:
     """
     Write the log as a new rosbag2 directory ``path`` (storage ``mcap`` or ``sqlite3``).
 

@@ -12,7 +12,7 @@ import os
 import time
 from typing import Any, Callable, Optional
 
-from arm_kinematics.ros_common import SERVICE_CLIENT_QOS
+from arm_kinematics.ros.common import SERVICE_CLIENT_QOS
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

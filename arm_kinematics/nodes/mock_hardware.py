@@ -33,18 +33,20 @@ import sys
 import time
 from typing import Any
 
-from arm_kinematics.config import ConfigError
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics
-from arm_kinematics.ros_common import (
+from arm_kinematics.core.config import ConfigError
+from arm_kinematics.core.names import (
+    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
+    TRAJECTORY_TOPIC)
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+from arm_kinematics.dynamics.simulation import (
+    ArmSimulation, CommandError, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
+from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
-from arm_kinematics.simulation import (
-    ArmSimulation, CommandError, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -53,19 +55,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-JOINT_STATES_TOPIC = 'joint_states'
-POSITION_COMMAND_TOPIC = 'forward_position_controller/commands'
-EFFORT_COMMAND_TOPIC = 'forward_effort_controller/commands'
-TRAJECTORY_TOPIC = 'joint_trajectory_controller/joint_trajectory'
-CLOCK_TOPIC = '/clock'
 # As rclcpp::ClockQoS (and rclpy's time source subscription): best effort, the last one.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
-# What rclpy raises when publishing on a context that Ctrl-C has just shut down.
-RCLError = rclpy_implementation.RCLError
-
 PUBLISH_RATE_HZ = 100.0
-NS_PER_S = 10 ** 9
 MIN_TICK_S = 0.001        # real time: shortest wall timer period [s]
 TICKS_PER_SAMPLE = 2      # sim time: wall ticks per sample period at the requested factor
 MAX_LAG_S = 0.5           # real time: further behind than this, the simulation skips ahead [s]
@@ -241,7 +234,7 @@ class MockHardware(Node):
                 self.tick_sim_time(wall)
             else:
                 self.tick_real_time()
-        except RCLError:
+        except Exception:   # noqa: B902 (rclpy raises its RCLError, which has no public name)
             if self.context.ok():
                 raise
             # Shut down (Ctrl-C) in the middle of a tick: nothing left to publish to.

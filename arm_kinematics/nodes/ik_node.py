@@ -14,10 +14,11 @@ from __future__ import annotations
 import sys
 from typing import Optional
 
-from arm_kinematics import kinematics
-from arm_kinematics.joint_state import JointStateError, NonFiniteJointError, select_positions
-from arm_kinematics.ros_common import (
-    BASE_FRAME, COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
+from arm_kinematics.core.names import BASE_FRAME, POSITION_COMMAND_TOPIC
+from arm_kinematics.ros.common import (
+    COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
     JOINT_STATE_QOS, overridable, pose_stamped, run_node, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import PointStamped
@@ -25,8 +26,6 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-POSITION_COMMAND_TOPIC = 'forward_position_controller/commands'
 
 
 class SeedError(ValueError):

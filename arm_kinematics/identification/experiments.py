@@ -1,7 +1,7 @@
 """
 The schedule of the identification experiments: what to command when, and the phase labels.
 
-Plain numpy, no ROS: :mod:`arm_kinematics.sysid_node` sends what this module plans over
+Plain numpy, no ROS: :mod:`arm_kinematics.nodes.sysid_node` sends what this module plans over
 ros2_control's command topics and labels what it records with these windows. The derivation's
 three experiments, on every moving joint at once (the model is per joint), from rest at a
 centre pose c [rad] (J,):
@@ -29,9 +29,9 @@ import dataclasses
 import math
 from typing import Optional, Sequence
 
-from arm_kinematics.config import ArmConfig
-from arm_kinematics.dynamics import ArmDynamics, PARAMETER_NAMES
-from arm_kinematics.identification import (
+from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
+from arm_kinematics.identification.per_joint import (
     FitResult, fourier_excitation, FourierExcitation, PHASE_HOLD, PHASE_TORQUE_STEP,
     PHASE_VELOCITY)
 import numpy as np

@@ -15,13 +15,13 @@ from __future__ import annotations
 import sys
 import time
 
-from arm_kinematics import kinematics
-from arm_kinematics.joint_state import JointStateError, select_positions
-from arm_kinematics.monitor import StreamMonitor, WARN
-from arm_kinematics.ros_common import (
-    BASE_FRAME, declare_arm_parameters, declare_parameter, diagnostic_array,
-    JOINT_STATE_QOS, overridable, POSE_QOS, pose_stamped, run_node, steady_clock,
-    WARN_THROTTLE_S)
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.joint_state import JointStateError, select_positions
+from arm_kinematics.core.monitor import StreamMonitor, WARN
+from arm_kinematics.core.names import BASE_FRAME
+from arm_kinematics.ros.common import (
+    declare_arm_parameters, declare_parameter, diagnostic_array, JOINT_STATE_QOS, overridable,
+    POSE_QOS, pose_stamped, run_node, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped

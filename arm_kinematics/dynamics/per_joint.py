@@ -20,8 +20,8 @@ import math
 import pathlib
 from typing import Any, Mapping
 
-from arm_kinematics.config import (
-    ConfigError, default_config_path, JOINT_COUNT, load_parameter_file)
+from arm_kinematics.core.config import (
+    ConfigError, default_config_path, is_real_number, JOINT_COUNT, load_parameter_file)
 import numpy as np
 
 PARAMETER_NAMES = ('inertia', 'damping', 'gravity_cos', 'gravity_sin', 'coulomb')
@@ -43,8 +43,7 @@ class ArmDynamics:
             if len(values) != JOINT_COUNT:
                 raise ConfigError(
                     f'dynamics.{name} needs {JOINT_COUNT} values, got {len(values)}')
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in values):
+            if not all(is_real_number(v) and math.isfinite(v) for v in values):
                 raise ConfigError(f'dynamics.{name} must hold finite numbers, got {values!r}')
             object.__setattr__(self, name, tuple(float(v) for v in values))
         if min(self.inertia) <= 0.0:

@@ -4,7 +4,7 @@
 Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for a tool
 position), ``urdf`` (the configured arm as URDF), ``mock-params`` (the mock arm's true
 dynamics), ``sysid fit`` (joint dynamics from a log,
-see :mod:`arm_kinematics.cli_sysid`); and, talking to running nodes over ROS (in
+see :mod:`arm_kinematics.cli.sysid`); and, talking to running nodes over ROS (in
 place of ``ros2 service call`` / ``ros2 topic echo``): ``call-ik`` and ``echo-pose``.
 Units: metres and radians, frame base_link.
 Exit codes: 0 success, 1 no solution / the request failed, 2 bad arguments (a message names
@@ -19,9 +19,10 @@ import math
 import sys
 from typing import Optional, Sequence
 
-from arm_kinematics import cli_sysid, kinematics
-from arm_kinematics.config import ArmConfig, ConfigError, default_config
-from arm_kinematics.urdf import arm_urdf
+from arm_kinematics.cli import sysid as cli_sysid
+from arm_kinematics.core import kinematics
+from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
+from arm_kinematics.core.urdf import arm_urdf
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -168,7 +169,7 @@ def run_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
 
 def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Call /solve_ik of a running ik_node and print its answer."""
-    from arm_kinematics.ros_client import ClientTimeout, RosClient
+    from arm_kinematics.ros.session import ClientTimeout, RosClient
     from arm_kinematics_interfaces.srv import SolveIK
     from geometry_msgs.msg import Point
 
@@ -211,7 +212,7 @@ def error_code_name(response_type, code: int) -> str:
 
 def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print poses from the pose topic, one per line."""
-    from arm_kinematics.ros_client import RosClient
+    from arm_kinematics.ros.session import RosClient
     from geometry_msgs.msg import PoseStamped
 
     if args.count < 0:
@@ -244,13 +245,13 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
 
 def run_mock_params(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print the true dynamics of the running mock (or of a parameter file)."""
-    from arm_kinematics.dynamics import load_dynamics, PARAMETER_NAMES
-    from arm_kinematics.simulation import format_ground_truth
+    from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+    from arm_kinematics.dynamics.simulation import format_ground_truth
 
     if args.from_file is not None:
         dynamics = load_dynamics(args.from_file or None)
     else:
-        from arm_kinematics.mock_hardware import read_true_dynamics
+        from arm_kinematics.nodes.mock_hardware import read_true_dynamics
         import rclpy
         from rclpy.node import Node
 

@@ -20,7 +20,7 @@ stops the single-threaded executor from taking in the joint states):
 * ``sysid/fit`` (FitDynamics): fit the window or ``log_path`` now (``method`` 'ls' when
   empty; ``topic`` in a bag); success=false with the reason for a bad log or option.
 * ``sysid/run_experiments`` (RunExperiments): drive the arm through the derivation's
-  experiments (:mod:`arm_kinematics.experiments`) from where it stands, over
+  experiments (:mod:`arm_kinematics.identification.experiments`) from where it stands, over
   ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands`` and
   ``forward_position_controller/commands``, announcing each phase on ``sysid/phase``
   (std_msgs/String, '' between phases), optionally a Fourier excitation; it records the joint
@@ -55,18 +55,19 @@ import sys
 import threading
 from typing import Any, Callable, Optional, Sequence
 
-from arm_kinematics import experiments as ex
-from arm_kinematics.config import ConfigError, default_config
-from arm_kinematics.dynamics import ArmDynamics, load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification import (
+from arm_kinematics.core.config import ConfigError, default_config
+from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
+from arm_kinematics.core.names import (
+    EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_SERVICE,
+    TRAJECTORY_TOPIC)
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.identification import experiments as ex
+from arm_kinematics.identification.per_joint import (
     DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow)
-from arm_kinematics.joint_state import JointStateError, NonFiniteJointError, select_positions
-from arm_kinematics.logs import (
-    DEFAULT_TOPIC, EFFORT_COMMAND_TOPIC as LOG_EFFORT_TOPIC, JointLog, LogError, read_log,
-    write_bag)
-from arm_kinematics.mock_hardware import (
-    EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
-from arm_kinematics.ros_common import (
+from arm_kinematics.logs.joint_log import (
+    DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
+from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     steady_clock, WARN_THROTTLE_S)
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
@@ -87,17 +88,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-ESTIMATES_TOPIC = 'sysid/estimates'
-PHASE_TOPIC = 'sysid/phase'
-FIT_SERVICE = 'sysid/fit'
-RUN_SERVICE = 'sysid/run_experiments'
 # Latched: the latest estimates reach subscribers that join later.
 ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
 SPIN_STEP_S = 0.1             # main(): the executor wakes this often to see Ctrl-C [s]
-NS_PER_S = 10 ** 9
 STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
 STOP_TIMEOUT_S = 5.0          # destroy_node waits this long for a run to put the arm on hold
 
@@ -217,9 +213,9 @@ class SysIdNode(Node):
             max_workers=SERVICE_WORKERS, thread_name_prefix='sysid_service')
         self.pending: Optional[concurrent.futures.Future] = None
         self.timer = None
-        self.estimates_publisher = self.create_publisher(DynamicsEstimates, ESTIMATES_TOPIC,
+        self.estimates_publisher = self.create_publisher(DynamicsEstimates, SYSID_ESTIMATES_TOPIC,
                                                          ESTIMATES_QOS)
-        self.phase_publisher = self.create_publisher(String, PHASE_TOPIC, COMMAND_QOS)
+        self.phase_publisher = self.create_publisher(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
         self.trajectory_publisher = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC,
                                                           COMMAND_QOS)
         self.effort_publisher = self.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC,
@@ -233,8 +229,8 @@ class SysIdNode(Node):
                                      self.on_effort_command, COMMAND_QOS)
         # An awaiting callback holds its callback group: the services get their own.
         services = ReentrantCallbackGroup()
-        self.create_service(FitDynamics, FIT_SERVICE, self.on_fit, callback_group=services)
-        self.create_service(RunExperiments, RUN_SERVICE, self.on_run_experiments,
+        self.create_service(FitDynamics, SYSID_FIT_SERVICE, self.on_fit, callback_group=services)
+        self.create_service(RunExperiments, SYSID_RUN_SERVICE, self.on_run_experiments,
                             callback_group=services)
         self.add_on_set_parameters_callback(self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
@@ -399,13 +395,13 @@ class SysIdNode(Node):
             raise ConfigError(f'log_path: {error}') from None
         self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
         self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted by '
-                               f'{result.method}, published on {ESTIMATES_TOPIC}')
+                               f'{result.method}, published on {SYSID_ESTIMATES_TOPIC}')
 
     def log_options(self, topic: str) -> dict[str, Any]:
         """Return read_log's options for a bag: its topic, the torque source."""
         options = {'topic': topic or DEFAULT_TOPIC}
         if self.values['effort_from_command']:
-            options.update(effort_topic=LOG_EFFORT_TOPIC, command_joints=self.names)
+            options.update(effort_topic=DEFAULT_EFFORT_TOPIC, command_joints=self.names)
         return options
 
     async def in_worker(self, work: Callable, request: Any, response: Any) -> Any:

@@ -39,21 +39,21 @@ import tempfile
 import time
 from typing import Callable
 
-from arm_kinematics.identification import fit_log, FitResult, METHODS, torque_prediction
-from arm_kinematics.logs import (
-    COMMAND_TYPE, DEFAULT_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATE_TYPE, LogError, PHASE_TOPIC,
-    PHASE_TYPE, read_log)
+from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
+from arm_kinematics.identification.per_joint import fit_log, FitResult, METHODS, torque_prediction
+from arm_kinematics.logs.joint_log import (
+    COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC, JOINT_STATE_TYPE,
+    LogError, PHASE_TYPE, read_log)
 
 # sysid record: the command topics recorded beside the joint states, and their types.
-POSITION_COMMAND_TOPIC = '/forward_position_controller/commands'
-TRAJECTORY_TOPIC = '/joint_trajectory_controller/joint_trajectory'
 TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
-RECORD_TOPICS = {POSITION_COMMAND_TOPIC: COMMAND_TYPE, EFFORT_COMMAND_TOPIC: COMMAND_TYPE,
-                 TRAJECTORY_TOPIC: TRAJECTORY_TYPE, PHASE_TOPIC: PHASE_TYPE}
+RECORD_TOPICS = {absolute(POSITION_COMMAND_TOPIC): COMMAND_TYPE,
+                 DEFAULT_EFFORT_TOPIC: COMMAND_TYPE,
+                 absolute(TRAJECTORY_TOPIC): TRAJECTORY_TYPE,
+                 DEFAULT_PHASE_TOPIC: PHASE_TYPE}
 RECORD_TIMEOUT_S = 5.0        # default --timeout [s]
 EXCITE_PERIODS = 2            # --excite without --seconds: periods of the excitation
 RECORD_SPIN_S = 0.05          # one spin_once of the recorder at most [s]
-NS_PER_S = 10 ** 9
 STAMP_EPSILON_S = 1e-6        # stamps this close count as equal [s]
 CDR_HEADER_BYTES = 4          # encapsulation header before a message's first field
 CDR_LITTLE_ENDIAN = 1         # second header byte of little-endian CDR
@@ -74,7 +74,7 @@ def add_commands(commands) -> None:
                           "derivation's hold / constant velocity / torque step")
     fit.add_argument('--topic', default=DEFAULT_TOPIC, help='joint-state topic in a bag')
     fit.add_argument('--effort-from-command', action='store_true',
-                     help=f'take the torque from {EFFORT_COMMAND_TOPIC} instead of effort')
+                     help=f'take the torque from {DEFAULT_EFFORT_TOPIC} instead of effort')
     fit.add_argument('--coulomb', action='store_true', help='also fit Coulomb friction')
     fit.add_argument('--robust', action='store_true', help='Huber weighting against outliers')
     fit.add_argument('--json', action='store_true', help='machine-readable output')
@@ -123,11 +123,11 @@ class Progress:
 
 def run_fit(args: argparse.Namespace, arm) -> int:
     """Fit a log and print the estimates."""
-    from arm_kinematics.cli import EXIT_OK, EXIT_USAGE, UsageError
+    from arm_kinematics.cli.main import EXIT_OK, EXIT_USAGE, UsageError
 
     options = {'topic': args.topic}
     if args.effort_from_command:
-        options.update(effort_topic=EFFORT_COMMAND_TOPIC, command_joints=arm.joint_names)
+        options.update(effort_topic=DEFAULT_EFFORT_TOPIC, command_joints=arm.joint_names)
     reading = Progress('reading')
     try:
         log = read_log(args.log, progress=reading, **options)
@@ -198,7 +198,7 @@ class BagRecorder:
     """
 
     def __init__(self, ros, path: pathlib.Path, topic: str, joint_names) -> None:
-        from arm_kinematics.ros_common import COMMAND_QOS, JOINT_STATE_QOS
+        from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import get_typestore, Stores
 
@@ -241,7 +241,7 @@ class BagRecorder:
 
     def latest_position(self):
         """Return the latest joint state's positions [rad] in arm order, or None."""
-        from arm_kinematics.joint_state import JointStateError, select_positions
+        from arm_kinematics.core.joint_state import JointStateError, select_positions
         from rclpy.serialization import deserialize_message
         from sensor_msgs.msg import JointState
 
@@ -274,8 +274,8 @@ class RecordError(Exception):
 
 def run_record(args: argparse.Namespace, arm) -> int:
     """Record the joint states and commands into a new mcap bag (see the module docstring)."""
-    from arm_kinematics.cli import EXIT_FAILED, EXIT_OK, UsageError
-    from arm_kinematics.ros_client import RosClient
+    from arm_kinematics.cli.main import EXIT_FAILED, EXIT_OK, UsageError
+    from arm_kinematics.ros.session import RosClient
     from rclpy.executors import ExternalShutdownException
     from rosbags.rosbag2 import WriterError
 
@@ -331,7 +331,7 @@ def run_record(args: argparse.Namespace, arm) -> int:
 
 def record(ros, recorder: BagRecorder, args: argparse.Namespace, arm) -> None:
     """Spin until the stream covers --seconds (or the excitation); RecordError on a stall."""
-    from arm_kinematics.ros_common import COMMAND_QOS
+    from arm_kinematics.ros.common import COMMAND_QOS
     from std_msgs.msg import String
 
     if not ros.spin_until(lambda: recorder.states > 0, args.timeout):
@@ -342,7 +342,7 @@ def record(ros, recorder: BagRecorder, args: argparse.Namespace, arm) -> None:
         plan = excite(ros, recorder, args, arm)
         if end is None:
             end = plan.end - recorder.first_stamp
-        phases = ros.node.create_publisher(String, PHASE_TOPIC, COMMAND_QOS)
+        phases = ros.node.create_publisher(String, DEFAULT_PHASE_TOPIC, COMMAND_QOS)
         announcements = [(w.begin, w.label) for w in plan.phases] + [
             (w.end, '') for w in plan.phases]
 
@@ -367,10 +367,10 @@ def follow_stream(ros, recorder: BagRecorder, args: argparse.Namespace,
 
 def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     """Send the Fourier excitation from the arm's pose; returns its plan."""
-    from arm_kinematics import experiments
-    from arm_kinematics.identification import fourier_excitation
-    from arm_kinematics.ros_common import COMMAND_QOS
-    from arm_kinematics.sysid_node import trajectory_message
+    from arm_kinematics.identification import experiments
+    from arm_kinematics.identification.per_joint import fourier_excitation
+    from arm_kinematics.ros.common import COMMAND_QOS
+    from arm_kinematics.nodes.sysid_node import trajectory_message
     from trajectory_msgs.msg import JointTrajectory
 
     start = recorder.latest_position()

@@ -11,9 +11,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 import pathlib
 from typing import Any, Mapping, Sequence
 
+import numpy as np
 import yaml
 
 JOINT_COUNT = 5
@@ -22,7 +24,7 @@ GEOMETRY_KEYS = ('l0', 'l1', 'l2', 'l3', 'd1', 'd2')
 POSITIVE_KEYS = ('l1', 'l2')
 PER_JOINT_KEYS = ('lower', 'upper', 'velocity', 'effort')
 
-_PACKAGE_DIR = pathlib.Path(__file__).resolve().parent
+_PACKAGE_DIR = pathlib.Path(__file__).resolve().parents[1]   # the arm_kinematics package
 # Source tree (or symlink install) first, then a colcon install's share/ directory:
 # <prefix>/lib/python3.X/site-packages/arm_kinematics -> <prefix>/share/arm_kinematics.
 _CONFIG_CANDIDATES = (
@@ -33,6 +35,11 @@ _CONFIG_CANDIDATES = (
 
 class ConfigError(ValueError):
     """The arm configuration is missing a key or holds an invalid value (the message names it)."""
+
+
+def is_real_number(value: Any) -> bool:
+    """Tell whether ``value`` is a real number: int, float or numpy scalar, but not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +72,7 @@ class ArmConfig:
     def __post_init__(self) -> None:
         for key in GEOMETRY_KEYS:
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
+            if not is_real_number(value):
                 raise ConfigError(f'geometry.{key} must be a number, got {value!r}')
             if not math.isfinite(value) or value < 0.0:
                 raise ConfigError(f'geometry.{key} must be a finite length >= 0 m, got {value!r}')
@@ -128,7 +135,7 @@ def _joint_floats(key: str, values: Sequence[Any]) -> tuple[float, ...]:
         raise ConfigError(f'joint_limits.{key} needs {JOINT_COUNT} values, got {len(values)}')
     out = []
     for value in values:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not is_real_number(value):
             raise ConfigError(f'joint_limits.{key} must hold numbers, got {value!r}')
         if not math.isfinite(value):
             raise ConfigError(f'joint_limits.{key} must be finite, got {value!r}')

@@ -1,0 +1,1 @@
+"""The pure core: configuration, names, kinematics, joint-state parsing, URDF. No ROS import."""

@@ -1,0 +1,40 @@
+"""
+The package's ROS names and time constants, in one place (plain Python, no ROS import).
+
+Topic and service names are relative, as the nodes create them: a namespace or a remap moves
+them. Logs (rosbag2 files) name topics absolutely; :func:`absolute` gives that form.
+"""
+
+# Frames (REP-103/105).
+BASE_FRAME = 'base_link'
+TOOL_FRAME = 'tool0'
+
+# The arm's state, and ros2_control's command topics (forward_command_controller,
+# joint_trajectory_controller).
+JOINT_STATES_TOPIC = 'joint_states'
+POSITION_COMMAND_TOPIC = 'forward_position_controller/commands'
+EFFORT_COMMAND_TOPIC = 'forward_effort_controller/commands'
+TRAJECTORY_TOPIC = 'joint_trajectory_controller/joint_trajectory'
+CLOCK_TOPIC = '/clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+# fk_node and ik_node.
+EE_POSE_TOPIC = 'ee_pose'
+COMPUTE_FK_SERVICE = 'compute_fk'
+SOLVE_IK_SERVICE = 'solve_ik'
+SOLVE_IK_POSE_SERVICE = 'solve_ik_pose'
+CLICKED_POINT_TOPIC = 'clicked_point'
+
+# sysid_node.
+SYSID_ESTIMATES_TOPIC = 'sysid/estimates'
+SYSID_PHASE_TOPIC = 'sysid/phase'
+SYSID_FIT_SERVICE = 'sysid/fit'
+SYSID_RUN_SERVICE = 'sysid/run_experiments'
+
+# Nanoseconds per second: ROS stamps are (sec, nanosec) pairs.
+NS_PER_S = 1_000_000_000
+
+
+def absolute(name: str) -> str:
+    """Return ``name`` in the root namespace, as a log names its topics (``/joint_states``)."""
+    return name if name.startswith('/') else '/' + name

@@ -1,0 +1,1 @@
+"""Dynamics of the arm and its simulation (the mock arm's physics). No ROS import."""

@@ -1,0 +1,1 @@
+"""System identification: models fitted to torque/state logs, and experiments. No ROS import."""

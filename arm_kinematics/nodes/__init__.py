@@ -1,0 +1,1 @@
+"""The rclpy nodes, one per module: thin glue that parses, calls the core and publishes."""

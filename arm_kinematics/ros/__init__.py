@@ -1,0 +1,1 @@
+"""rclpy helpers shared by the nodes, the CLI and the demo: parameters, QoS, messages, sessions."""
