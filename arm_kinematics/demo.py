@@ -18,20 +18,18 @@ from __future__ import annotations
 
 import math
 import signal
-import subprocess
 import sys
 import time
 from typing import Optional
 
-from ament_index_python.packages import get_package_prefix
 from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_SERVICE
-from arm_kinematics.nodes.mock_hardware import read_true_dynamics
 from arm_kinematics.nodes.sysid_node import comparison_rows, format_comparison
-from arm_kinematics.ros.session import ClientTimeout, RosClient
+from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.mock_truth import read_true_dynamics
+from arm_kinematics.ros.session import ClientTimeout, RosSession
 from arm_kinematics_interfaces.srv import RunExperiments, SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
-from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 # Tool targets in base_link [m], tool pointing down; the last one is out of reach.
@@ -67,7 +65,7 @@ REACHED_MM = 1.0
 class Demo:
     """The demo's ROS side: a client of the three nodes."""
 
-    def __init__(self, ros: RosClient) -> None:
+    def __init__(self, ros: RosSession) -> None:
         self.ros = ros
         self.solve = ros.client(SolveIK, 'solve_ik')
         self.clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
@@ -124,25 +122,16 @@ def distance(a: PoseStamped, b: PoseStamped) -> float:
     return math.dist((p.x, p.y, p.z), (q.x, q.y, q.z))
 
 
-def start_node(executable: str, ros_args: tuple[str, ...]) -> subprocess.Popen:
-    """Start an installed executable of this package, as ``ros2 run arm_kinematics <exe>``."""
-    path = f'{get_package_prefix("arm_kinematics")}/lib/arm_kinematics/{executable}'
-    return subprocess.Popen([path, '--ros-args', *ros_args], stderr=subprocess.PIPE, text=True)
+def stop_nodes(children: list[Child]) -> None:
+    """Ctrl-C every node at once, then wait for each; kill what does not stop."""
+    for child in children:
+        if child.alive():
+            child.process.send_signal(signal.SIGINT)
+    for child in children:
+        child.stop(timeout=STOP_TIMEOUT_S)
 
 
-def stop_nodes(processes: list[subprocess.Popen]) -> None:
-    """Ctrl-C each node and wait for it; kill what does not stop."""
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    for process in processes:
-        try:
-            process.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            process.kill()
-
-
-def move_the_arm(ros: RosClient) -> int:
+def move_the_arm(ros: RosSession) -> int:
     """Click each target; returns the number of targets not reached."""
     demo = Demo(ros)
     demo.wait_until_up()
@@ -156,7 +145,7 @@ def move_the_arm(ros: RosClient) -> int:
     return failures
 
 
-def identify_the_arm(ros: RosClient) -> int:
+def identify_the_arm(ros: RosSession) -> int:
     """Run the identification experiments and print them beside the truth; 1 on failure."""
     print('\nidentification: sysid_node drives the mock (sim time, 10x) through the '
           "derivation's experiments and a Fourier excitation", flush=True)
@@ -165,14 +154,11 @@ def identify_the_arm(ros: RosClient) -> int:
     if not response.success:
         print(f'identification failed: {response.message}')
         return 1
-    reader = Node('arm_kinematics_demo_truth', context=ros.context)
     try:
-        truth = read_true_dynamics(reader)
+        truth = read_true_dynamics(ros)
     except ConfigError as error:
         print(f'demo: {error}', file=sys.stderr)
         return 1
-    finally:
-        reader.destroy_node()
     print(format_comparison(comparison_rows(response, truth)))
     print('(derivation: the handwritten figures for the shoulder; error: relative, or absolute '
           '[N m] where the truth is 0)')
@@ -181,21 +167,23 @@ def identify_the_arm(ros: RosClient) -> int:
 
 def run_with(nodes, job) -> int:
     """Start ``nodes``, run ``job(ros)``, stop them; returns the failures counted."""
-    processes = [start_node(name, args) for name, args in nodes]
+    children = [Child.node(name, *args) for name, args in nodes]
     failures = 0
     try:
-        with RosClient('arm_kinematics_demo') as ros:
+        with RosSession('arm_kinematics_demo') as ros:
             failures += job(ros)
     except ClientTimeout as error:
         print(f'demo: {error}', file=sys.stderr)
         failures += 1
     finally:
-        stop_nodes(processes)
-    for (name, _), process in zip(nodes, processes):
-        errors = process.stderr.read() if process.stderr else ''
-        if process.returncode not in (0, None) or 'Traceback' in errors:
-            print(f'demo: {name} exited with {process.returncode}:\n{errors}', file=sys.stderr)
+        stop_nodes(children)
+    for child in children:
+        errors = child.stderr()
+        if child.returncode != 0 or 'Traceback' in errors:
+            print(f'demo: {child.label} exited with {child.returncode}:\n{errors}',
+                  file=sys.stderr)
             failures += 1
+        child.close()
     return failures
 
 

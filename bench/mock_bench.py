@@ -24,20 +24,16 @@ Run alone: ``. tools/env.sh && python bench/mock_bench.py``.
 from __future__ import annotations
 
 import os
-import pathlib
 import platform
-import shutil
-import signal
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Callable, NamedTuple, Optional
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
 from arm_kinematics.dynamics.simulation import ArmSimulation, PHYSICS_RATE_HZ
+from arm_kinematics.ros.child import Child
 import numpy as np
 
 CORE_STEPS = 20_000          # physics steps per timed core run
@@ -127,55 +123,6 @@ class NodeRow(NamedTuple):
     sim_speed: float                        # simulated seconds per wall second
 
 
-def executable() -> str:
-    """Return the installed entry point of mock_hardware."""
-    from ament_index_python.packages import get_package_prefix
-
-    path = pathlib.Path(get_package_prefix('arm_kinematics')) / 'lib' / 'arm_kinematics'
-    path = path / 'mock_hardware'
-    if not path.is_file():
-        raise RuntimeError(f'{path} is not installed (run make setup, then . tools/env.sh)')
-    return str(path)
-
-
-class Child:
-    """The node's process: output to a temp file, SIGINT to stop, CPU time read from /proc."""
-
-    def __init__(self, argv: list[str]) -> None:
-        self.log = tempfile.TemporaryFile(mode='w+')
-        setpriv = shutil.which('setpriv')
-        prefix = [setpriv, '--pdeathsig', 'TERM', '--'] if setpriv else []
-        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID))
-        self.process = subprocess.Popen(prefix + argv, stdin=subprocess.DEVNULL,
-                                        stdout=self.log, stderr=subprocess.STDOUT, env=env)
-
-    def cpu_seconds(self) -> float:
-        """Return the process' user + system CPU time so far [s]."""
-        try:
-            with open(f'/proc/{self.process.pid}/stat') as file:
-                fields = file.read().rsplit(')', 1)[1].split()
-        except OSError:
-            return 0.0
-        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-    def check_alive(self) -> None:
-        """Raise, with its output, if the process has exited."""
-        if self.process.poll() is not None:
-            self.log.seek(0)
-            raise RuntimeError(f'mock_hardware exited with {self.process.returncode}:\n'
-                               f'{self.log.read()[-2000:]}')
-
-    def stop(self) -> None:
-        """SIGINT, then SIGKILL after STOP_S."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=STOP_S)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-
-
 def interval_stats(values: np.ndarray) -> tuple[float, float, float]:
     """Return p50, p99 and max of the intervals (nan if none)."""
     if len(values) == 0:
@@ -187,47 +134,34 @@ def interval_stats(values: np.ndarray) -> tuple[float, float, float]:
 def measure_node(mode: str, ros_args: list[str]) -> NodeRow:
     """Run mock_hardware with ros_args, record joint_states arrivals, and summarise them."""
     from arm_kinematics.ros.common import JOINT_STATE_QOS
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
+    from arm_kinematics.ros.session import RosSession
     from sensor_msgs.msg import JointState
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID,
-               signal_handler_options=SignalHandlerOptions.NO)
-    node = Node(f'mock_bench_{os.getpid()}', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     arrivals: list[tuple[float, int]] = []
-    node.create_subscription(
-        JointState, 'joint_states',
-        lambda m: arrivals.append((time.monotonic(),
-                                   m.header.stamp.sec * NS + m.header.stamp.nanosec)),
-        JOINT_STATE_QOS)
-    child = Child([executable(), '--ros-args', *ros_args])
-    try:
-        deadline = time.monotonic() + DISCOVERY_S
-        while not arrivals:
+    with RosSession('mock_bench', domain_id=DOMAIN_ID, signal_handlers=False) as ros:
+        ros.node.create_subscription(
+            JointState, 'joint_states',
+            lambda m: arrivals.append((time.monotonic(),
+                                       m.header.stamp.sec * NS + m.header.stamp.nanosec)),
+            JOINT_STATE_QOS)
+        child = Child.node('mock_hardware', *ros_args,
+                           env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID)))
+        try:
+            deadline = time.monotonic() + DISCOVERY_S
+            while not arrivals:
+                child.check_alive()
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'no joint_states within {DISCOVERY_S:g} s')
+                ros.executor.spin_once(timeout_sec=SPIN_STEP_S)
+            ros.spin_for(NODE_WARMUP_S)
+            arrivals.clear()
+            cpu_start, wall_start = child.cpu_seconds(), time.monotonic()
+            ros.spin_for(NODE_MEASURE_S)
+            cpu = (child.cpu_seconds() - cpu_start) / (time.monotonic() - wall_start)
             child.check_alive()
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'no joint_states within {DISCOVERY_S:g} s')
-            executor.spin_once(timeout_sec=SPIN_STEP_S)
-        end_warmup = time.monotonic() + NODE_WARMUP_S
-        while time.monotonic() < end_warmup:
-            executor.spin_once(timeout_sec=SPIN_STEP_S)
-        arrivals.clear()
-        cpu_start, wall_start = child.cpu_seconds(), time.monotonic()
-        while time.monotonic() < wall_start + NODE_MEASURE_S:
-            executor.spin_once(timeout_sec=SPIN_STEP_S)
-        cpu = (child.cpu_seconds() - cpu_start) / (time.monotonic() - wall_start)
-        child.check_alive()
-    finally:
-        child.stop()
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+        finally:
+            child.stop(timeout=STOP_S)
+            child.close()
     wall = np.array([a for a, _ in arrivals])
     stamps = np.array([s for _, s in arrivals])
     stamp_steps = np.diff(stamps) / NS

@@ -67,18 +67,16 @@ import math
 import os
 import pathlib
 import platform
-import shutil
 import signal
 import struct
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Callable, NamedTuple, Optional
 
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import BASE_FRAME
+from arm_kinematics.ros.child import Child, node_executable
 from arm_kinematics.ros.common import JOINT_STATE_QOS, overridable, POSE_QOS, run_node
 import numpy as np
 
@@ -228,55 +226,6 @@ def child_env() -> dict:
     return env
 
 
-def node_executable(name: str) -> str:
-    """Return the installed entry point of an arm_kinematics node."""
-    from ament_index_python.packages import get_package_prefix
-
-    path = pathlib.Path(get_package_prefix('arm_kinematics')) / 'lib' / 'arm_kinematics' / name
-    if not path.is_file():
-        raise RuntimeError(f'{path} is not installed (run make setup, then . tools/env.sh)')
-    return str(path)
-
-
-class Child:
-    """A process of the benchmark: output to a temp file, SIGINT to stop."""
-
-    def __init__(self, label: str, argv: list) -> None:
-        self.label = label
-        self.log = tempfile.TemporaryFile(mode='w+')
-        setpriv = shutil.which('setpriv')
-        prefix = [setpriv, '--pdeathsig', 'TERM', '--'] if setpriv else []
-        self.process = subprocess.Popen(prefix + argv, stdin=subprocess.DEVNULL,
-                                        stdout=self.log, stderr=subprocess.STDOUT,
-                                        env=child_env())
-
-    def check_alive(self) -> None:
-        """Raise (with the tail of its output) if the process has exited."""
-        if self.process.poll() is not None:
-            raise RuntimeError(f'{self.label} exited with {self.process.returncode}:\n'
-                               f'{self.output()}')
-
-    def output(self, lines: int = 20) -> str:
-        """Return the last lines of the process' stdout and stderr."""
-        self.log.seek(0)
-        return ''.join(self.log.readlines()[-lines:])
-
-    def cpu(self) -> float:
-        """CPU time of the process so far [s]."""
-        return process_cpu(self.process.pid)
-
-    def stop(self) -> Optional[int]:
-        """SIGINT, wait up to STOP_S, then SIGKILL; returns the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=STOP_S)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        return self.process.returncode
-
-
 class Children:
     """The children of one exchange; every one is stopped on leaving the block."""
 
@@ -286,12 +235,13 @@ class Children:
 
     def node(self, name: str) -> Child:
         """Start an installed arm_kinematics node."""
-        self.children.append(Child(name, [node_executable(name)]))
+        self.children.append(Child([node_executable(name)], env=child_env(), label=name))
         return self.children[-1]
 
     def bare(self, role: str) -> Child:
         """Start one of our bare processes."""
-        self.children.append(Child(f'bare {role}', [sys.executable, __file__, '--role', role]))
+        self.children.append(Child([sys.executable, __file__, '--role', role], env=child_env(),
+                                   label=f'bare {role}'))
         return self.children[-1]
 
     def __enter__(self) -> 'Children':
@@ -301,8 +251,9 @@ class Children:
         for child in self.children:
             code = child.stop()
             if code != 0:
-                self.notes.append(f'{child.label} exited with {code}: {child.output(5).strip()}')
-            child.log.close()
+                tail = ''.join(child.stderr().splitlines(True)[-5:]).strip()
+                self.notes.append(f'{child.label} exited with {code}: {tail}')
+            child.close()
         self.children.clear()
 
 
@@ -317,8 +268,8 @@ class Usage:
     def snapshot(self) -> tuple:
         """Wall clock, the node's, ours (this process), all our processes' and machine CPU."""
         ours = process_cpu(os.getpid())
-        node = self.node.cpu()
-        everyone = ours + sum(child.cpu() for child in self.children.children)
+        node = self.node.cpu_seconds()
+        everyone = ours + sum(child.cpu_seconds() for child in self.children.children)
         return (time.perf_counter(), node, ours, everyone) + machine_cpu()
 
     def add(self, before: tuple, after: tuple, exchanges: int) -> None:
@@ -448,50 +399,31 @@ def foreign_cpu(children: Children) -> dict:
 # Our side: a private context per exchange
 # ---------------------------------------------------------------------------------------------
 
-class Ros:
-    """A private context (our domain, no signal handlers), one node and an executor."""
+def ros_session(name: str):
+    """Open a private session in our domain, SIGINT left to Python (the children get it)."""
+    from arm_kinematics.ros.session import RosSession
 
-    def __init__(self, name: str) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.signals import SignalHandlerOptions
+    return RosSession(name, domain_id=DOMAIN_ID, signal_handlers=False)
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node(f'{name}_{os.getpid()}', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
 
-    def __enter__(self) -> 'Ros':
-        return self
+def spin_until(ros, predicate: Callable[[], bool], children: tuple, what: str) -> None:
+    """Spin until ``predicate()``; RuntimeError after DISCOVERY_S or if a child exits."""
+    deadline = time.monotonic() + DISCOVERY_S
+    while not predicate():
+        for child in children:
+            child.check_alive()
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'{what}: not within {DISCOVERY_S:g} s')
+        ros.executor.spin_once(timeout_sec=0.05)
 
-    def __exit__(self, *_) -> None:
-        import rclpy
 
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
-
-    def spin_until(self, predicate: Callable[[], bool], children: tuple, what: str) -> None:
-        """Spin until ``predicate()``; RuntimeError after DISCOVERY_S or if a child exits."""
-        deadline = time.monotonic() + DISCOVERY_S
-        while not predicate():
-            for child in children:
-                child.check_alive()
-            if time.monotonic() > deadline:
-                raise RuntimeError(f'{what}: not within {DISCOVERY_S:g} s')
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def check_alone(self, names: tuple) -> None:
-        """Raise RuntimeError if another run shares our domain (a node name seen twice)."""
-        seen = self.node.get_node_names()
-        twice = [name for name in names if seen.count(name) > 1]
-        if twice:
-            raise RuntimeError(f'ROS_DOMAIN_ID {DOMAIN_ID} is in use by another run '
-                               f'({", ".join(twice)} seen twice): run again')
+def check_alone(ros, names: tuple) -> None:
+    """Raise RuntimeError if another run shares our domain (a node name seen twice)."""
+    seen = ros.node.get_node_names()
+    twice = [name for name in names if seen.count(name) > 1]
+    if twice:
+        raise RuntimeError(f'ROS_DOMAIN_ID {DOMAIN_ID} is in use by another run '
+                           f'({", ".join(twice)} seen twice): run again')
 
 
 class Row(NamedTuple):
@@ -541,7 +473,7 @@ def ik_requests(count: int) -> list:
     return requests
 
 
-def call_block(ros: Ros, client, requests: list, count: int, start: int) -> tuple:
+def call_block(ros, client, requests: list, count: int, start: int) -> tuple:
     """``count`` sequential calls: (round trips [s], elapsed [s], answers without success)."""
     times, failed = [], 0
     executor, clock = ros.executor, time.perf_counter
@@ -561,7 +493,7 @@ def alternating(keys: tuple, blocks: int) -> list:
     return [key for round_ in range(blocks) for key in (keys if round_ % 2 == 0 else keys[::-1])]
 
 
-def service_blocks(ros: Ros, servers: dict, children: Children, redo: Redo) -> dict:
+def service_blocks(ros, servers: dict, children: Children, redo: Redo) -> dict:
     """Call in alternating blocks: {kind: (round trips, elapsed, failed, usage)}."""
     results = {kind: ([], 0.0, 0, Usage(servers[kind][0], children)) for kind in servers}
     for index, kind in enumerate(alternating(tuple(servers), SERVICE_BLOCKS)):
@@ -595,7 +527,7 @@ def service_rows(notes: list, start: float) -> list[Row]:
     ik_calls = ik_requests(IK_TARGETS)
     labels = {BARE: 'bare std_srvs/Trigger', EXTRA: 'bare SolveIK, canned',
               NODE: 'ik_node SolveIK'}
-    with Children() as children, Ros('nodes_bench_client') as ros:
+    with Children() as children, ros_session('nodes_bench_client') as ros:
         servers = {
             BARE: (children.bare('trigger'), ros.node.create_client(Trigger, TRIGGER_SERVICE),
                    [Trigger.Request()]),
@@ -605,8 +537,8 @@ def service_rows(notes: list, start: float) -> list[Row]:
                    ik_calls),
         }
         for process, client, _ in servers.values():
-            ros.spin_until(client.service_is_ready, (process,), f'{client.srv_name} ready')
-        ros.check_alone(('ik_node', 'bare_trigger', 'bare_solve_ik'))
+            spin_until(ros, client.service_is_ready, (process,), f'{client.srv_name} ready')
+        check_alone(ros, ('ik_node', 'bare_trigger', 'bare_solve_ik'))
         for process, client, requests in servers.values():
             _, _, failed = call_block(ros, client, requests, SERVICE_WARMUP, 0)
             if failed:
@@ -667,14 +599,14 @@ class Poller:
     executor uses it; None where this rclpy does not have it (the executor is used then).
     """
 
-    def __init__(self, ros: 'Ros', subscription, on_raw: Callable[[bytes], None]) -> None:
+    def __init__(self, ros, subscription, on_raw: Callable[[bytes], None]) -> None:
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
         self.context, self.subscription, self.on_raw = ros.context, subscription, on_raw
         self.wait_set = rclpy_implementation.WaitSet(1, 0, 0, 0, 0, 0, ros.context.handle)
 
     @classmethod
-    def make(cls, ros: 'Ros', subscription, on_raw) -> Optional['Poller']:
+    def make(cls, ros, subscription, on_raw) -> Optional['Poller']:
         """Return a Poller, or None if this rclpy lacks what it uses."""
         try:
             poller = cls(ros, subscription, on_raw)
@@ -754,7 +686,7 @@ def publish_paced(path: Path, pool: list, rate: float, seconds: float,
     return sends, late
 
 
-def drain(ros: Ros, sink: Sink, expected: int) -> None:
+def drain(ros, sink: Sink, expected: int) -> None:
     """Spin until ``expected`` poses came, none came for QUIET_S, or DRAIN_S passed."""
     start = time.perf_counter()
     while len(sink.received) < expected:
@@ -764,7 +696,7 @@ def drain(ros: Ros, sink: Sink, expected: int) -> None:
         ros.executor.spin_once(timeout_sec=0.01)
 
 
-def first_pose(ros: Ros, path: Path, pool: list) -> None:
+def first_pose(ros, path: Path, pool: list) -> None:
     """Publish until a pose comes back: the whole path is matched."""
     path.sink.start(WARMUP_TAG)
     deadline = time.monotonic() + DISCOVERY_S
@@ -782,7 +714,7 @@ def first_pose(ros: Ros, path: Path, pool: list) -> None:
             ros.executor.spin_once(timeout_sec=0.01)
 
 
-def qos_differences(ros: Ros) -> list[str]:
+def qos_differences(ros) -> list[str]:
     """Compare the reliability and durability of fk_node's and the relay's endpoints."""
     def policies(topic: str, node_name: str, publishers: bool) -> list:
         infos = (ros.node.get_publishers_info_by_topic(topic) if publishers
@@ -836,7 +768,7 @@ class Measured:
         self.losses.append((segment.lost, others_share([usage])))
 
 
-def run_segment(ros: Ros, path: Path, pool: list, rate: float, tag: int,
+def run_segment(ros, path: Path, pool: list, rate: float, tag: int,
                 children: Children) -> tuple[Segment, Usage]:
     """One measured segment: publish, drain, match the poses by stamp."""
     path.process.check_alive()
@@ -870,7 +802,7 @@ def topic_rows(notes: list, start: float) -> list[Row]:
                           reliability=ReliabilityPolicy.RELIABLE)
     pool = joint_states(POOL)
     rows = []
-    with Children() as children, Ros('nodes_bench_driver') as ros:
+    with Children() as children, ros_session('nodes_bench_driver') as ros:
         paths = {}
         for kind, label, process, (input_topic, output_topic) in (
                 (BARE, 'bare relay', children.bare('relay'), (RELAY_INPUT, RELAY_OUTPUT)),
@@ -884,11 +816,11 @@ def topic_rows(notes: list, start: float) -> list[Row]:
                 subscription, sink,
                 poller or (lambda timeout: ros.executor.spin_once(timeout_sec=timeout)))
         for path in paths.values():
-            ros.spin_until(lambda: (path.publisher.get_subscription_count() >= 1
-                                    and path.subscription.get_publisher_count() >= 1),
-                           (path.process,), f'{path.label} matched')
+            spin_until(ros, lambda: (path.publisher.get_subscription_count() >= 1
+                                     and path.subscription.get_publisher_count() >= 1),
+                       (path.process,), f'{path.label} matched')
             first_pose(ros, path, pool)
-        ros.check_alone(('fk_node', 'bare_relay'))
+        check_alone(ros, ('fk_node', 'bare_relay'))
         notes += [f'QoS differs (or is not known), the comparison may not be fair: {difference}'
                   for difference in qos_differences(ros)]
         tags = iter(range(WARMUP_TAG + 1, 1 << 31))

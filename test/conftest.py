@@ -12,9 +12,19 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 
 @pytest.fixture
+def ros():
+    """Yield a private ROS session (context, probe node ``ros.node``, executor), then close it."""
+    from arm_kinematics.ros.session import RosSession
+
+    session = RosSession('test_probe')
+    yield session
+    session.close()
+
+
+@pytest.fixture
 def children():
     """Start child processes through this list; each is killed at the end, pass or fail."""
     started: list = []
     yield started
     for child in started:
-        child.kill()
+        child.close()

@@ -18,7 +18,7 @@ so does every load generator, so the node competes for the CPU as it would on a 
   stamps received). The node's VmRSS (/proc/<pid>/status) is sampled every RSS_PERIOD_S;
   growth is the largest sample after ``warmup_s`` minus the one at ``warmup_s``.
 * ik_node: ``clients`` child processes, each with its own rclpy context, node and executor
-  (arm_kinematics.ros.session.RosClient), start together (a stdin barrier) and make sequential
+  (arm_kinematics.ros.session.RosSession), start together (a stdin barrier) and make sequential
   ``solve_ik`` calls; every ``BAD_EVERY``-th request is bad (a NaN target, an infinite pitch,
   out of reach, inside the offset cylinder, a seed missing joints, of mismatched lengths, of
   unknown joints only, or with a NaN), each with the error code it must get. Good requests are
@@ -37,23 +37,21 @@ process dies (PR_SET_PDEATHSIG).
 from __future__ import annotations
 
 import argparse
-import ctypes
 import dataclasses
 import json
 import math
 import os
-import signal
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 from typing import Callable, Optional, Sequence
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_base_to_tool_batch, fk_position
+from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.session import RosSession
 import numpy as np
-from ros_harness import DEADLINE_S, INSTALL_LIB, RosHarness
+from ros_harness import DEADLINE_S
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
@@ -77,7 +75,7 @@ IK_CALL_TIMEOUT_S = 10.0
 # every client of a service every answer, each dropping the others' only as it takes them:
 # a client 10 answers behind loses its own.
 CLIENT_DEPTH = 1000
-# The services default, for the soak's figure of what RosClient as it is loses.
+# The services default, for the soak's figure of what RosSession as it is loses.
 SERVICES_DEFAULT_DEPTH = 10
 # Wall-clock allowance per IK request, on top of DEADLINE_S, for a whole run [s].
 IK_RUN_ALLOWANCE_S = 0.02
@@ -92,84 +90,13 @@ RELIABLE_PATH = (
     '-p', f'qos_overrides./ee_pose.publisher.depth:={PATH_DEPTH}')
 # fk_node's /diagnostics period in the load runs (its count of joint states taken) [s].
 LOAD_DIAGNOSTICS = ('-p', 'diagnostics_period:=0.25')
-_PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:   # runs in the child between fork and exec
-    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-class Child:
-    """A child process, output in temporary files, killed by the kernel if this process dies."""
-
-    def __init__(self, argv: Sequence[str], env: Optional[dict] = None,
-                 stdin: bool = False) -> None:
-        self.argv = list(argv)
-        self._out = tempfile.TemporaryFile(mode='w+')
-        self._err = tempfile.TemporaryFile(mode='w+')
-        self.process = subprocess.Popen(
-            self.argv, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
-            stdout=self._out, stderr=self._err, env=env if env is not None else os.environ.copy(),
-            text=True, preexec_fn=_die_with_parent)
-
-    @classmethod
-    def node(cls, executable: str, *ros_args: str, env: Optional[dict] = None,
-             prefix: Sequence[str] = ()) -> 'Child':
-        """Start an installed node; ``prefix`` is e.g. ``ip netns exec NAME``."""
-        path = INSTALL_LIB / executable
-        if not path.is_file():
-            raise RuntimeError(f'{path} is not installed (run make setup)')
-        return cls([*prefix, str(path), '--ros-args', *ros_args], env=env)
-
-    @classmethod
-    def script(cls, *args: str, stdin: bool = False, env: Optional[dict] = None,
-               prefix: Sequence[str] = ()) -> 'Child':
-        """Start this file with a subcommand, in this interpreter."""
-        return cls([*prefix, sys.executable, os.path.abspath(__file__), *args], env=env,
-                   stdin=stdin)
-
-    @property
-    def pid(self) -> int:
-        """Return the process id (the node's own: the wheels' bootstrap re-executes in place)."""
-        return self.process.pid
-
-    def alive(self) -> bool:
-        """Return True while the process runs."""
-        return self.process.poll() is None
-
-    def stdout(self) -> str:
-        """Return everything the child printed so far."""
-        self._out.seek(0)
-        return self._out.read()
-
-    def stderr(self) -> str:
-        """Return everything the child wrote on stderr so far."""
-        self._err.seek(0)
-        return self._err.read()
-
-    def kill(self) -> None:
-        """SIGKILL the child (kill -9) and reap it."""
-        if self.alive():
-            self.process.kill()
-        self.process.wait(timeout=DEADLINE_S)
-
-    def stop(self, signum: int = signal.SIGINT) -> Optional[int]:
-        """Send ``signum`` (Ctrl-C), kill after DEADLINE_S; returns the exit code."""
-        if self.alive():
-            self.process.send_signal(signum)
-        try:
-            self.process.wait(timeout=DEADLINE_S)
-        except subprocess.TimeoutExpired:
-            self.kill()
-        return self.process.returncode
-
-    def wait(self, timeout: float) -> bool:
-        """Wait up to ``timeout`` s for the child to exit; returns True if it did."""
-        try:
-            self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return False
-        return True
+def script(*args: str, stdin: bool = False, env: Optional[dict] = None,
+           prefix: Sequence[str] = ()) -> Child:
+    """Start this file with a subcommand, in this interpreter, as a child."""
+    return Child([*prefix, sys.executable, os.path.abspath(__file__), *args], env=env,
+                 stdin=stdin, label=args[0])
 
 
 def vm_rss_kib(pid: int) -> Optional[int]:
@@ -192,14 +119,14 @@ def percentiles(values: Sequence[float]) -> tuple[float, float]:
     return float(p50), float(p99)
 
 
-def subscription_reliability(harness: RosHarness, topic: str, node_name: str) -> str:
+def subscription_reliability(harness: RosSession, topic: str, node_name: str) -> str:
     """Reliability (RELIABLE / BEST_EFFORT) of ``node_name``'s subscription of ``topic``."""
     from rclpy.qos import ReliabilityPolicy
 
     found: list = []
 
     def look() -> bool:
-        found[:] = [info for info in harness.probe.get_subscriptions_info_by_topic(topic)
+        found[:] = [info for info in harness.node.get_subscriptions_info_by_topic(topic)
                     if info.node_name == node_name]
         return bool(found)
 
@@ -346,12 +273,12 @@ def fk_load(seconds: float, rate: float = 1000.0, warmup_s: Optional[float] = No
     figures = FKLoad(rate, seconds, f'{reliability} depth {depth}', tuple(node_args),
                      warmup_s=min(3.0, seconds / 3) if warmup_s is None else warmup_s)
     node = Child.node('fk_node', *node_args, *LOAD_DIAGNOSTICS)
-    harness = RosHarness()
+    harness = RosSession('test_probe')
     publisher = None
     try:
         sink = PoseSink()
         reports = harness.collect(DiagnosticArray, '/diagnostics')
-        subscription = harness.probe.create_subscription(
+        subscription = harness.node.create_subscription(
             PoseStamped, 'ee_pose', sink.on_pose,
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SINK_DEPTH,
                        reliability=ReliabilityPolicy.RELIABLE))
@@ -359,9 +286,9 @@ def fk_load(seconds: float, rate: float = 1000.0, warmup_s: Optional[float] = No
             raise RuntimeError(f'fk_node did not come up: {node.stderr()[-2000:]}')
         figures.subscription_reliability = subscription_reliability(
             harness, '/joint_states', 'fk_node')
-        publisher = Child.script('publish', '--rate', str(rate), '--seconds', str(seconds),
-                                 '--reliability', reliability, '--depth', str(depth),
-                                 stdin=True)
+        publisher = script('publish', '--rate', str(rate), '--seconds', str(seconds),
+                           '--reliability', reliability, '--depth', str(depth),
+                           stdin=True)
         # Warm-up messages (stamp sec 0) until one pose is back: the whole path is matched.
         if not harness.spin_until(lambda: sink.warmup > 0 or not publisher.alive()):
             raise RuntimeError(f'no pose for the warm-up messages: {publisher.stderr()[-2000:]}')
@@ -410,7 +337,6 @@ def fk_load(seconds: float, rate: float = 1000.0, warmup_s: Optional[float] = No
 
 def publish_main(args: argparse.Namespace) -> int:
     """Child: publish joint_states at args.rate Hz for args.seconds s (after 'go' on stdin)."""
-    from arm_kinematics.ros.session import RosClient
     from builtin_interfaces.msg import Time
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -423,7 +349,7 @@ def publish_main(args: argparse.Namespace) -> int:
     reliability = (ReliabilityPolicy.RELIABLE if args.reliability == 'reliable'
                    else ReliabilityPolicy.BEST_EFFORT)
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth, reliability=reliability)
-    with RosClient('load_joint_state_publisher') as ros:
+    with RosSession('load_joint_state_publisher') as ros:
         publisher = ros.node.create_publisher(JointState, 'joint_states', qos)
         if not ros.spin_until(lambda: publisher.get_subscription_count() >= 1, DEADLINE_S):
             print('publish: nobody subscribed to joint_states', file=sys.stderr)
@@ -541,7 +467,7 @@ def check_ik_answer(kind: str, code_name: str, target, response) -> Optional[str
 
 def ik_client_main(args: argparse.Namespace) -> int:
     """Child: say ready, wait for 'go' on stdin, make the calls, print a JSON summary."""
-    from arm_kinematics.ros.session import ClientTimeout, RosClient
+    from arm_kinematics.ros.session import ClientTimeout
     from arm_kinematics_interfaces.srv import SolveIK
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -552,7 +478,7 @@ def ik_client_main(args: argparse.Namespace) -> int:
     latencies: list = []
     timeouts = 0
     consecutive_timeouts = 0
-    with RosClient(f'ik_load_client_{args.index}') as ros:
+    with RosSession(f'ik_load_client_{args.index}') as ros:
         client = ros.node.create_client(
             SolveIK, 'solve_ik', qos_profile=QoSProfile(
                 history=HistoryPolicy.KEEP_LAST, depth=args.depth,
@@ -650,15 +576,15 @@ def ik_load(requests: int, clients: int = 4, depth: int = CLIENT_DEPTH) -> IKLoa
 
     figures = IKLoad(requests, clients, depth)
     node = Child.node('ik_node')
-    harness = RosHarness()
+    harness = RosSession('test_probe')
     children: list[Child] = []
     try:
-        client = harness.probe.create_client(SolveIK, 'solve_ik')
+        client = harness.node.create_client(SolveIK, 'solve_ik')
         harness.call(client, SolveIK.Request(target=Point(x=0.25, y=0.05, z=0.05)))
         shares = [requests // clients + (k < requests % clients) for k in range(clients)]
-        children = [Child.script('ik-client', '--requests', str(n), '--index', str(k),
-                                 '--depth', str(depth),
-                                 stdin=True) for k, n in enumerate(shares)]
+        children = [script('ik-client', '--requests', str(n), '--index', str(k),
+                           '--depth', str(depth),
+                           stdin=True) for k, n in enumerate(shares)]
 
         def ready() -> bool:
             return all('ready' in c.stdout() or not c.alive() for c in children)
@@ -770,7 +696,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(ik.summary(), flush=True)
     problems += ik.problems()
     lossy = ik_load(args.ik_requests // 5, args.clients, depth=SERVICES_DEFAULT_DEPTH)
-    print('with the services default QoS in the clients, as RosClient creates them '
+    print('with the services default QoS in the clients, as RosSession creates them '
           '(reported, not checked):', flush=True)
     print(lossy.summary(), flush=True)
     for problem in problems:

@@ -5,21 +5,14 @@ import subprocess
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
 import numpy as np
-import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, RosHarness
+from ros_harness import DEADLINE_S, INSTALL_LIB
 from sensor_msgs.msg import JointState
 
 ARM = default_config()
 CLI = str(INSTALL_LIB / 'arm-kinematics')
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def cli(*args, wait=DEADLINE_S):
@@ -27,7 +20,7 @@ def cli(*args, wait=DEADLINE_S):
 
 
 def test_call_ik_answers_from_the_running_node():
-    node = NodeProcess('ik_node')
+    node = Child.node('ik_node')
     try:
         done = cli('call-ik', 0.25, 0.05, 0.05, '--json', '--timeout', DEADLINE_S,
                    wait=2 * DEADLINE_S)
@@ -50,11 +43,11 @@ def test_call_ik_without_a_node_times_out_with_a_message():
 
 
 def test_echo_pose_prints_the_poses_fk_node_publishes(ros):
-    node = NodeProcess('fk_node')
+    node = Child.node('fk_node')
     echo = subprocess.Popen([CLI, 'echo-pose', '--count', '2', '--json'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
         state = JointState(name=list(ARM.joint_names), position=[0.1, -0.2, 0.3, 0.4, 0.5])
         assert ros.publish_until(publisher, state, lambda: echo.poll() is not None)
         out, err = echo.communicate(timeout=DEADLINE_S)
@@ -76,7 +69,7 @@ def test_echo_pose_gives_up_after_its_timeout():
 
 def test_mock_params_prints_the_running_mocks_truth():
     from arm_kinematics.dynamics.per_joint import load_dynamics
-    node = NodeProcess('mock_hardware', '-p', 'dynamics.damping:=[0.05, 0.09, 0.04, 0.01, 0.005]')
+    node = Child.node('mock_hardware', '-p', 'dynamics.damping:=[0.05, 0.09, 0.04, 0.01, 0.005]')
     try:
         done = cli('mock-params', '--json', '--timeout', DEADLINE_S, wait=2 * DEADLINE_S)
     finally:

@@ -16,9 +16,10 @@ from arm_kinematics.cli import main as cli
 from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
 from arm_kinematics.logs.joint_log import read_log
+from arm_kinematics.ros.child import Child
 import numpy as np
 import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB, NodeProcess, REPO
+from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from rosbags.rosbag2 import Reader
 
 EXAMPLE = REPO / 'msg_examples' / 'mock_log'
@@ -31,8 +32,8 @@ STEP_S = 0.01                    # the mock's joint states: 100 Hz
 
 @pytest.fixture
 def mock():
-    node = NodeProcess('mock_hardware', '-p', 'use_sim_time:=true', '-p',
-                       'real_time_factor:=10.0')
+    node = Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p',
+                      'real_time_factor:=10.0')
     yield node
     node.stop()               # its own clean exit is test_mock_hardware's to check
 

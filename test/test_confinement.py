@@ -33,15 +33,16 @@ import subprocess
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
+from arm_kinematics.ros.session import RosSession
 from arm_kinematics_interfaces.srv import ComputeFK
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB, REPO, RosHarness
+from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from sensor_msgs.msg import JointState
 import soak_load
-from soak_load import Child
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
@@ -124,17 +125,17 @@ def test_nothing_leaves_the_machine_with_the_projects_environment(tcpdump, child
     assert 'ROS_STATIC_PEERS' not in os.environ
     up, down = host_interfaces()
     capture = Capture(up, tmp_path)
-    ros = RosHarness()
+    ros = RosSession('test_probe')
     try:
         fk = Child.node('fk_node')
         ik = Child.node('ik_node')
         children.extend((fk, ik))
         # Publisher and subscriber (this process) with fk_node, and a service call.
         poses = ros.collect(PoseStamped, 'ee_pose')
-        publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
         state = JointState(name=NAMES, position=soak_load.FIXED_Q)
         assert ros.publish_until(publisher, state, lambda: len(poses) >= 3)
-        client = ros.probe.create_client(ComputeFK, 'compute_fk')
+        client = ros.node.create_client(ComputeFK, 'compute_fk')
         assert ros.call(client, ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5)).success
         # The CLI, a process of its own, with ik_node and fk_node.
         echo = Child([*cli_command(), 'echo-pose', '--count', '2', '--json', '--timeout',
@@ -246,7 +247,7 @@ def test_two_hosts_in_namespaces_pose_and_ik_answer_cross_the_veth_only(
         veth = Capture([f'{arm}v'], tmp_path / 'veth', prefix=in_arm, direction='inout')
         children.append(Child.node('fk_node', env=nodes_env, prefix=in_nodes))
         children.append(Child.node('ik_node', env=nodes_env, prefix=in_nodes))
-        children.append(Child.script(
+        children.append(soak_load.script(
             'publish', '--rate', '50', '--seconds', str(CROSS_TIMEOUT_S + DEADLINE_S),
             '--reliability', 'reliable', '--depth', '10', '--fixed', '--no-barrier',
             env=arm_env, prefix=in_arm))

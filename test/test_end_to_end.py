@@ -12,11 +12,11 @@ import math
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
+from arm_kinematics.ros.child import Child
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
-import pytest
 from rclpy.parameter import Parameter
-from ros_harness import DEADLINE_S, NodeProcess, RosHarness
+from ros_harness import DEADLINE_S
 
 ARRIVED_M = 1e-3                  # the tolerance on the tool position [m]
 HOLD_S = 1.0                      # simulated time the arm must then stay there [s]
@@ -24,13 +24,6 @@ SIM_EPOCH_LIMIT_S = 1000.0        # sim time starts at 0: stamps below this are 
 CLICK_PERIOD_S = 0.5              # re-click until the arm arrives (discovery may drop one) [s]
 TARGETS = [(0.25, 0.05, 0.05), (0.2, -0.1, 0.12), (0.15, 0.2, 0.08)]
 NS = 10 ** 9
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def click(x, y, z):
@@ -64,14 +57,14 @@ def test_clicked_points_move_the_simulated_arm_there_in_one_process(ros):
     sim_time = Parameter('use_sim_time', value=True)
     # Reliable joint_states (as ros2_control's broadcaster) reach best-effort and reliable
     # subscriptions alike, whatever QoS overrides other tests of this session left behind.
-    ros.node(MockHardware, parameter_overrides=[
+    ros.add_node(MockHardware, parameter_overrides=[
         sim_time, Parameter('real_time_factor', value=0.0),
         Parameter('qos_overrides./joint_states.publisher.reliability', value='reliable')])
-    ros.node(FKNode, parameter_overrides=[sim_time])
-    ik_node = ros.node(IKNode, parameter_overrides=[
+    ros.add_node(FKNode, parameter_overrides=[sim_time])
+    ik_node = ros.add_node(IKNode, parameter_overrides=[
         sim_time, Parameter('command_on_click', value=True)])
     poses = ros.collect(PoseStamped, 'ee_pose')
-    clicks = ros.probe.create_publisher(PointStamped, 'clicked_point', 10)
+    clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
     ros.wait_for_subscribers(clicks)
     for target in TARGETS:
         move_to(ros, clicks, poses, target)
@@ -80,17 +73,17 @@ def test_clicked_points_move_the_simulated_arm_there_in_one_process(ros):
 
 def test_clicked_point_moves_the_arm_with_each_node_in_its_own_process(ros):
     nodes = [
-        NodeProcess('mock_hardware', '-p', 'use_sim_time:=true', '-p', 'real_time_factor:=0.0'),
-        NodeProcess('fk_node', '-p', 'use_sim_time:=true'),
-        NodeProcess('ik_node', '-p', 'use_sim_time:=true', '-p', 'command_on_click:=true'),
+        Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p', 'real_time_factor:=0.0'),
+        Child.node('fk_node', '-p', 'use_sim_time:=true'),
+        Child.node('ik_node', '-p', 'use_sim_time:=true', '-p', 'command_on_click:=true'),
     ]
     try:
         poses = ros.collect(PoseStamped, 'ee_pose')
-        clicks = ros.probe.create_publisher(PointStamped, 'clicked_point', 10)
+        clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
         ros.wait_for_subscribers(clicks)
         move_to(ros, clicks, poses, TARGETS[0])
     finally:
-        results = [node.stop() for node in nodes]
+        results = [(node.stop(), node.stderr()) for node in nodes]
     for code, err in results:
         assert code == 0, err
         assert 'Traceback' not in err

@@ -13,18 +13,11 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import RosHarness
+
 from sensor_msgs.msg import JointState
 
 TRUTH = load_dynamics()
 FAST_DIAGNOSTICS = {'stale_timeout': 0.3, 'diagnostics_period': 0.1}
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def overrides(values):
@@ -36,8 +29,8 @@ def stamp_ns(message):
 
 
 def test_a_frozen_mock_is_diagnosed_and_poses_resume_by_themselves(ros):
-    mock = ros.node(MockHardware)
-    fk = ros.node(FKNode, parameter_overrides=overrides(FAST_DIAGNOSTICS))
+    mock = ros.add_node(MockHardware)
+    fk = ros.add_node(FKNode, parameter_overrides=overrides(FAST_DIAGNOSTICS))
     poses = ros.collect(PoseStamped, 'ee_pose')
     reports = ros.collect(DiagnosticArray, '/diagnostics')
 
@@ -58,8 +51,8 @@ def test_a_frozen_mock_is_diagnosed_and_poses_resume_by_themselves(ros):
 
 def test_dropped_and_late_joint_states_each_still_get_their_pose(ros):
     faults = {'fault_drop_fraction': 0.2, 'fault_latency': 0.02, 'seed': 3}
-    ros.node(MockHardware, parameter_overrides=overrides(faults))
-    ros.node(FKNode)
+    ros.add_node(MockHardware, parameter_overrides=overrides(faults))
+    ros.add_node(FKNode)
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     poses = ros.collect(PoseStamped, 'ee_pose')
     assert ros.spin_until(lambda: len(states) > 300, timeout=20.0)

@@ -5,24 +5,18 @@ import math
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_base_to_tool, quaternion_to_matrix
 from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
 from arm_kinematics_interfaces.srv import ComputeFK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
-from ros_harness import NodeProcess, RosHarness
+
 from sensor_msgs.msg import JointState
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def joint_state(names, positions, stamp_ns=0):
@@ -41,9 +35,9 @@ def pose_matrix(pose):
 
 def started_fk_node(ros):
     """fk_node in the harness, with the probe's joint_states publisher and ee_pose list matched."""
-    node = ros.node(FKNode)
+    node = ros.add_node(FKNode)
     poses = ros.collect(PoseStamped, 'ee_pose')
-    publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+    publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
     ros.wait_for_subscribers(publisher)
     ros.wait_for_subscribers(node.pose_publisher)
     return poses, publisher
@@ -84,8 +78,8 @@ def test_bad_joint_states_give_no_pose_and_the_node_goes_on(ros, bad):
 
 
 def test_compute_fk_service(ros):
-    ros.node(FKNode)
-    client = ros.probe.create_client(ComputeFK, 'compute_fk')
+    ros.add_node(FKNode)
+    client = ros.node.create_client(ComputeFK, 'compute_fk')
     q = [0.3, -0.2, 0.5, 0.1, -0.4]
     request = ComputeFK.Request(joint_names=NAMES[::-1], positions=q[::-1])
     response = ros.call(client, request)
@@ -98,17 +92,18 @@ def test_compute_fk_service(ros):
 
 
 def test_installed_fk_node_runs_as_a_process_and_stops_cleanly(ros):
-    node = NodeProcess('fk_node')
+    node = Child.node('fk_node')
     try:
-        client = ros.probe.create_client(ComputeFK, 'compute_fk')
+        client = ros.node.create_client(ComputeFK, 'compute_fk')
         response = ros.call(client, ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5))
         assert response.success
         assert response.pose.pose.position.x == pytest.approx(0.48)
         poses = ros.collect(PoseStamped, 'ee_pose')
-        publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+        publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
         assert ros.publish_until(publisher, joint_state(NAMES, [0.0] * 5), lambda: poses)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 0, err
     assert 'Traceback' not in err
 
@@ -117,10 +112,10 @@ def test_stale_input_is_diagnosed_and_recovery_is_automatic(ros):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.parameter import Parameter
     settings = {'stale_timeout': 0.3, 'diagnostics_period': 0.1}
-    node = ros.node(FKNode, parameter_overrides=[Parameter(k, value=v)
-                                                 for k, v in settings.items()])
+    node = ros.add_node(FKNode, parameter_overrides=[Parameter(k, value=v)
+                                                     for k, v in settings.items()])
     reports = ros.collect(DiagnosticArray, '/diagnostics')
-    publisher = ros.probe.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
+    publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
     ros.wait_for_subscribers(publisher)
     ros.wait_for_subscribers(node.diagnostics_publisher)
 
@@ -146,8 +141,8 @@ def test_joint_state_qos_can_be_made_reliable_by_parameter(ros):
     from rclpy.parameter import Parameter
     from rclpy.qos import ReliabilityPolicy
     override = 'qos_overrides./joint_states.subscription.reliability'
-    node = ros.node(FKNode, parameter_overrides=[Parameter(override, value='reliable')])
-    assert ros.spin_until(lambda: ros.probe.get_subscriptions_info_by_topic('/joint_states'))
-    (info,) = [i for i in ros.probe.get_subscriptions_info_by_topic('/joint_states')
+    node = ros.add_node(FKNode, parameter_overrides=[Parameter(override, value='reliable')])
+    assert ros.spin_until(lambda: ros.node.get_subscriptions_info_by_topic('/joint_states'))
+    (info,) = [i for i in ros.node.get_subscriptions_info_by_topic('/joint_states')
                if i.node_name == node.get_name()]
     assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE

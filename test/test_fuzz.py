@@ -1,7 +1,7 @@
 """
 Fuzzing every subscription, service and parameter callback of fk_node and ik_node directly.
 
-The nodes are built in a RosHarness context and their callbacks called with hypothesis-made
+The nodes are built in a RosSession context and their callbacks called with hypothesis-made
 messages: any float (NaN, ±inf, huge, subnormal, -0.0), any lengths, names from the arm's,
 near misses and arbitrary text, any stamps. Nothing may escape a callback; every failed
 answer has a non-empty message and an error code of its .srv (never INTERNAL_ERROR, which
@@ -19,6 +19,7 @@ from arm_kinematics.core.joint_state import MAX_ABS_VALUE, MAX_JOINT_NAMES
 from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
+from arm_kinematics.ros.session import RosSession
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
@@ -26,7 +27,6 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import RosHarness
 from sensor_msgs.msg import JointState
 
 ARM = default_config()
@@ -107,9 +107,9 @@ def finite(*values) -> bool:
 @pytest.fixture(scope='module')
 def nodes(pytestconfig):
     """fk_node and ik_node in one private context; their publishers record what they send."""
-    harness = RosHarness()
-    fk = harness.node(FKNode)
-    ik = harness.node(IKNode)
+    harness = RosSession('test_probe')
+    fk = harness.add_node(FKNode)
+    ik = harness.add_node(IKNode)
     ik.set_parameters([Parameter('command_on_click', value=True)])   # exercise the command
     fk.published, ik.commanded = [], []
     fk.pose_publisher.publish = fk.published.append

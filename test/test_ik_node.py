@@ -8,25 +8,19 @@ from arm_kinematics.core.kinematics import (
     fk_base_to_tool, fk_base_to_tool_batch, fk_position, ik, quaternion_to_matrix, rotation_z)
 from arm_kinematics.core.names import POSITION_COMMAND_TOPIC
 from arm_kinematics.nodes.ik_node import IKNode
+from arm_kinematics.ros.child import Child
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import NodeProcess, RosHarness
+
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 Response = SolveIK.Response
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def request(x, y, z, pitch=math.pi / 2, roll=0.0, seed=None):
@@ -45,8 +39,8 @@ def reachable_targets(count, seed=0):
 
 
 def test_a_thousand_reachable_targets_are_solved(ros):
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     for target in reachable_targets(1000):
         response = ros.call(client, request(*target))
         assert response.success, response.message
@@ -72,8 +66,8 @@ def test_a_thousand_reachable_targets_are_solved(ros):
      Response.NOT_FINITE, 'not finite'),
 ])
 def test_bad_requests_get_their_error_code_and_the_node_answers_on(ros, message, code, words):
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     response = ros.call(client, message)
     assert not response.success and response.error_code == code
     assert words in response.message
@@ -83,15 +77,15 @@ def test_bad_requests_get_their_error_code_and_the_node_answers_on(ros, message,
 
 def test_joint_limits_error_code(ros):
     narrow = {'joint_limits.lower': [-1.0] * 5, 'joint_limits.upper': [1.0] * 5}
-    ros.node(IKNode, parameter_overrides=[Parameter(k, value=v) for k, v in narrow.items()])
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    ros.add_node(IKNode, parameter_overrides=[Parameter(k, value=v) for k, v in narrow.items()])
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     response = ros.call(client, request(-0.25, 0.0, 0.05))
     assert response.error_code == Response.JOINT_LIMITS and 'joint limits' in response.message
 
 
 def test_the_seed_picks_the_nearest_branch(ros):
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     every = ros.call(client, request(0.22, -0.08, 0.12)).alternatives
     assert len(every) == 4
     for branch in every:
@@ -138,8 +132,8 @@ def reached_matrix(response):
 
 
 def test_reachable_poses_come_back_exactly(ros):
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolvePoseIK, 'solve_ik_pose')
     for q in np.random.default_rng(1).uniform(-math.pi, math.pi, (200, 5)):
         target = fk_base_to_tool(q, ARM)
         response = ros.call(client, pose_request(target))
@@ -152,8 +146,8 @@ def test_reachable_poses_come_back_exactly(ros):
 
 def test_a_pose_tilted_out_of_the_arms_plane_by_alpha_has_error_alpha(ros):
     """Tilting the tool out of the plane costs exactly alpha, and nothing reachable costs less."""
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolvePoseIK, 'solve_ik_pose')
     rng = np.random.default_rng(2)
     for _ in range(40):
         q = rng.uniform(-1.0, 1.0, 5)
@@ -196,8 +190,8 @@ def least_reachable_error(target, yaws, steps=721):
 
 
 def test_bad_pose_targets(ros):
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolvePoseIK, 'solve_ik_pose')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolvePoseIK, 'solve_ik_pose')
     target = fk_base_to_tool(np.zeros(5), ARM)
     response = ros.call(client, pose_request(target, frame='map'))
     assert response.error_code == SolvePoseIK.Response.INVALID_TARGET and 'map' in response.message
@@ -213,9 +207,9 @@ def test_bad_pose_targets(ros):
 
 
 def test_clicked_point_commands_the_arm_only_when_asked(ros):
-    node = ros.node(IKNode)
+    node = ros.add_node(IKNode)
     commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
-    clicks = ros.probe.create_publisher(PointStamped, 'clicked_point', 10)
+    clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
     ros.wait_for_subscribers(clicks)
     ros.wait_for_subscribers(node.command_publisher)
     click = PointStamped(point=Point(x=0.25, y=0.05, z=0.05))
@@ -239,8 +233,8 @@ def test_clicked_point_commands_the_arm_only_when_asked(ros):
 
 def test_calls_stay_fast_over_thousands_of_calls(ros):
     """Sequential calls on one executor do not slow down (no done-callback pile-up)."""
-    ros.node(IKNode)
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     message = request(0.25, 0.0, 0.05)
     durations = []
     for _ in range(3000):
@@ -252,14 +246,15 @@ def test_calls_stay_fast_over_thousands_of_calls(ros):
 
 
 def test_installed_ik_node_answers_from_its_own_process(ros):
-    node = NodeProcess('ik_node')
+    node = Child.node('ik_node')
     try:
-        client = ros.probe.create_client(SolveIK, 'solve_ik')
+        client = ros.node.create_client(SolveIK, 'solve_ik')
         response = ros.call(client, request(0.25, 0.05, 0.05))
         assert response.success
         np.testing.assert_allclose(fk_position(response.solution.position, ARM),
                                    [0.25, 0.05, 0.05], atol=1e-9)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 0, err
     assert 'Traceback' not in err

@@ -3,7 +3,7 @@ Load and faults, with every node in its own process: figures printed, answers ch
 
 Load (soak_load.py holds the machinery; ``make soak`` runs it longer): fk_node under 1 kHz of
 joint states for 10 s, ik_node under 10 000 requests from 4 client processes, 10 % bad.
-Faults: ik_node frozen and killed mid-call (RosClient and ``arm-kinematics call-ik`` get a
+Faults: ik_node frozen and killed mid-call (RosSession and ``arm-kinematics call-ik`` get a
 timeout answer, not a hang); stamps and sim time jumping backwards; fk_node killed and started
 again (poses resume, /diagnostics goes WARN when the input stops and OK when it returns).
 The figures are printed, never asserted on: speed belongs in ``make bench``.
@@ -19,8 +19,9 @@ from typing import Any, Callable
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
-from arm_kinematics.ros.session import ClientTimeout, RosClient
+from arm_kinematics.ros.session import ClientTimeout, RosSession
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -28,10 +29,9 @@ from geometry_msgs.msg import Point, PoseStamped
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import DEADLINE_S, INSTALL_LIB, RosHarness
+from ros_harness import DEADLINE_S, INSTALL_LIB
 from sensor_msgs.msg import JointState
 import soak_load
-from soak_load import Child
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
@@ -42,13 +42,6 @@ FAST_DIAGNOSTICS = ('-p', 'stale_timeout:=0.3', '-p', 'diagnostics_period:=0.1')
 # Room for every pose of a test: the probe never drops one itself.
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def show(capsys, text: str) -> None:
@@ -118,7 +111,7 @@ def test_ik_node_under_10000_requests_from_4_clients_10_percent_bad(capsys):
 def test_rosclient_call_to_a_node_killed_mid_call_gets_a_timeout(children, capsys):
     node = Child.node('ik_node')
     children.append(node)
-    with RosClient('fault_probe') as ros:
+    with RosSession('fault_probe') as ros:
         client = ros.client(SolveIK, 'solve_ik')
         assert ros.call(client, ik_request(*GOOD), DEADLINE_S).success   # up and answering
         os.kill(node.pid, signal.SIGSTOP)          # frozen: the next request is not answered...
@@ -132,7 +125,7 @@ def test_rosclient_call_to_a_node_killed_mid_call_gets_a_timeout(children, capsy
         # ready until their lease runs out, so either message).
         with pytest.raises(ClientTimeout, match='solve_ik (is not available|within)') as after:
             finishes(lambda: ros.call(client, ik_request(*GOOD), 1.0), 1.0 + DEADLINE_S)
-    show(capsys, f'[faults] RosClient.call, ik_node frozen then kill -9 mid-call: '
+    show(capsys, f'[faults] RosSession.call, ik_node frozen then kill -9 mid-call: '
          f'ClientTimeout "{mid.value}"; next call: "{after.value}"')
 
 
@@ -141,7 +134,7 @@ def test_call_ik_to_a_killed_or_frozen_node_exits_1_with_a_clear_message(ros, ch
                                                                          capsys):
     node = Child.node('ik_node')
     children.append(node)
-    client = ros.probe.create_client(SolveIK, 'solve_ik')
+    client = ros.node.create_client(SolveIK, 'solve_ik')
     assert ros.call(client, ik_request(*GOOD)).success
     if fault == 'killed':
         node.kill()
@@ -163,12 +156,12 @@ def test_call_ik_to_a_killed_or_frozen_node_exits_1_with_a_clear_message(ros, ch
 class FKProbe:
     """The probe's side of an fk_node process: joint states out, poses and diagnostics in."""
 
-    def __init__(self, harness: RosHarness) -> None:
+    def __init__(self, harness: RosSession) -> None:
         self.ros = harness
         self.poses = harness.collect(PoseStamped, 'ee_pose', DEEP_QOS)
         self.reports = harness.collect(DiagnosticArray, '/diagnostics', DEEP_QOS)
-        self.publisher = harness.probe.create_publisher(JointState, 'joint_states',
-                                                        JOINT_STATE_QOS)
+        self.publisher = harness.node.create_publisher(JointState, 'joint_states',
+                                                       JOINT_STATE_QOS)
 
     def level(self):
         return self.reports[-1].status[0].level if self.reports else None
@@ -239,11 +232,11 @@ def test_sim_time_reset_keeps_both_nodes_answering(ros, children):
     fk = Child.node('fk_node', '-p', 'use_sim_time:=true', *FAST_DIAGNOSTICS)
     ik = Child.node('ik_node', '-p', 'use_sim_time:=true')
     children.extend((fk, ik))
-    clock = ros.probe.create_publisher(Clock, '/clock', 10)
+    clock = ros.node.create_publisher(Clock, '/clock', 10)
     ros.wait_for_subscribers(clock, count=2)
     reports = ros.collect(DiagnosticArray, '/diagnostics', DEEP_QOS)
-    fk_client = ros.probe.create_client(ComputeFK, 'compute_fk')
-    ik_client = ros.probe.create_client(SolveIK, 'solve_ik')
+    fk_client = ros.node.create_client(ComputeFK, 'compute_fk')
+    ik_client = ros.node.create_client(SolveIK, 'solve_ik')
     fk_request = ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5)
 
     def tick_until(seconds: int, predicate: Callable[[], bool]) -> None:

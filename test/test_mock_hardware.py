@@ -9,17 +9,19 @@ from arm_kinematics.core.names import (
 from arm_kinematics.dynamics.per_joint import ArmDynamics, default_dynamics_path, load_dynamics
 from arm_kinematics.dynamics.simulation import Trajectory
 from arm_kinematics.nodes.mock_hardware import (
-    CLOCK_QOS, MockHardware, PARAMETERS, read_true_dynamics)
+    CLOCK_QOS, MockHardware, PARAMETERS)
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
+from arm_kinematics.ros.mock_truth import read_true_dynamics
+from arm_kinematics.ros.session import RosSession
 from builtin_interfaces.msg import Duration, Time
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
-from ros_harness import DEADLINE_S, NodeProcess, RosHarness
+from ros_harness import DEADLINE_S
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -37,18 +39,11 @@ HOLD = [0.1, 0.2, 0.3, 0.4, 0.5]
 FREE_JOINTS = {'joint_limits.lower': [-1e3] * 5, 'joint_limits.upper': [1e3] * 5}
 
 
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
 def mock(ros, sim_time=True, **parameters):
     """Start mock_hardware in the harness; sim time as fast as possible unless told otherwise."""
     if sim_time:
         parameters = {'use_sim_time': True, 'real_time_factor': 0.0, **parameters}
-    return ros.node(MockHardware, parameter_overrides=[
+    return ros.add_node(MockHardware, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
 
 
@@ -90,13 +85,13 @@ def test_joint_states_are_best_effort_unless_overridden_to_reliable(ros):
     assert JOINT_STATE_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
     shared = copy.copy(JOINT_STATE_QOS)
     mock(ros, sim_time=False)
-    node = ros.node(MockHardware, namespace='reliable', parameter_overrides=[
+    node = ros.add_node(MockHardware, namespace='reliable', parameter_overrides=[
         Parameter('qos_overrides./reliable/joint_states.publisher.reliability',
                   value='reliable')])
     assert node.state_publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE
 
     def offered(topic):
-        return [i.qos_profile.reliability for i in ros.probe.get_publishers_info_by_topic(topic)]
+        return [i.qos_profile.reliability for i in ros.node.get_publishers_info_by_topic(topic)]
 
     assert ros.spin_until(lambda: offered('/joint_states') and offered('/reliable/joint_states'))
     assert offered('/joint_states') == [ReliabilityPolicy.BEST_EFFORT]
@@ -134,7 +129,7 @@ def test_a_position_command_settles_in_sim_time_with_clock(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     clocks = ros.collect(Clock, CLOCK_TOPIC, CLOCK_QOS)
     mock(ros)
-    commands = ros.probe.create_publisher(Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
+    commands = ros.node.create_publisher(Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(commands)
     target = [1.0, -0.5, 1.2, -0.3, 2.0]
     commands.publish(Float64MultiArray(data=target))
@@ -152,7 +147,7 @@ def test_a_position_command_settles_in_sim_time_with_clock(ros):
 def test_an_effort_command_reaches_the_terminal_velocity(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     mock(ros, **FREE_JOINTS)
-    commands = ros.probe.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC, COMMAND_QOS)
+    commands = ros.node.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(commands)
     tau = gravity(np.zeros(5)) + [0.1, 0.0, 0.0, 0.0, -0.02]
     commands.publish(Float64MultiArray(data=tau.tolist()))
@@ -177,7 +172,7 @@ def trajectory_message(start_ns, points, names=NAMES):
 def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     mock(ros, real_time_factor=5.0)
-    trajectories = ros.probe.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    trajectories = ros.node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(trajectories)
     assert ros.spin_until(lambda: bool(states))
     start_ns = stamp_ns(states[-1]) + 3 * NS          # 0.6 s of wall time to get there first
@@ -223,7 +218,7 @@ def test_bad_commands_are_refused_with_a_warning_and_change_nothing(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     logs = ros.collect(Log, '/rosout', 100)
     node = mock(ros, sim_time=False, initial_positions=HOLD)
-    publishers = {topic: ros.probe.create_publisher(type(message), topic, COMMAND_QOS)
+    publishers = {topic: ros.node.create_publisher(type(message), topic, COMMAND_QOS)
                   for topic, message, _ in BAD}
     for publisher in publishers.values():
         ros.wait_for_subscribers(publisher)
@@ -247,7 +242,7 @@ def test_bad_commands_are_refused_with_a_warning_and_change_nothing(ros):
 
 def record_run(seed, seconds=3.0):
     """Run a noisy mock in its own context; return {stamp [ns]: (position, velocity, effort)}."""
-    ros = RosHarness()
+    ros = RosSession('test_probe')
     try:
         states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
         mock(ros, seed=seed, initial_positions=HOLD, noise_position=1e-3, noise_velocity=1e-2,
@@ -293,9 +288,9 @@ def test_dropped_frozen_and_resumed_joint_states(ros):
 
 def test_injected_latency_holds_each_joint_state_back(ros):
     arrivals = []
-    ros.probe.create_subscription(
+    ros.node.create_subscription(
         JointState, 'joint_states',
-        lambda m: arrivals.append((ros.probe.get_clock().now().nanoseconds, stamp_ns(m))),
+        lambda m: arrivals.append((ros.node.get_clock().now().nanoseconds, stamp_ns(m))),
         JOINT_STATE_QOS)
     mock(ros, sim_time=False, fault_latency=0.2)
     assert ros.spin_until(lambda: len(arrivals) >= 20)
@@ -316,19 +311,18 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
     params.write_text(yaml.safe_dump({'mock_hardware': {'ros__parameters': {
         'dynamics': {'damping': damping}, 'publish_rate': 50.0}}}))
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
-    node = NodeProcess('mock_hardware', '--params-file', str(params))
+    node = Child.node('mock_hardware', '--params-file', str(params))
     try:
-        reader = Node('truth_reader', context=ros.context)      # spun by read_true_dynamics
-        truth = read_true_dynamics(reader, timeout=DEADLINE_S)
-        reader.destroy_node()
+        truth = read_true_dynamics(ros, timeout=DEADLINE_S)
         assert truth == ArmDynamics(**{**vars(DYNAMICS), 'damping': tuple(damping)})
-        client = ros.probe.create_client(GetParameters, '/mock_hardware/get_parameters')
+        client = ros.node.create_client(GetParameters, '/mock_hardware/get_parameters')
         response = ros.call(client, GetParameters.Request(names=['publish_rate']))
         assert response.values[0].double_value == 50.0
         assert ros.spin_until(lambda: len(states) >= 3)
         assert stamp_ns(states[-1]) - stamp_ns(states[-2]) == NS // 50
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 0, err
     assert 'Traceback' not in err
 
@@ -339,18 +333,17 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
     ('publish_rate:=50', "type 'INTEGER', expecting type 'DOUBLE'"),
 ])
 def test_installed_mock_refuses_a_bad_configuration(setting, words):
-    node = NodeProcess('mock_hardware', '-p', setting)
+    node = Child.node('mock_hardware', '-p', setting)
     try:
         node.process.wait(timeout=3 * DEADLINE_S)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 1
     assert 'mock_hardware: configuration error: ' in err and words in err, err
     assert 'Traceback' not in err
 
 
 def test_reading_the_truth_of_no_running_mock_is_a_configuration_error(ros):
-    reader = Node('truth_reader', context=ros.context)
     with pytest.raises(ConfigError, match='is not running'):
-        read_true_dynamics(reader, target='/no_such_mock', timeout=0.5)
-    reader.destroy_node()
+        read_true_dynamics(ros, target='/no_such_mock', timeout=0.5)

@@ -25,6 +25,7 @@ from arm_kinematics.logs.joint_log import read_log, write_bag
 from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware
 from arm_kinematics.nodes.sysid_node import (
     ESTIMATES_QOS, PARAMETERS, SysIdNode, trajectory_message)
+from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics_interfaces.msg import DynamicsEstimates
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
@@ -33,7 +34,7 @@ import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import Parameter
-from ros_harness import DEADLINE_S, NodeProcess, RosHarness
+from ros_harness import DEADLINE_S
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
@@ -54,17 +55,10 @@ PHASES = (['hold', ''] * 3 + ['velocity', ''] * 2 + ['torque_step', ''] * 2
           + ['excitation', ''])
 
 
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
 def start_mock(ros, **parameters):
     """Start mock_hardware in simulated time at REAL_TIME_FACTOR."""
     parameters = {'use_sim_time': True, 'real_time_factor': REAL_TIME_FACTOR, **parameters}
-    return ros.node(MockHardware, parameter_overrides=[
+    return ros.add_node(MockHardware, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
 
 
@@ -77,13 +71,13 @@ def mock_arguments(**parameters):
 def start_sysid(ros, **parameters):
     """Start sysid_node in the harness, in sim time, fitting on the timer only when asked."""
     parameters = {'use_sim_time': True, 'publish_period': 0.0, **parameters}
-    return ros.node(SysIdNode, parameter_overrides=[
+    return ros.add_node(SysIdNode, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
 
 
 def true_dynamics(ros) -> ArmDynamics:
     """Read the running mock's true dynamics over DDS (its read-only parameters)."""
-    client = ros.probe.create_client(GetParameters, '/mock_hardware/get_parameters')
+    client = ros.node.create_client(GetParameters, '/mock_hardware/get_parameters')
     names = list(DYNAMICS_DESCRIPTIONS)
     response = ros.call(client, GetParameters.Request(names=names))
     return ArmDynamics.from_parameters(
@@ -120,11 +114,11 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     The bag written is the recording: fitting it again gives the same experiments table, and
     the phases announced on sysid/phase came in the schedule's order.
     """
-    mock = NodeProcess('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
+    mock = Child.node('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
     try:
         start_sysid(ros)
         phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
-        client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
+        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
         bag = tmp_path / 'run'
         response = ros.call(client, RunExperiments.Request(
             excitation=True, record_path=str(bag)), timeout=RUN_DEADLINE_S)
@@ -169,7 +163,7 @@ def test_estimates_of_the_live_window_follow_an_excitation(ros):
     mock = start_mock(ros)
     start_sysid(ros, publish_period=0.2, min_samples=500)
     estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
-    trajectories = ros.probe.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    trajectories = ros.node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(trajectories)
     settings = ex.ExperimentSettings(excitation_seconds=10.0)
     design = fourier_excitation(ARM, load_dynamics(), seed=2, start=mock.sim.q)
@@ -189,8 +183,8 @@ def test_estimates_of_the_live_window_follow_an_excitation(ros):
     relative, absolute = LS_TOLERANCE['noiseless']
     assert np.all(np.abs(e[:, :2]) < relative) and np.all(np.abs(e[:, 2:]) < absolute), e
     late = []                         # a late subscriber gets the latest (transient local)
-    ros.probe.create_subscription(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, late.append,
-                                  ESTIMATES_QOS)
+    ros.node.create_subscription(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, late.append,
+                                 ESTIMATES_QOS)
     assert ros.spin_until(lambda: late)
 
 
@@ -215,7 +209,7 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
     log = excitation_log(fourier_excitation(seed=3), truth, seconds=20.0, rate=1000.0)
     write_bag(log, tmp_path / 'bag')
     node = start_sysid(ros)
-    client = ros.probe.create_client(FitDynamics, SYSID_FIT_SERVICE)
+    client = ros.node.create_client(FitDynamics, SYSID_FIT_SERVICE)
     response = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag')))
     assert response.success, response.message
     assert response.estimates.method == 'ls'
@@ -263,7 +257,7 @@ def test_parameters_are_validated_with_reasons(ros, name, value, words):
 
 def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
     node = start_sysid(ros, sample_timeout=0.5)
-    client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
+    client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
     tmp_path.joinpath('taken').mkdir()
     for request, words in [
             (RunExperiments.Request(joints=['shoulder', 'gripper']),
@@ -276,9 +270,9 @@ def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
     start_mock(ros)
     response = ros.call(client, RunExperiments.Request(joints=['elbow']))
     assert not response.success and 'elbow [-0.675, 4.000] rad' in response.message
-    other = ros.node(SysIdNode, namespace='commanded', parameter_overrides=[
+    other = ros.add_node(SysIdNode, namespace='commanded', parameter_overrides=[
         Parameter('effort_from_command', value=True)])
-    client = ros.probe.create_client(RunExperiments, '/commanded/' + SYSID_RUN_SERVICE)
+    client = ros.node.create_client(RunExperiments, '/commanded/' + SYSID_RUN_SERVICE)
     response = ros.call(client, RunExperiments.Request())
     assert not response.success and 'effort_from_command' in response.message
     assert other.window is not None
@@ -289,11 +283,12 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     write_bag(excitation_log(fourier_excitation(seed=4), truth, seconds=20.0, rate=1000.0),
               tmp_path / 'bag')
     estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
-    node = NodeProcess('sysid_node', '-p', f'log_path:={tmp_path / "bag"}')
+    node = Child.node('sysid_node', '-p', f'log_path:={tmp_path / "bag"}')
     try:
         assert ros.spin_until(lambda: estimates, 3 * DEADLINE_S)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 0 and 'Traceback' not in err, err
     e = errors(table(estimates[0]), truth)
     assert np.all(np.abs(e[:, :2]) < 1e-3) and np.all(np.abs(e[:, 2:]) < 1e-6), e
@@ -305,11 +300,12 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     ('window_samples:=0', 'window_samples must be >= 1'),
 ])
 def test_installed_node_refuses_a_bad_start(setting, words):
-    node = NodeProcess('sysid_node', '-p', setting)
+    node = Child.node('sysid_node', '-p', setting)
     try:
         node.process.wait(timeout=3 * DEADLINE_S)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 1 and f'sysid_node: configuration error: {words}' in err, err
     assert 'Traceback' not in err
 
@@ -318,9 +314,9 @@ def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
     """The installed node is stopped during the velocity runs: the arm is told to hold."""
     mock = start_mock(ros, real_time_factor=5.0)
     phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
-    node = NodeProcess('sysid_node', '-p', 'use_sim_time:=true')
+    node = Child.node('sysid_node', '-p', 'use_sim_time:=true')
     try:
-        client = ros.probe.create_client(RunExperiments, SYSID_RUN_SERVICE)
+        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
         assert client.wait_for_service(timeout_sec=3 * DEADLINE_S)
         future = client.call_async(RunExperiments.Request())
         assert ros.spin_until(lambda: any(p.data == 'velocity' for p in phases),
@@ -328,7 +324,8 @@ def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
         node.process.send_signal(signal.SIGINT)
         assert ros.spin_until(lambda: node.process.poll() is not None)
     finally:
-        code, err = node.stop()
+        code = node.stop()
+        err = node.stderr()
     assert code == 0 and 'Traceback' not in err, err
     assert not future.done() or not future.result().success
     assert ros.spin_until(lambda: mock.sim.mode is ControlMode.POSITION)

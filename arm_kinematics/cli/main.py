@@ -169,7 +169,7 @@ def run_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
 
 def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Call /solve_ik of a running ik_node and print its answer."""
-    from arm_kinematics.ros.session import ClientTimeout, RosClient
+    from arm_kinematics.ros.session import ClientTimeout, RosSession
     from arm_kinematics_interfaces.srv import SolveIK
     from geometry_msgs.msg import Point
 
@@ -177,7 +177,7 @@ def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
         raise UsageError(f'--timeout must be > 0 s, got {args.timeout}')
     x, y, z = args.xyz
     request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=args.pitch, roll=args.roll)
-    with RosClient('arm_kinematics_call_ik') as ros:
+    with RosSession('arm_kinematics_call_ik') as ros:
         try:
             response = ros.call(ros.client(SolveIK, args.service), request, args.timeout)
         except ClientTimeout as error:
@@ -212,7 +212,7 @@ def error_code_name(response_type, code: int) -> str:
 
 def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print poses from the pose topic, one per line."""
-    from arm_kinematics.ros.session import RosClient
+    from arm_kinematics.ros.session import RosSession
     from geometry_msgs.msg import PoseStamped
 
     if args.count < 0:
@@ -231,7 +231,7 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
                   f'{p.x: .6f} {p.y: .6f} {p.z: .6f} orientation (x y z w) '
                   f'{o.x: .6f} {o.y: .6f} {o.z: .6f} {o.w: .6f}', flush=True)
 
-    with RosClient('arm_kinematics_echo_pose') as ros:
+    with RosSession('arm_kinematics_echo_pose') as ros:
         poses = ros.collect(PoseStamped, args.topic, callback=show)
         while args.count == 0 or len(poses) < args.count:
             seen = len(poses)
@@ -251,20 +251,15 @@ def run_mock_params(args: argparse.Namespace, arm: ArmConfig) -> int:
     if args.from_file is not None:
         dynamics = load_dynamics(args.from_file or None)
     else:
-        from arm_kinematics.nodes.mock_hardware import read_true_dynamics
-        import rclpy
-        from rclpy.node import Node
+        from arm_kinematics.ros.mock_truth import read_true_dynamics
+        from arm_kinematics.ros.session import RosSession
 
-        context = rclpy.Context()
-        rclpy.init(context=context)
         try:
-            node = Node('arm_kinematics_mock_params', context=context)
-            dynamics = read_true_dynamics(node, target=args.node, timeout=args.timeout)
+            with RosSession('arm_kinematics_mock_params') as ros:
+                dynamics = read_true_dynamics(ros, target=args.node, timeout=args.timeout)
         except ConfigError as error:
             print(f'arm-kinematics mock-params: {error}', file=sys.stderr)
             return EXIT_FAILED
-        finally:
-            rclpy.try_shutdown(context=context)
     if args.json:
         print(json.dumps({'joint_names': list(arm.joint_names),
                           **{name: list(getattr(dynamics, name)) for name in PARAMETER_NAMES}}))

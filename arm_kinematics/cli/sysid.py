@@ -275,7 +275,7 @@ class RecordError(Exception):
 def run_record(args: argparse.Namespace, arm) -> int:
     """Record the joint states and commands into a new mcap bag (see the module docstring)."""
     from arm_kinematics.cli.main import EXIT_FAILED, EXIT_OK, UsageError
-    from arm_kinematics.ros.session import RosClient
+    from arm_kinematics.ros.session import RosSession
     from rclpy.executors import ExternalShutdownException
     from rosbags.rosbag2 import WriterError
 
@@ -294,7 +294,7 @@ def run_record(args: argparse.Namespace, arm) -> int:
     bag = out if staging is None else staging / out.stem
     recorder, problem = None, None
     try:
-        with RosClient('arm_kinematics_sysid_record') as ros:
+        with RosSession('arm_kinematics_sysid_record') as ros:
             try:
                 recorder = BagRecorder(ros, bag, args.topic, arm.joint_names)
                 print(f'recording {args.topic} and the commands to {out} (Ctrl-C stops)',

@@ -45,8 +45,6 @@ from arm_kinematics.ros.common import (
     run_node, steady_clock, WARN_THROTTLE_S)
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
-from rcl_interfaces.srv import GetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -62,7 +60,6 @@ PUBLISH_RATE_HZ = 100.0
 MIN_TICK_S = 0.001        # real time: shortest wall timer period [s]
 TICKS_PER_SAMPLE = 2      # sim time: wall ticks per sample period at the requested factor
 MAX_LAG_S = 0.5           # real time: further behind than this, the simulation skips ahead [s]
-TRUTH_TIMEOUT_S = 5.0     # read_true_dynamics: wait for the node's answer at most this [s]
 
 # name: (default, description, read_only)
 PARAMETERS = {
@@ -309,33 +306,6 @@ class MockHardware(Node):
                              velocity=sample.velocity.tolist(), effort=sample.effort.tolist())
         message.header.stamp = stamp
         return message
-
-
-def read_true_dynamics(node: Node, target: str = '/' + MockHardware.NODE_NAME,
-                       timeout: float = TRUTH_TIMEOUT_S) -> ArmDynamics:
-    """
-    Ask a running mock_hardware for its true dynamics (its read-only ``dynamics.*``).
-
-    ``node`` must not be spinning in another executor (this spins it until the answer, at most
-    ``timeout`` [s]). Raises ConfigError if the node does not answer or the values are invalid.
-    """
-    client = node.create_client(GetParameters, f'{target}/get_parameters')
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise ConfigError(f'{target} is not running (no {client.srv_name})')
-        names = list(DYNAMICS_DESCRIPTIONS)
-        future = client.call_async(GetParameters.Request(names=names))
-        executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not future.done() or future.result() is None:
-            raise ConfigError(f'{target} did not answer {client.srv_name} within {timeout} s')
-        values = [value.double_array_value.tolist() for value in future.result().values]
-        return ArmDynamics.from_parameters(dict(zip(names, values)))
-    finally:
-        executor.remove_node(node)
-        executor.shutdown()
-        node.destroy_client(client)
 
 
 def main(args=None) -> int:

@@ -1,54 +1,77 @@
 """
-A short-lived ROS client for the CLI and the demo: call a service, wait for messages.
+A private ROS session for the CLI, the demo, the tests and the benchmarks.
 
-Stands in for ``ros2 service call`` / ``ros2 topic echo`` (no ros2cli wheels exist). Every wait
-has a deadline; calls spin with ``spin_once`` until the future is done (repeating
-``spin_until_future_complete`` on one executor slows down call after call with this rclpy).
+One rclpy context of its own, one node and one executor: it calls services, waits for messages
+and reads parameters, standing in for ``ros2 service call``, ``ros2 topic echo`` and ``ros2 param
+get`` (no ros2cli wheels exist). Every wait has a deadline. Calls spin with ``spin_once`` until
+the future is done (repeating ``spin_until_future_complete`` on one executor slows down call
+after call with this rclpy).
 """
 
 from __future__ import annotations
 
 import os
 import time
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.ros.common import SERVICE_CLIENT_QOS
+from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.signals import SignalHandlerOptions
 
 # How long one spin_once may block while waiting [s].
 SPIN_STEP_S = 0.05
+# Default deadline of a wait [s].
+DEADLINE_S = 10.0
 
 
 class ClientTimeout(Exception):
     """Nothing answered before the deadline; the message says what was awaited."""
 
 
-class RosClient:
-    """One private context, node and executor; use as a context manager."""
+class RosSession:
+    """
+    One private context with its node (``node``) and executor; use as a context manager.
 
-    def __init__(self, name: str = 'arm_kinematics_client') -> None:
+    ``domain_id`` overrides ROS_DOMAIN_ID for this context only. ``signal_handlers=False``
+    leaves SIGINT to Python (a KeyboardInterrupt), as a process that handles its own signals
+    needs; by default rclpy's handlers are installed, as ``rclpy.init()`` does.
+    """
+
+    def __init__(self, name: str = 'arm_kinematics_client', domain_id: Optional[int] = None,
+                 signal_handlers: bool = True) -> None:
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(f'{name}_{os.getpid()}', context=self.context)
+        options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=options)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.node = self.add_node(Node, f'{name}_{os.getpid()}')
 
-    def __enter__(self) -> 'RosClient':
+    def __enter__(self) -> 'RosSession':
         return self
 
     def __exit__(self, *_: Any) -> None:
         self.close()
 
+    def add_node(self, node_class: Callable[..., Node], *args: Any, **kwargs: Any) -> Node:
+        """Create a node of ``node_class`` in this context and spin it with the others."""
+        node = node_class(*args, context=self.context, **kwargs)
+        self.executor.add_node(node)
+        return node
+
     def close(self) -> None:
-        """Destroy the node and shut the context down."""
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
+        """Destroy every node and shut the context down."""
+        for node in list(self.executor.get_nodes()):
+            self.executor.remove_node(node)
+            node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
 
-    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+    # --- waiting ---------------------------------------------------------------------------------
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = DEADLINE_S) -> bool:
         """Spin until ``predicate()`` is true or ``timeout`` [s] passes; returns it."""
         deadline = time.monotonic() + timeout
         while not predicate():
@@ -57,11 +80,19 @@ class RosClient:
             self.executor.spin_once(timeout_sec=SPIN_STEP_S)
         return True
 
+    def spin_for(self, seconds: float) -> None:
+        """Spin for a fixed time [s] (to show that something does *not* arrive)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(SPIN_STEP_S, deadline - time.monotonic()))
+
+    # --- services ------------------------------------------------------------------------------
+
     def client(self, service_type: Any, name: str):
         """Create a client of ``name`` (deep history: see SERVICE_CLIENT_QOS)."""
         return self.node.create_client(service_type, name, qos_profile=SERVICE_CLIENT_QOS)
 
-    def call(self, client, request: Any, timeout: float) -> Any:
+    def call(self, client, request: Any, timeout: float = DEADLINE_S) -> Any:
         """Wait for the service, call it and return the response; ClientTimeout if none."""
         deadline = time.monotonic() + timeout
         if not self.spin_until(client.service_is_ready, timeout):
@@ -72,6 +103,19 @@ class RosClient:
             client.remove_pending_request(future)
             raise ClientTimeout(f'no answer from {client.srv_name} within {timeout:g} s')
         return future.result()
+
+    def get_parameters(self, node_name: str, names: Sequence[str],
+                       timeout: float = DEADLINE_S) -> dict[str, Any]:
+        """Read parameters of a running node (``ros2 param get``): {name: Python value}."""
+        client = self.node.create_client(GetParameters, f'{node_name}/get_parameters')
+        try:
+            response = self.call(client, GetParameters.Request(names=list(names)), timeout)
+        finally:
+            self.node.destroy_client(client)
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values)}
+
+    # --- topics --------------------------------------------------------------------------------
 
     def collect(self, message_type: Any, topic: str, qos: Any = 10,
                 callback: Optional[Callable[[Any], None]] = None) -> list:
@@ -85,3 +129,21 @@ class RosClient:
 
         self.node.create_subscription(message_type, topic, on_message, qos)
         return received
+
+    def wait_for_subscribers(self, publisher, count: int = 1,
+                             timeout: float = DEADLINE_S) -> None:
+        """Spin until ``publisher`` has matched ``count`` subscriptions; ClientTimeout if not."""
+        if not self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout):
+            raise ClientTimeout(f'nobody subscribed to {publisher.topic_name} '
+                                f'within {timeout:g} s')
+
+    def publish_until(self, publisher, message: Any, predicate: Callable[[], bool],
+                      period: float = 0.1, timeout: float = DEADLINE_S) -> bool:
+        """Publish ``message`` every ``period`` s until ``predicate()`` holds (for discovery)."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            publisher.publish(message)
+            self.spin_until(predicate, period)
+        return True
