@@ -16,15 +16,17 @@ values (read from the running mock) and the derivation's figures.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import sys
 import time
-from typing import Optional
+from typing import Optional, Sequence
 
-from arm_kinematics.core.config import ConfigError
+from arm_kinematics.core.config import ConfigError, default_config
 from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_SERVICE
-from arm_kinematics.nodes.sysid_node import comparison_rows, format_comparison
+from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
+from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.mock_truth import read_true_dynamics
 from arm_kinematics.ros.session import ClientTimeout, RosSession
@@ -114,6 +116,65 @@ class Demo:
         solution = ' '.join(f'{v:6.3f}' for v in self.commands[-1].data)
         reached = ' '.join(f'{v:6.3f}' for v in (p.x, p.y, p.z))
         return f'{where}  {solution}  {reached}  {error_mm:8.1e} mm', error_mm <= REACHED_MM
+
+
+@dataclasses.dataclass(frozen=True)
+class ComparisonRow:
+    """One parameter of one joint: the truth, the derivation's figure, both estimates."""
+
+    joint: str
+    parameter: str            # one of PARAMETER_NAMES[:4]
+    true: float
+    derivation: Optional[float]   # the seed's table (the shoulder's I, B, G), else None
+    experiments: float
+    least_squares: float
+
+    @property
+    def errors(self) -> tuple[float, float]:
+        """Return the experiments' and least squares' errors: relative, or absolute at 0."""
+        scale = abs(self.true) or 1.0
+        return ((self.experiments - self.true) / scale, (self.least_squares - self.true) / scale)
+
+
+def comparison_rows(response: RunExperiments.Response, truth: ArmDynamics,
+                    joint_names: Optional[Sequence[str]] = None) -> list[ComparisonRow]:
+    """
+    Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
+
+    ``truth``: e.g. :func:`~arm_kinematics.ros.mock_truth.read_true_dynamics` of the mock, in
+    ``joint_names`` order (default: the packaged arm's). Rows for the joints the run answered,
+    then I, B, gc, gs; a joint missing from one table gives NaN there.
+    """
+    joint_names = list(joint_names or default_config().joint_names)
+    tables = [{joint.joint_name: joint for joint in table.joints}
+              for table in (response.experiments, response.least_squares)]
+    answered = response.experiments.joints or response.least_squares.joints
+    rows = []
+    for name in (joint.joint_name for joint in answered):
+        for parameter in PARAMETER_NAMES[:4]:
+            estimates = [getattr(t[name], parameter) if name in t else math.nan for t in tables]
+            rows.append(ComparisonRow(
+                name, parameter, getattr(truth, parameter)[joint_names.index(name)],
+                ex.DERIVATION_TABLE.get(name, {}).get(parameter), *estimates))
+    return rows
+
+
+def format_comparison(rows: Sequence[ComparisonRow]) -> str:
+    """Return the rows as a text table: errors relative, or absolute [N m] where truth is 0."""
+    lines = [f'{"joint":<12} {"parameter":<12} {"true":>10} {"derivation":>10} '
+             f'{"experiments":>12} {"error":>9} {"least sq.":>10} {"error":>9}']
+    for row in rows:
+        derivation = '' if row.derivation is None else f'{row.derivation:.6g}'
+        e, f = row.errors
+        kind = '%' if row.true else ''
+        lines.append(f'{row.joint:<12} {row.parameter:<12} {row.true:>10.6g} {derivation:>10} '
+                     f'{row.experiments:>12.6g} {_error(e, kind):>9} {row.least_squares:>10.6g} '
+                     f'{_error(f, kind):>9}')
+    return '\n'.join(lines)
+
+
+def _error(value: float, kind: str) -> str:
+    return f'{100 * value:+.2f} %' if kind else f'{value:+.1e}'
 
 
 def distance(a: PoseStamped, b: PoseStamped) -> float:

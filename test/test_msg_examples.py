@@ -5,7 +5,7 @@ import pathlib
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.joint_state import select_positions
-from arm_kinematics.ros.common import set_message_fields
+from arm_kinematics.ros.messages import set_message_fields
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 import numpy as np
 import pytest

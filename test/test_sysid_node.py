@@ -24,9 +24,10 @@ from arm_kinematics.identification.per_joint import (
 from arm_kinematics.logs.joint_log import read_log, write_bag
 from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware
 from arm_kinematics.nodes.sysid_node import (
-    ESTIMATES_QOS, PARAMETERS, SysIdNode, trajectory_message)
+    ESTIMATES_QOS, PARAMETERS, SysIdNode)
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
+from arm_kinematics.ros.messages import trajectory_message
 from arm_kinematics_interfaces.msg import DynamicsEstimates
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
 import numpy as np

@@ -20,19 +20,13 @@ import sys
 from typing import Optional, Sequence
 
 from arm_kinematics.cli import sysid as cli_sysid
+from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
 from arm_kinematics.core.urdf import arm_urdf
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
 # Default wait for a service and its answer [s].
 DEFAULT_TIMEOUT_S = 5.0
-
-
-class UsageError(Exception):
-    """A command-line value is invalid; the message names it."""
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -55,17 +49,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='arm-kinematics',
         description='Kinematics of the 5-joint arm (metres, radians, frame base_link).')
-    parser.add_argument('--config', metavar='YAML',
-                        help='arm parameter file (default: the packaged config/arm.yaml)')
+    config_help = 'arm parameter file (default: the packaged config/arm.yaml)'
+    parser.add_argument('--config', metavar='YAML', help=config_help)
+    # Every command takes --config too, after its name; SUPPRESS keeps the top-level value
+    # when the command is not given one.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument('--config', metavar='YAML', default=argparse.SUPPRESS, help=config_help)
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
-    fk = commands.add_parser('fk', help='tool pose in base_link for joint angles [rad]')
+    fk = commands.add_parser(
+        'fk', parents=[common], help='tool pose in base_link for joint angles [rad]')
     fk.add_argument('q', nargs=5, type=float, metavar='Q',
                     help='joint angles base_yaw shoulder elbow wrist_pitch wrist_roll [rad]')
     fk.add_argument('--json', action='store_true', help='machine-readable output')
     fk.set_defaults(run=run_fk)
 
-    ik = commands.add_parser('ik', help='joint angles [rad] that put the tool at X Y Z [m]')
+    ik = commands.add_parser(
+        'ik', parents=[common], help='joint angles [rad] that put the tool at X Y Z [m]')
     ik.add_argument('xyz', nargs=3, type=float, metavar='XYZ', help='tool position X Y Z [m]')
     ik.add_argument('--pitch', type=float, default=kinematics.TOOL_DOWN_PITCH,
                     help='approach pitch shoulder+elbow+wrist_pitch [rad] (default pi/2: down)')
@@ -76,7 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument('--json', action='store_true', help='machine-readable output')
     ik.set_defaults(run=run_ik)
 
-    call_ik = commands.add_parser('call-ik', help='call the running ik_node (/solve_ik)')
+    call_ik = commands.add_parser(
+        'call-ik', parents=[common], help='call the running ik_node (/solve_ik)')
     call_ik.add_argument('xyz', nargs=3, type=float, metavar='XYZ', help='tool position [m]')
     call_ik.add_argument('--pitch', type=float, default=kinematics.TOOL_DOWN_PITCH,
                          help='approach pitch [rad] (default pi/2: tool down)')
@@ -88,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     call_ik.add_argument('--json', action='store_true', help='machine-readable output')
     call_ik.set_defaults(run=run_call_ik)
 
-    echo = commands.add_parser('echo-pose', help='print tool poses from /ee_pose (fk_node)')
+    echo = commands.add_parser(
+        'echo-pose', parents=[common], help='print tool poses from /ee_pose (fk_node)')
     echo.add_argument('--count', type=int, default=0,
                       help='stop after N poses (default 0: until Ctrl-C)')
     echo.add_argument('--topic', default='ee_pose', help='topic (default ee_pose)')
@@ -98,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     echo.set_defaults(run=run_echo_pose)
 
     truth = commands.add_parser(
-        'mock-params', help="the mock arm's true dynamics (ground truth for identification)")
+        'mock-params', parents=[common],
+        help="the mock arm's true dynamics (ground truth for identification)")
     truth.add_argument('--from-file', metavar='YAML', nargs='?', const='',
                        help='read a parameter file instead of asking the running mock '
                             '(default file: the packaged config/mock_hardware.yaml)')
@@ -108,9 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     truth.add_argument('--json', action='store_true', help='machine-readable output')
     truth.set_defaults(run=run_mock_params)
 
-    cli_sysid.add_commands(commands)
+    cli_sysid.add_commands(commands, parents=[common])
 
-    urdf = commands.add_parser('urdf', help='print the URDF of the configured arm')
+    urdf = commands.add_parser(
+        'urdf', parents=[common], help='print the URDF of the configured arm')
     urdf.add_argument('--output', '-o', metavar='FILE', help='write to FILE instead of stdout')
     urdf.set_defaults(run=run_urdf)
     return parser

@@ -37,8 +37,9 @@ import struct
 import sys
 import tempfile
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
+from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
 from arm_kinematics.identification.per_joint import fit_log, FitResult, METHODS, torque_prediction
 from arm_kinematics.logs.joint_log import (
@@ -62,11 +63,12 @@ PROGRESS_AFTER_S = 2.0
 PROGRESS_WIDTH = 30
 
 
-def add_commands(commands) -> None:
-    """Add ``sysid`` and its subcommands to the CLI's subparsers."""
+def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> None:
+    """Add ``sysid`` and its subcommands to the CLI's subparsers (``parents``: shared options)."""
     sysid = commands.add_parser('sysid', help='identify joint dynamics from torque/state logs')
     actions = sysid.add_subparsers(dest='action', required=True, metavar='ACTION')
-    fit = actions.add_parser('fit', help='fit a rosbag2 (mcap, sqlite3) or CSV log')
+    fit = actions.add_parser('fit', parents=list(parents),
+                             help='fit a rosbag2 (mcap, sqlite3) or CSV log')
     fit.add_argument('log', help='rosbag2 directory or file, or a .csv log')
     fit.add_argument('--joints', nargs='+', metavar='NAME', help='joints to fit (default: all)')
     fit.add_argument('--method', choices=METHODS, default='ls',
@@ -80,7 +82,8 @@ def add_commands(commands) -> None:
     fit.add_argument('--json', action='store_true', help='machine-readable output')
     fit.add_argument('--plot', metavar='PNG', help='draw measured and predicted torque')
     fit.set_defaults(run=run_fit)
-    record = actions.add_parser('record', help='record joint states and commands to a rosbag2 '
+    record = actions.add_parser('record', parents=list(parents),
+                                help='record joint states and commands to a rosbag2 '
                                 '(mcap), optionally exciting the arm')
     record.add_argument('out', metavar='OUT',
                         help='new bag directory, or a single file OUT.mcap')
@@ -123,8 +126,6 @@ class Progress:
 
 def run_fit(args: argparse.Namespace, arm) -> int:
     """Fit a log and print the estimates."""
-    from arm_kinematics.cli.main import EXIT_OK, EXIT_USAGE, UsageError
-
     options = {'topic': args.topic}
     if args.effort_from_command:
         options.update(effort_topic=DEFAULT_EFFORT_TOPIC, command_joints=arm.joint_names)
@@ -274,7 +275,6 @@ class RecordError(Exception):
 
 def run_record(args: argparse.Namespace, arm) -> int:
     """Record the joint states and commands into a new mcap bag (see the module docstring)."""
-    from arm_kinematics.cli.main import EXIT_FAILED, EXIT_OK, UsageError
     from arm_kinematics.ros.session import RosSession
     from rclpy.executors import ExternalShutdownException
     from rosbags.rosbag2 import WriterError
@@ -370,7 +370,7 @@ def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     from arm_kinematics.identification import experiments
     from arm_kinematics.identification.per_joint import fourier_excitation
     from arm_kinematics.ros.common import COMMAND_QOS
-    from arm_kinematics.nodes.sysid_node import trajectory_message
+    from arm_kinematics.ros.messages import trajectory_message
     from trajectory_msgs.msg import JointTrajectory
 
     start = recorder.latest_position()

@@ -20,8 +20,9 @@ from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.monitor import StreamMonitor, WARN
 from arm_kinematics.core.names import BASE_FRAME
 from arm_kinematics.ros.common import (
-    declare_arm_parameters, declare_parameter, diagnostic_array, JOINT_STATE_QOS, overridable,
-    POSE_QOS, pose_stamped, run_node, steady_clock, WARN_THROTTLE_S)
+    declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable, POSE_QOS, run_node,
+    steady_clock, WARN_THROTTLE_S)
+from arm_kinematics.ros.messages import diagnostic_array, pose_stamped
 from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped

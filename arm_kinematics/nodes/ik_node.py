@@ -19,7 +19,8 @@ from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError
 from arm_kinematics.core.names import BASE_FRAME, POSITION_COMMAND_TOPIC
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
-    JOINT_STATE_QOS, overridable, pose_stamped, run_node, WARN_THROTTLE_S)
+    JOINT_STATE_QOS, overridable, run_node, WARN_THROTTLE_S)
+from arm_kinematics.ros.messages import pose_stamped
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import PointStamped
 import numpy as np

@@ -47,7 +47,6 @@ figures (for the demo).
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import math
 import pathlib
 import signal
@@ -55,13 +54,13 @@ import sys
 import threading
 from typing import Any, Callable, Optional, Sequence
 
-from arm_kinematics.core.config import ConfigError, default_config
+from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
     SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_SERVICE,
     TRAJECTORY_TOPIC)
-from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.identification.per_joint import (
     DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow)
@@ -70,9 +69,9 @@ from arm_kinematics.logs.joint_log import (
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     steady_clock, WARN_THROTTLE_S)
+from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
-from builtin_interfaces.msg import Duration, Time
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -86,7 +85,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 # Latched: the latest estimates reach subscribers that join later.
 ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -695,23 +694,6 @@ def _refuse(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
 
 
-def _time(seconds: float) -> Time:
-    ns = max(0, int(round(seconds * NS_PER_S)))
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-
-
-def trajectory_message(plan: ex.TrajectoryPlan, joint_names: Sequence[str]) -> JointTrajectory:
-    """Build the JointTrajectory of a plan, stamped at its start (the stream's time base)."""
-    message = JointTrajectory(joint_names=list(joint_names))
-    message.header.stamp = _time(plan.start)
-    for t, positions, velocities in zip(plan.times, plan.positions, plan.velocities):
-        ns = int(round(t * NS_PER_S))
-        message.points.append(JointTrajectoryPoint(
-            positions=positions.tolist(), velocities=velocities.tolist(),
-            time_from_start=Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
-    return message
-
-
 def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
     """
     Build DynamicsEstimates from a fit, stamped ``stamp`` [s] (its last sample's time).
@@ -719,7 +701,7 @@ def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
     A parameter not identified, or Coulomb when not fitted, is NaN with a NaN stderr.
     """
     message = DynamicsEstimates(method=result.method)
-    message.header.stamp = _time(stamp)
+    message.header.stamp = time_message(stamp)
     for fit in result.joints:
         joint = JointEstimate(joint_name=fit.joint, r2=float(fit.r2), rmse=float(fit.rmse),
                               samples=int(fit.samples), warnings=list(fit.warnings))
@@ -729,65 +711,6 @@ def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
             setattr(joint, name + '_stderr', estimate.stderr if estimate else math.nan)
         message.joints.append(joint)
     return message
-
-
-@dataclasses.dataclass(frozen=True)
-class ComparisonRow:
-    """One parameter of one joint: the truth, the derivation's figure, both estimates."""
-
-    joint: str
-    parameter: str            # one of PARAMETER_NAMES[:4]
-    true: float
-    derivation: Optional[float]   # the seed's table (the shoulder's I, B, G), else None
-    experiments: float
-    least_squares: float
-
-    @property
-    def errors(self) -> tuple[float, float]:
-        """Return the experiments' and least squares' errors: relative, or absolute at 0."""
-        scale = abs(self.true) or 1.0
-        return ((self.experiments - self.true) / scale, (self.least_squares - self.true) / scale)
-
-
-def comparison_rows(response: RunExperiments.Response, truth: ArmDynamics,
-                    joint_names: Optional[Sequence[str]] = None) -> list[ComparisonRow]:
-    """
-    Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
-
-    ``truth``: e.g. :func:`~arm_kinematics.mock_hardware.read_true_dynamics` of the mock, in
-    ``joint_names`` order (default: the packaged arm's). Rows for the joints the run answered,
-    then I, B, gc, gs; a joint missing from one table gives NaN there.
-    """
-    joint_names = list(joint_names or default_config().joint_names)
-    tables = [{joint.joint_name: joint for joint in table.joints}
-              for table in (response.experiments, response.least_squares)]
-    answered = response.experiments.joints or response.least_squares.joints
-    rows = []
-    for name in (joint.joint_name for joint in answered):
-        for parameter in PARAMETER_NAMES[:4]:
-            estimates = [getattr(t[name], parameter) if name in t else math.nan for t in tables]
-            rows.append(ComparisonRow(
-                name, parameter, getattr(truth, parameter)[joint_names.index(name)],
-                ex.DERIVATION_TABLE.get(name, {}).get(parameter), *estimates))
-    return rows
-
-
-def format_comparison(rows: Sequence[ComparisonRow]) -> str:
-    """Return the rows as a text table: errors relative, or absolute [N m] where truth is 0."""
-    lines = [f'{"joint":<12} {"parameter":<12} {"true":>10} {"derivation":>10} '
-             f'{"experiments":>12} {"error":>9} {"least sq.":>10} {"error":>9}']
-    for row in rows:
-        derivation = '' if row.derivation is None else f'{row.derivation:.6g}'
-        e, f = row.errors
-        kind = '%' if row.true else ''
-        lines.append(f'{row.joint:<12} {row.parameter:<12} {row.true:>10.6g} {derivation:>10} '
-                     f'{row.experiments:>12.6g} {_error(e, kind):>9} {row.least_squares:>10.6g} '
-                     f'{_error(f, kind):>9}')
-    return '\n'.join(lines)
-
-
-def _error(value: float, kind: str) -> str:
-    return f'{100 * value:+.2f} %' if kind else f'{value:+.1e}'
 
 
 def main(args=None) -> int:

@@ -10,13 +10,9 @@ from __future__ import annotations
 import copy
 import math
 import sys
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Sequence
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
-from arm_kinematics.core.monitor import OK, StreamReport
-from arm_kinematics.core.names import BASE_FRAME
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -96,18 +92,6 @@ def finite_parameter_check(names: Sequence[str]) -> Callable[[list[Parameter]], 
     return check
 
 
-def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: Any,
-                 frame_id: str = BASE_FRAME) -> PoseStamped:
-    """Build a PoseStamped from a position [m] and a quaternion (x, y, z, w)."""
-    message = PoseStamped()
-    message.header.stamp = stamp
-    message.header.frame_id = frame_id
-    point, orientation = message.pose.position, message.pose.orientation
-    point.x, point.y, point.z = (float(v) for v in position)
-    orientation.x, orientation.y, orientation.z, orientation.w = (float(v) for v in quaternion)
-    return message
-
-
 def overridable(profile: QoSProfile) -> dict:
     """
     Keyword arguments giving a publisher or subscription ``profile``, overridable by users.
@@ -123,35 +107,6 @@ def overridable(profile: QoSProfile) -> dict:
 def steady_clock() -> Clock:
     """Return a monotonic clock, for timers that must run whatever ROS time does."""
     return Clock(clock_type=ClockType.STEADY_TIME)
-
-
-def diagnostic_array(name: str, report: StreamReport, stamp: Any,
-                     hardware_id: str = 'arm') -> DiagnosticArray:
-    """Build a DiagnosticArray holding one status from a stream report."""
-    level = DiagnosticStatus.OK if report.level == OK else DiagnosticStatus.WARN
-    status = DiagnosticStatus(
-        level=level, name=name, message=report.message, hardware_id=hardware_id,
-        values=[KeyValue(key=k, value=v) for k, v in report.values.items()])
-    array = DiagnosticArray(status=[status])
-    array.header.stamp = stamp
-    return array
-
-
-def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:
-    """
-    Fill a ROS message from a nested mapping, as ``ros2 topic pub`` reads YAML.
-
-    Raises ValueError naming an unknown field. Returns the message.
-    """
-    fields = message.get_fields_and_field_types()
-    for name, value in values.items():
-        if name not in fields:
-            raise ValueError(f'{type(message).__name__} has no field {name!r}')
-        if isinstance(value, Mapping):
-            set_message_fields(getattr(message, name), value)
-        else:
-            setattr(message, name, value)
-    return message
 
 
 def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:

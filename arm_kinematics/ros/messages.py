@@ -1,0 +1,76 @@
+"""
+Messages built from the core's numbers: poses, diagnostics, trajectories, stamps.
+
+Shared by the nodes and the CLI, so that no node module imports another.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+from arm_kinematics.core.monitor import OK, StreamReport
+from arm_kinematics.core.names import BASE_FRAME, NS_PER_S
+from arm_kinematics.identification.experiments import TrajectoryPlan
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+
+def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: Any,
+                 frame_id: str = BASE_FRAME) -> PoseStamped:
+    """Build a PoseStamped from a position [m] and a quaternion (x, y, z, w)."""
+    message = PoseStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    point, orientation = message.pose.position, message.pose.orientation
+    point.x, point.y, point.z = (float(v) for v in position)
+    orientation.x, orientation.y, orientation.z, orientation.w = (float(v) for v in quaternion)
+    return message
+
+
+def diagnostic_array(name: str, report: StreamReport, stamp: Any,
+                     hardware_id: str = 'arm') -> DiagnosticArray:
+    """Build a DiagnosticArray holding one status from a stream report."""
+    level = DiagnosticStatus.OK if report.level == OK else DiagnosticStatus.WARN
+    status = DiagnosticStatus(
+        level=level, name=name, message=report.message, hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in report.values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array
+
+
+def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:
+    """
+    Fill a ROS message from a nested mapping, as ``ros2 topic pub`` reads YAML.
+
+    Raises ValueError naming an unknown field. Returns the message.
+    """
+    fields = message.get_fields_and_field_types()
+    for name, value in values.items():
+        if name not in fields:
+            raise ValueError(f'{type(message).__name__} has no field {name!r}')
+        if isinstance(value, Mapping):
+            set_message_fields(getattr(message, name), value)
+        else:
+            setattr(message, name, value)
+    return message
+
+
+def time_message(seconds: float) -> Time:
+    """Return a builtin_interfaces/Time for ``seconds`` [s] (negative: 0)."""
+    ns = max(0, int(round(seconds * NS_PER_S)))
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def trajectory_message(plan: TrajectoryPlan, joint_names: Sequence[str]) -> JointTrajectory:
+    """Build the JointTrajectory of a plan, stamped at its start (the stream's time base)."""
+    message = JointTrajectory(joint_names=list(joint_names))
+    message.header.stamp = time_message(plan.start)
+    for t, positions, velocities in zip(plan.times, plan.positions, plan.velocities):
+        ns = int(round(t * NS_PER_S))
+        message.points.append(JointTrajectoryPoint(
+            positions=positions.tolist(), velocities=velocities.tolist(),
+            time_from_start=Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
+    return message
