@@ -43,8 +43,8 @@ from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageErr
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
 from arm_kinematics.identification.per_joint import fit_log, FitResult, METHODS, torque_prediction
 from arm_kinematics.logs.joint_log import (
-    COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC, JOINT_STATE_TYPE,
-    LogError, PHASE_TYPE, read_log)
+    BAG_VERSION, COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC,
+    JOINT_STATE_TYPE, LogError, PHASE_TYPE, read_log, STORAGES, typestore)
 
 # sysid record: the command topics recorded beside the joint states, and their types.
 TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
@@ -60,7 +60,6 @@ CDR_HEADER_BYTES = 4          # encapsulation header before a message's first fi
 CDR_LITTLE_ENDIAN = 1         # second header byte of little-endian CDR
 # Show a progress bar only for work that takes longer than this [s].
 PROGRESS_AFTER_S = 2.0
-PROGRESS_WIDTH = 30
 
 
 def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> None:
@@ -101,27 +100,21 @@ def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> N
 
 
 class Progress:
-    """A progress bar on stderr that appears only once the work has taken a while."""
+    """A tqdm bar on stderr for work reported as a fraction done; shown only if it takes long."""
 
     def __init__(self, label: str) -> None:
-        self.label = label
-        self.start = time.monotonic()
-        self.shown = False
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=1.0, desc=label, delay=PROGRESS_AFTER_S, file=sys.stderr,
+                        bar_format='{desc} {bar} {percentage:5.1f} %', leave=False)
 
     def __call__(self, fraction: float) -> None:
-        """Update the bar to ``fraction`` (0..1) of the work."""
-        if not self.shown and time.monotonic() - self.start < PROGRESS_AFTER_S:
-            return
-        self.shown = True
-        done = int(PROGRESS_WIDTH * min(max(fraction, 0.0), 1.0))
-        bar = '#' * done + '.' * (PROGRESS_WIDTH - done)
-        print(f'\r{self.label} [{bar}] {100 * fraction:5.1f} %', end='', file=sys.stderr,
-              flush=True)
+        """Move the bar to ``fraction`` (0..1) of the work."""
+        self.bar.update(min(max(fraction, 0.0), 1.0) - self.bar.n)
 
     def close(self) -> None:
-        """End the bar's line, if it was shown."""
-        if self.shown:
-            print(file=sys.stderr)
+        """Remove the bar."""
+        self.bar.close()
 
 
 def run_fit(args: argparse.Namespace, arm) -> int:
@@ -129,14 +122,18 @@ def run_fit(args: argparse.Namespace, arm) -> int:
     options = {'topic': args.topic}
     if args.effort_from_command:
         options.update(effort_topic=DEFAULT_EFFORT_TOPIC, command_joints=arm.joint_names)
-    reading = Progress('reading')
     try:
-        log = read_log(args.log, progress=reading, **options)
-        reading.close()
+        reading = Progress('reading')
+        try:
+            log = read_log(args.log, progress=reading, **options)
+        finally:
+            reading.close()
         fitting = Progress('fitting')
-        result = fit_log(log, method=args.method, joints=args.joints, coulomb=args.coulomb,
-                         robust=args.robust, progress=fitting)
-        fitting.close()
+        try:
+            result = fit_log(log, method=args.method, joints=args.joints, coulomb=args.coulomb,
+                             robust=args.robust, progress=fitting)
+        finally:
+            fitting.close()
     except LogError as error:
         print(f'arm-kinematics sysid fit: {error}', file=sys.stderr)
         return EXIT_USAGE
@@ -200,12 +197,11 @@ class BagRecorder:
 
     def __init__(self, ros, path: pathlib.Path, topic: str, joint_names) -> None:
         from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import get_typestore, Stores
+        from rosbags.rosbag2 import Writer
 
-        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer = Writer(path, version=BAG_VERSION, storage_plugin=STORAGES['mcap'])
         self.writer.open()
-        store = get_typestore(Stores.ROS2_JAZZY)
+        store = typestore()
         self.joint_names = tuple(joint_names)
         self.states = 0
         self.first_stamp = self.latest_stamp = None

@@ -384,18 +384,42 @@ class PoseIKResult(NamedTuple):
 
     ``pitch`` and ``roll`` [rad] define the orientation actually reached,
     ``Rz(q0) Ry(pitch) Rx(roll)``; ``orientation_error`` [rad] is its angle to the request.
+    ``reached_position`` (3,) [m] and ``reached_quaternion`` (x, y, z, w) are the tool pose of
+    the best solution in base_link (None without a solution).
     """
 
     ik: IKResult
     pitch: float
     roll: float
     orientation_error: float
+    reached_position: Optional[np.ndarray] = None
+    reached_quaternion: Optional[np.ndarray] = None
 
 
-def ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
+def unit_quaternion(quaternion: Sequence[float]) -> np.ndarray:
+    """
+    Return ``quaternion`` (x, y, z, w) scaled to unit norm (any finite, nonzero scale).
+
+    Scaled by its largest component first, so that a huge one does not overflow the norm.
+    Raises ValueError for a non-finite or zero quaternion.
+    """
+    q = np.array([float(v) for v in quaternion])
+    if q.shape != (4,) or not np.isfinite(q).all():
+        raise ValueError(f'orientation {q.tolist()} is not a finite quaternion (x, y, z, w)')
+    scale = float(np.max(np.abs(q)))
+    if scale == 0.0:
+        raise ValueError('orientation quaternion has zero norm')
+    q /= scale
+    return q / np.linalg.norm(q)
+
+
+def ik_pose(target: Sequence[float], orientation: np.ndarray, arm: ArmConfig,
             seed: Optional[Sequence[float]] = None) -> PoseIKResult:
     """
-    IK for a pose: the position ``target`` (3,) [m] exactly, the rotation (3, 3) projected.
+    IK for a pose: the position ``target`` (3,) [m] exactly, the orientation projected.
+
+    ``orientation`` is a rotation matrix (3, 3) or a quaternion (x, y, z, w) of any nonzero
+    norm (normalised here, see :func:`unit_quaternion`).
 
     A 5-joint arm reaches at a position only the orientations ``Rz(q0) Ry(pitch) Rx(roll)``
     with q0 fixed by the position (front or back). For each base yaw, the requested tool axis
@@ -403,11 +427,23 @@ def ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
     cannot take that pitch at this position, the nearest pitch it can take), and the roll is the
     one nearest the requested rotation about that axis. The base yaw with the smaller
     orientation error wins (ties: nearest the seed, else facing the target). Raises ValueError
-    for a non-finite rotation or seed.
+    for a non-finite orientation or seed, or a zero quaternion.
     """
-    rotation = np.asarray(rotation, dtype=float)
+    rotation = np.asarray(orientation, dtype=float)
+    if rotation.shape == (4,):
+        rotation = quaternion_to_matrix(unit_quaternion(rotation))
     if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
         raise ValueError(f'rotation must be a finite (3, 3) matrix, got {rotation!r}')
+    result = _ik_pose(target, rotation, arm, seed)
+    if not result.ik.ok:
+        return result
+    position, quaternion = fk_position_quaternion(result.ik.best, arm)
+    return result._replace(reached_position=position, reached_quaternion=quaternion)
+
+
+def _ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
+             seed: Optional[Sequence[float]]) -> PoseIKResult:
+    """:func:`ik_pose` for a rotation matrix, without the reached pose."""
     x, y, z = (float(v) for v in target)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         return PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan)

@@ -160,13 +160,14 @@ def _check_finite(field: str, values: np.ndarray, names: Sequence[str],
                        f'(t = {times[row]!r} s); {int(bad.sum())} such value(s) in all')
 
 
-def _check_increasing(times: np.ndarray) -> None:
-    steps = np.diff(times)
-    if (steps <= 0.0).any():
-        row = int(np.argmax(steps <= 0.0)) + 1
-        kind = 'duplicate stamp' if steps[row - 1] == 0.0 else 'unsorted stamps'
-        raise LogError(f'{kind}: sample {row} has t = {times[row]!r} s after '
-                       f'{times[row - 1]!r} s (times must increase strictly)')
+def _check_increasing(stamps: np.ndarray, item: str = 'sample', unit: str = 's') -> None:
+    """Raise LogError naming the first ``item`` whose stamp does not follow the one before."""
+    steps = np.diff(stamps)
+    if (steps <= 0).any():
+        row = int(np.argmax(steps <= 0)) + 1
+        kind = 'duplicate stamp' if steps[row - 1] == 0 else 'unsorted stamps'
+        raise LogError(f'{kind}: {item} {row} is stamped {stamps[row]} {unit} after '
+                       f'{stamps[row - 1]} {unit} (stamps must increase strictly)')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,7 +175,8 @@ def _check_increasing(times: np.ndarray) -> None:
 # ---------------------------------------------------------------------------------------------
 
 @functools.lru_cache(maxsize=1)
-def _typestore():
+def typestore():
+    """Return the rosbags type store of ROS 2 Jazzy (message definitions of the bags)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -233,7 +235,7 @@ def _read_open_bag(reader: Reader, topic: str, effort_topic: Optional[str],
     phases = _connections(reader, phase_topic, PHASE_TYPE, False)
     expected = sum(c.msgcount for c in states)
     total = max(1, sum(c.msgcount for c in states + commands + phases))
-    store, state_ids = _typestore(), {c.id for c in states}
+    store, state_ids = typestore(), {c.id for c in states}
     command_ids, phase_ids = {c.id for c in commands}, {c.id for c in phases}
     columns: dict[tuple, np.ndarray] = {}
     stamps, received, rows = [], [], {field: [] for field in FIELDS}
@@ -286,7 +288,7 @@ def _read_open_bag(reader: Reader, topic: str, effort_topic: Optional[str],
                                              tuple(command_joints or joint_names), joint_names,
                                              effort_topic)
         notes += note
-    _check_stamps(stamps[keep], received[keep])
+    _check_increasing(stamps[keep], item='JointState', unit='ns')
     phase = None
     if phase_times:
         which = np.searchsorted(np.array(phase_times), received[keep], side='right') - 1
@@ -318,15 +320,6 @@ def _field(message, field: str, names: tuple, columns: np.ndarray, index: int,
         raise LogError(f'missing effort: JointState {index} has an empty effort array '
                        '(record the effort, or take it from the command topic)')
     raise LogError(f'JointState {index} has {len(names)} names but {len(values)} {field} values')
-
-
-def _check_stamps(stamps: np.ndarray, received: np.ndarray) -> None:
-    steps = np.diff(stamps)
-    if (steps <= 0).any():
-        row = int(np.argmax(steps <= 0)) + 1
-        kind = 'duplicate stamp' if steps[row - 1] == 0 else 'unsorted stamps'
-        raise LogError(f'{kind}: JointState {row} is stamped {stamps[row]} ns after '
-                       f'{stamps[row - 1]} ns (header stamps must increase strictly)')
 
 
 def _command_effort(received: np.ndarray, times: list, rows: list, command_joints: tuple,
@@ -365,7 +358,7 @@ def write_bag(log: JointLog, path: str | pathlib.Path, *, storage: str = 'mcap',
         raise LogError(f'unknown storage {storage!r} (use one of {", ".join(STORAGES)})')
     if log.times[0] < 0.0:
         raise LogError(f'cannot stamp negative times in a bag (first t = {log.times[0]} s)')
-    store = _typestore()
+    store = typestore()
     types = store.types
     stamps = np.round(log.times * NS_PER_S).astype(np.int64)
     empty = np.zeros(0)

@@ -11,6 +11,7 @@ success=false, an error code and the reason; nothing a client sends stops the no
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Optional
 
@@ -106,24 +107,19 @@ class IKNode(Node):
         position = request.target.pose.position
         target = (position.x, position.y, position.z)
         o = request.target.pose.orientation
-        quaternion = np.array((o.x, o.y, o.z, o.w))
-        if not np.isfinite(quaternion).all():
+        quaternion = (o.x, o.y, o.z, o.w)
+        if not all(map(math.isfinite, quaternion)):
             self.fail(response, SolvePoseIK.Response.NOT_FINITE,
-                      f'orientation {quaternion.tolist()} is not finite')
+                      f'orientation {list(quaternion)} is not finite')
             return
-        scale = float(np.max(np.abs(quaternion)))   # scaled first: the norm may overflow
-        if scale == 0.0:
-            self.fail(response, SolvePoseIK.Response.INVALID_TARGET,
-                      'orientation quaternion has zero norm')
+        try:
+            result = kinematics.ik_pose(target, quaternion, self.arm, seed=seed)
+        except ValueError as error:    # a zero quaternion
+            self.fail(response, SolvePoseIK.Response.INVALID_TARGET, str(error))
             return
-        quaternion /= scale
-        rotation = kinematics.quaternion_to_matrix(quaternion / np.linalg.norm(quaternion))
-        result = kinematics.ik_pose(target, rotation, self.arm, seed=seed)
         self.fill_answer(response, result.ik)
         if result.ik.ok:
-            reached, reached_quaternion = kinematics.fk_position_quaternion(
-                result.ik.best, self.arm)
-            response.reached = pose_stamped(reached, reached_quaternion,
+            response.reached = pose_stamped(result.reached_position, result.reached_quaternion,
                                             self.get_clock().now().to_msg(), self.base_frame)
             response.orientation_error = result.orientation_error
 
@@ -194,8 +190,8 @@ class IKNode(Node):
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         if not self.get_parameter('command_on_click').value:
-            self.get_logger().info(f'clicked point solved ({result.solutions[0].branch.name}); '
-                                   'command_on_click is false, so the arm stays')
+            self.get_logger().debug(f'clicked point solved ({result.solutions[0].branch.name}); '
+                                    'command_on_click is false, so the arm stays')
             return
         self.command_publisher.publish(Float64MultiArray(data=result.best.tolist()))
 
