@@ -4,6 +4,8 @@ import math
 
 from arm_kinematics.core.config import (
     ArmConfig, ConfigError, default_config, default_config_path, load_parameter_file)
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+import numpy as np
 import pytest
 import yaml
 
@@ -59,3 +61,21 @@ def test_missing_parameter_and_bad_files_are_named(tmp_path):
     broken.write_text('/**: [unclosed')
     with pytest.raises(ConfigError, match='cannot read parameter file'):
         ArmConfig.from_yaml(broken)
+
+
+@pytest.mark.parametrize('number', [np.float32(0.25), np.float64(0.25), np.int64(1), 1, 0.25],
+                         ids=lambda v: type(v).__name__)
+def test_any_real_number_is_a_number(number):
+    arm = default_config().replace(l1=number, effort=(number,) * 5)
+    assert arm.l1 == float(number) and type(arm.l1) is float
+    assert arm.effort == (float(number),) * 5
+    dynamics = ArmDynamics(**{**vars(load_dynamics()), 'damping': (number,) * 5})
+    assert dynamics.damping == (float(number),) * 5
+
+
+@pytest.mark.parametrize('value', [True, np.bool_(True), '0.2', None])
+def test_bools_and_strings_are_not_numbers(value):
+    with pytest.raises(ConfigError, match='geometry.l1 must be a number'):
+        default_config().replace(l1=value)
+    with pytest.raises(ConfigError, match='joint_limits.effort must hold numbers'):
+        default_config().replace(effort=(value,) * 5)

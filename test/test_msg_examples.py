@@ -6,7 +6,8 @@ from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.joint_state import select_positions
 from arm_kinematics.ros.messages import set_message_fields
-from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
+from arm_kinematics_interfaces.srv import (
+    ComputeFK, FitDynamics, RunExperiments, SolveIK, SolvePoseIK)
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -18,6 +19,8 @@ TYPES = {
     'solve_ik_request.yaml': SolveIK.Request,
     'solve_ik_pose_request.yaml': SolvePoseIK.Request,
     'compute_fk_request.yaml': ComputeFK.Request,
+    'fit_dynamics_request.yaml': FitDynamics.Request,
+    'run_experiments_request.yaml': RunExperiments.Request,
     'joint_state.yaml': JointState,
 }
 
@@ -53,3 +56,9 @@ def test_examples_describe_one_reachable_configuration():
     p, o = pose.position, pose.orientation
     np.testing.assert_allclose([p.x, p.y, p.z], position, atol=1e-15)
     np.testing.assert_allclose([o.x, o.y, o.z, o.w], quaternion, atol=1e-15)
+
+
+def test_the_fit_example_names_the_packaged_log():
+    request = load('fit_dynamics_request.yaml')
+    assert (EXAMPLES.parent / request.log_path).is_dir()
+    assert request.method in ('ls', 'experiments')
