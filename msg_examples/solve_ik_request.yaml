@@ -6,3 +6,4 @@ target: {x: 0.25, y: 0.05, z: 0.05}   # [m] in base_link
 pitch: 1.5707963267948966             # [rad] shoulder + elbow + wrist_pitch; pi/2 = tool down
 roll: 0.0                             # [rad] wrist_roll
 seed: {name: [], position: []}        # none: the elbow-up branch facing the target
+all_solutions: false                  # true: every branch in alternatives too

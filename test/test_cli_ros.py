@@ -25,6 +25,10 @@ def test_call_ik_answers_from_the_running_node():
         done = cli('call-ik', 0.25, 0.05, 0.05, '--json', '--timeout', DEADLINE_S,
                    wait=2 * DEADLINE_S)
         unreachable = cli('call-ik', 0.9, 0.0, 0.0, '--timeout', DEADLINE_S, wait=2 * DEADLINE_S)
+        every = cli('call-ik', 0.25, 0.05, 0.05, '--all', '--json', '--timeout', DEADLINE_S,
+                    wait=2 * DEADLINE_S)
+        listed = cli('call-ik', 0.25, 0.05, 0.05, '--all', '--timeout', DEADLINE_S,
+                     wait=2 * DEADLINE_S)
     finally:
         node.stop()
     assert done.returncode == 0, done.stderr
@@ -33,6 +37,12 @@ def test_call_ik_answers_from_the_running_node():
     np.testing.assert_allclose(fk_position(answer['positions'], ARM), [0.25, 0.05, 0.05],
                                atol=1e-9)
     assert unreachable.returncode == 1 and 'OUT_OF_REACH' in unreachable.stderr
+    assert answer['alternatives'] == []                  # only the chosen one unless --all
+    branches = json.loads(every.stdout)['alternatives']
+    assert len(branches) > 1 and branches[0] == answer['positions']
+    for q in branches:
+        np.testing.assert_allclose(fk_position(q, ARM), [0.25, 0.05, 0.05], atol=1e-9)
+    assert listed.stdout.count('alternative ') == len(branches) - 1
 
 
 def test_call_ik_without_a_node_times_out_with_a_message():

@@ -178,11 +178,13 @@ def seed_is_bad(seed) -> bool:
 
 
 @FUZZ
-@given(x=any_float, y=any_float, z=any_float, pitch=any_float, roll=any_float, seed=seeds)
-def test_ik_on_solve_ik(nodes, x, y, z, pitch, roll, seed):
+@given(x=any_float, y=any_float, z=any_float, pitch=any_float, roll=any_float, seed=seeds,
+       every=st.booleans())
+def test_ik_on_solve_ik(nodes, x, y, z, pitch, roll, seed, every):
     CASES['ik_node.on_solve_ik'] += 1
     _, ik = nodes
-    request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=pitch, roll=roll, seed=seed)
+    request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=pitch, roll=roll, seed=seed,
+                              all_solutions=every)
     response = ik.on_solve_ik(request, SolveIK.Response())
     Response = SolveIK.Response
     if seed_is_bad(seed):
@@ -193,7 +195,8 @@ def test_ik_on_solve_ik(nodes, x, y, z, pitch, roll, seed):
     elif response.success:
         assert response.error_code == Response.SUCCESS and response.message == ''
         assert list(response.solution.name) == NAMES
-        assert finite(*response.solution.position) and len(response.alternatives) >= 1
+        assert finite(*response.solution.position)
+        assert len(response.alternatives) >= 1 if every else not response.alternatives
         reached = fk_position(response.solution.position, ARM)
         np.testing.assert_allclose(reached, (x, y, z), rtol=0, atol=POSITION_TOLERANCE_M)
     else:

@@ -23,9 +23,9 @@ NAMES = list(ARM.joint_names)
 Response = SolveIK.Response
 
 
-def request(x, y, z, pitch=math.pi / 2, roll=0.0, seed=None):
+def request(x, y, z, pitch=math.pi / 2, roll=0.0, seed=None, all_solutions=False):
     message = SolveIK.Request(target=Point(x=float(x), y=float(y), z=float(z)),
-                              pitch=float(pitch), roll=float(roll))
+                              pitch=float(pitch), roll=float(roll), all_solutions=all_solutions)
     if seed is not None:
         message.seed = seed
     return message
@@ -41,13 +41,17 @@ def reachable_targets(count, seed=0):
 def test_a_thousand_reachable_targets_are_solved(ros):
     ros.add_node(IKNode)
     client = ros.node.create_client(SolveIK, 'solve_ik')
-    for target in reachable_targets(1000):
-        response = ros.call(client, request(*target))
+    for index, target in enumerate(reachable_targets(1000)):
+        every = index % 2 == 1
+        response = ros.call(client, request(*target, all_solutions=every))
         assert response.success, response.message
         assert response.error_code == Response.SUCCESS
         assert list(response.solution.name) == NAMES
         np.testing.assert_allclose(fk_position(response.solution.position, ARM), target,
                                    rtol=0, atol=1e-9)
+        if not every:
+            assert list(response.alternatives) == []     # only the chosen one unless asked
+            continue
         assert list(response.alternatives[0].position) == list(response.solution.position)
         for alternative in response.alternatives:
             np.testing.assert_allclose(fk_position(alternative.position, ARM), target, atol=1e-9)
@@ -86,7 +90,7 @@ def test_joint_limits_error_code(ros):
 def test_the_seed_picks_the_nearest_branch(ros):
     ros.add_node(IKNode)
     client = ros.node.create_client(SolveIK, 'solve_ik')
-    every = ros.call(client, request(0.22, -0.08, 0.12)).alternatives
+    every = ros.call(client, request(0.22, -0.08, 0.12, all_solutions=True)).alternatives
     assert len(every) == 4
     for branch in every:
         seed_q = np.array(branch.position) + 0.05

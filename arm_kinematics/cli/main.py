@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     call_ik.add_argument('--pitch', type=float, default=kinematics.TOOL_DOWN_PITCH,
                          help='approach pitch [rad] (default pi/2: tool down)')
     call_ik.add_argument('--roll', type=float, default=0.0, help='wrist roll [rad]')
+    call_ik.add_argument('--all', action='store_true',
+                         help='also print every other solution (all_solutions in the request)')
     call_ik.add_argument('--service', default='solve_ik', help='service name (default solve_ik)')
     call_ik.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
                          help=f'seconds to wait for the service and its answer '
@@ -180,7 +182,8 @@ def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
     if not args.timeout > 0:
         raise UsageError(f'--timeout must be > 0 s, got {args.timeout}')
     x, y, z = args.xyz
-    request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=args.pitch, roll=args.roll)
+    request = SolveIK.Request(target=Point(x=x, y=y, z=z), pitch=args.pitch, roll=args.roll,
+                              all_solutions=args.all)
     with RosSession('arm_kinematics_call_ik') as ros:
         try:
             response = ros.call(ros.client(SolveIK, args.service), request, args.timeout)
@@ -199,8 +202,11 @@ def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
             'alternatives': [list(a.position) for a in response.alternatives],
         }))
     elif response.success:
-        for name, value in zip(response.solution.name, response.solution.position):
-            print(f'{name:<12} {value: .12f} rad')
+        for index, solution in enumerate(response.alternatives or [response.solution]):
+            if args.all:
+                print('solution:' if index == 0 else f'alternative {index}:')
+            for name, value in zip(solution.name, solution.position):
+                print(f'{"  " * args.all}{name:<12} {value: .12f} rad')
     else:
         print(f'arm-kinematics call-ik: {code_name}: {response.message}', file=sys.stderr)
     return EXIT_OK if response.success else EXIT_FAILED

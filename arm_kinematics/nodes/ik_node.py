@@ -94,7 +94,7 @@ class IKNode(Node):
         target = (request.target.x, request.target.y, request.target.z)
         result = kinematics.ik(target, self.arm, pitch=request.pitch, roll=request.roll,
                                seed=seed)
-        self.fill_answer(response, result)
+        self.fill_answer(response, result, request.all_solutions)
 
     def solve_pose(self, request: SolvePoseIK.Request, response: SolvePoseIK.Response) -> None:
         """Fill the answer to a SolvePoseIK request."""
@@ -134,8 +134,9 @@ class IKNode(Node):
         except JointStateError as error:
             raise SeedError(SolveIK.Response.INVALID_SEED, str(error)) from None
 
-    def fill_answer(self, response, result: kinematics.IKResult) -> None:
-        """Copy an IKResult into a SolveIK or SolvePoseIK response."""
+    def fill_answer(self, response, result: kinematics.IKResult,
+                    all_solutions: bool = False) -> None:
+        """Copy an IKResult into a SolveIK or SolvePoseIK response (alternatives if asked)."""
         response.success = result.ok
         response.error_code = int(result.status)
         response.message = result.message
@@ -143,7 +144,7 @@ class IKNode(Node):
             return
         stamp = self.get_clock().now().to_msg()
         response.solution = self.joint_state(result.best, stamp)
-        if hasattr(response, 'alternatives'):
+        if all_solutions:
             response.alternatives = [self.joint_state(s.q, stamp) for s in result.solutions]
 
     @staticmethod
