@@ -14,6 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
         ('share/' + PACKAGE + '/msg_examples', glob('msg_examples/*.yaml')),
         ('share/' + PACKAGE + '/msg_examples/mock_log', glob('msg_examples/mock_log/*')),
     ],

@@ -19,7 +19,7 @@ import math
 import sys
 from typing import Optional, Sequence
 
-from arm_kinematics.cli import sysid as cli_sysid
+from arm_kinematics.cli import sysid as cli_sysid, up as cli_up
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
@@ -114,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     truth.set_defaults(run=run_mock_params)
 
     cli_sysid.add_commands(commands, parents=[common])
+    cli_up.add_command(commands, parents=[common])
 
     urdf = commands.add_parser(
         'urdf', parents=[common], help='print the URDF of the configured arm')

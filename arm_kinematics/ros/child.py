@@ -40,14 +40,20 @@ def node_executable(name: str, package: str = 'arm_kinematics') -> pathlib.Path:
 
 
 class Child:
-    """A child process; ``stdout()``/``stderr()`` return what it wrote so far."""
+    """
+    A child process; ``stdout()``/``stderr()`` return what it wrote so far.
+
+    ``terminal=True`` lets it write to this process' stdout and stderr instead (as
+    ``ros2 launch`` shows its nodes' output); ``stdout()`` and ``stderr()`` are then empty.
+    """
 
     def __init__(self, argv: Sequence[str], env: Optional[dict] = None,
-                 stdin: bool = False, label: Optional[str] = None) -> None:
+                 stdin: bool = False, label: Optional[str] = None,
+                 terminal: bool = False) -> None:
         self.argv = [str(a) for a in argv]
         self.label = label or pathlib.Path(self.argv[0]).name
-        self._out = tempfile.TemporaryFile(mode='w+')
-        self._err = tempfile.TemporaryFile(mode='w+')
+        self._out = None if terminal else tempfile.TemporaryFile(mode='w+')
+        self._err = None if terminal else tempfile.TemporaryFile(mode='w+')
         self.process = subprocess.Popen(
             self.argv, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
             stdout=self._out, stderr=self._err, env=env if env is not None else os.environ.copy(),
@@ -55,10 +61,10 @@ class Child:
 
     @classmethod
     def node(cls, executable: str, *ros_args: str, env: Optional[dict] = None,
-             prefix: Sequence[str] = ()) -> 'Child':
+             prefix: Sequence[str] = (), terminal: bool = False) -> 'Child':
         """Start an installed node with ``--ros-args``; ``prefix`` e.g. ``ip netns exec NAME``."""
         argv = [*prefix, str(node_executable(executable)), '--ros-args', *ros_args]
-        return cls(argv, env=env, label=executable)
+        return cls(argv, env=env, label=executable, terminal=terminal)
 
     @property
     def pid(self) -> int:
@@ -76,13 +82,11 @@ class Child:
 
     def stdout(self) -> str:
         """Return everything the child printed so far."""
-        self._out.seek(0)
-        return self._out.read()
+        return _read(self._out)
 
     def stderr(self) -> str:
         """Return everything the child wrote on stderr so far."""
-        self._err.seek(0)
-        return self._err.read()
+        return _read(self._err)
 
     def check_alive(self) -> None:
         """Raise RuntimeError, with the end of its stderr, if the child has exited."""
@@ -124,5 +128,13 @@ class Child:
     def close(self) -> None:
         """Kill the child if it still runs and close its output files."""
         self.kill()
-        self._out.close()
-        self._err.close()
+        for output in (self._out, self._err):
+            if output is not None:
+                output.close()
+
+
+def _read(output) -> str:
+    if output is None:
+        return ''
+    output.seek(0)
+    return output.read()
