@@ -6,7 +6,7 @@ SHELL := /bin/bash
 ENV := export ARM_KINEMATICS_REPO='$(CURDIR)' && . '$(CURDIR)/tools/env.sh'
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench soak lint clean distclean
+.PHONY: setup test test-fast demo bench soak lint clean distclean
 
 setup:
 	@$(ENV) && tools/bootstrap.sh
@@ -15,6 +15,10 @@ setup:
 test: setup
 	@$(ENV) && rc=0 && python -m pytest test $(PYTEST_ARGS) || rc=$$?; \
 	  if [ $$rc -eq 5 ]; then echo 'make test: pytest ran no tests' >&2; fi; exit $$rc
+
+# The pure core only (no DDS, nothing slow): about half a minute.
+test-fast: setup
+	@$(ENV) && python -m pytest test -m 'not ros and not slow' $(PYTEST_ARGS)
 
 demo: setup
 	@$(ENV) && python -m arm_kinematics.demo

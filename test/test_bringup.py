@@ -13,6 +13,9 @@ from geometry_msgs.msg import Point, PoseStamped
 import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 LAUNCH_FILE = REPO / 'launch' / 'arm.launch.py'
 SHARE = REPO / 'install' / 'arm_kinematics' / 'share' / 'arm_kinematics'
 

@@ -8,8 +8,12 @@ from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
 import numpy as np
+import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB
 from sensor_msgs.msg import JointState
+
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
 
 ARM = default_config()
 CLI = str(INSTALL_LIB / 'arm-kinematics')

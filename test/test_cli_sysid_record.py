@@ -22,6 +22,9 @@ import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from rosbags.rosbag2 import Reader
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 EXAMPLE = REPO / 'msg_examples' / 'mock_log'
 EXAMPLE_MAX_BYTES = 1_000_000
 TRUTH = load_dynamics()          # the mock's defaults: config/mock_hardware.yaml

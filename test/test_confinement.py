@@ -44,6 +44,9 @@ from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from sensor_msgs.msg import JointState
 import soak_load
 
+# Real nodes over DDS, and long-running (make test-fast skips them).
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 # What DDS can put on a wire (see the docstring); the rest is counted, not judged.

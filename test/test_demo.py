@@ -3,7 +3,11 @@
 import subprocess
 import sys
 
+import pytest
 from ros_harness import DEADLINE_S
+
+# Real nodes over DDS, and long-running (make test-fast skips them).
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_demo_runs_end_to_end():

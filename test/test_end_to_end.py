@@ -15,8 +15,12 @@ from arm_kinematics.nodes.mock_hardware import MockHardware
 from arm_kinematics.ros.child import Child
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
+import pytest
 from rclpy.parameter import Parameter
 from ros_harness import DEADLINE_S
+
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
 
 ARRIVED_M = 1e-3                  # the tolerance on the tool position [m]
 HOLD_S = 1.0                      # simulated time the arm must then stay there [s]

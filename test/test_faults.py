@@ -16,6 +16,9 @@ from rclpy.parameter import Parameter
 
 from sensor_msgs.msg import JointState
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 TRUTH = load_dynamics()
 FAST_DIAGNOSTICS = {'stale_timeout': 0.3, 'diagnostics_period': 0.1}
 

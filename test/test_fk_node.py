@@ -15,6 +15,9 @@ import pytest
 
 from sensor_msgs.msg import JointState
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 

@@ -29,6 +29,9 @@ import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 # Cases per fuzzed callback (bounded, for make test).

@@ -18,6 +18,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 Response = SolveIK.Response

@@ -33,6 +33,9 @@ from ros_harness import DEADLINE_S, INSTALL_LIB
 from sensor_msgs.msg import JointState
 import soak_load
 
+# Real nodes over DDS, and long-running (make test-fast skips them).
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 CLI = str(INSTALL_LIB / 'arm-kinematics')

@@ -28,6 +28,9 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 import yaml
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 DYNAMICS = load_dynamics()

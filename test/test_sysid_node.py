@@ -39,6 +39,9 @@ from ros_harness import DEADLINE_S
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
+# Real nodes over DDS (make test-fast skips them).
+pytestmark = pytest.mark.ros
+
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 REAL_TIME_FACTOR = 10.0
