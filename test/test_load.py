@@ -98,7 +98,9 @@ def test_fk_node_under_1khz_joint_states_for_10_s(capsys):
     figures = soak_load.fk_load(10.0, rate=1000.0)
     show(capsys, '[load] ' + figures.summary())
     assert figures.problems() == []
-    assert figures.subscription_reliability in ('RELIABLE', 'BEST_EFFORT')
+    # The QoS overrides took: fk_node's subscription is reliable, so problems() above held the
+    # path to zero loss (on a best-effort one it would only report the loss).
+    assert figures.subscription_reliability == 'RELIABLE'
 
 
 def test_ik_node_under_10000_requests_from_4_clients_10_percent_bad(capsys):
