@@ -59,10 +59,14 @@ def test_dropped_and_late_joint_states_each_still_get_their_pose(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     poses = ros.collect(PoseStamped, 'ee_pose')
     assert ros.spin_until(lambda: len(states) > 300, timeout=20.0)
-    ros.spin_for(0.3)                                 # the last poses in flight
     sent = {stamp_ns(s) for s in states}
-    answered = {stamp_ns(p) for p in poses}
-    assert len(sent - answered) <= 0.01 * len(sent), 'poses missing for received states'
+
+    def unanswered():
+        return sent - {stamp_ns(p) for p in poses}
+
+    # Wait for the poses still in flight; at most 1 % of the received states may lack one.
+    assert ros.spin_until(lambda: len(unanswered()) <= 0.01 * len(sent)), (
+        f'{len(unanswered())} of {len(sent)} received states got no pose')
     stamps = np.sort(np.array(list(sent))) / 1e9
     steps = np.round(np.diff(stamps) / 0.01)          # in sample periods (100 Hz)
     dropped = np.sum(steps - 1) / np.sum(steps)

@@ -73,10 +73,9 @@ def test_poses_equal_core_fk_with_any_joint_order_and_extra_joints(ros):
 def test_bad_joint_states_give_no_pose_and_the_node_goes_on(ros, bad):
     poses, publisher = started_fk_node(ros)
     publisher.publish(bad)
-    ros.spin_for(0.3)
-    assert poses == []
-    publisher.publish(joint_state(NAMES, [0.0] * 5))
-    assert ros.spin_until(lambda: len(poses) == 1)
+    publisher.publish(joint_state(NAMES, [0.0] * 5, stamp_ns=7))   # in order, after the bad one
+    assert ros.spin_until(lambda: poses)
+    assert len(poses) == 1 and poses[0].header.stamp.nanosec == 7   # the good one's pose only
     assert poses[0].pose.position.x == pytest.approx(0.48)
 
 

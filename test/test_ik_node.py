@@ -228,10 +228,13 @@ def test_clicked_point_commands_the_arm_only_when_asked(ros):
     clicks.publish(click)
     assert ros.spin_until(lambda: len(commands) == 1)
     np.testing.assert_allclose(fk_position(commands[0].data, ARM), [0.25, 0.05, 0.05], atol=1e-9)
-    click.header.frame_id = 'camera_link'      # refused: not base_link
-    clicks.publish(click)
-    ros.spin_for(0.3)
-    assert len(commands) == 1
+    refused = PointStamped(point=Point(x=0.25, y=-0.05, z=0.05))
+    refused.header.frame_id = 'camera_link'    # refused: not base_link
+    clicks.publish(refused)
+    click.point.z = 0.1
+    clicks.publish(click)                      # in order, after the refused one
+    assert ros.spin_until(lambda: len(commands) == 2)
+    np.testing.assert_allclose(fk_position(commands[1].data, ARM), [0.25, 0.05, 0.1], atol=1e-9)
     result = node.set_parameters([Parameter('click_pitch', value=math.nan)])[0]
     assert not result.successful and 'finite' in result.reason
     result = node.set_parameters([Parameter('geometry.l1', value=0.5)])[0]
