@@ -15,9 +15,9 @@ The bare processes are this file run with ``--role trigger|relay|canned``, spun 
   ``/solve_ik`` gets IK_TARGETS reachable tool-down targets in turn (each checked solvable here
   first) with no seed; the bare server is an empty ``std_srvs/Trigger`` in its own process. A
   third server, ``--role canned``, answers the same SolveIK requests with one prebuilt typical
-  answer (solution and alternatives, no math): it separates what the interface costs (messages
-  with JointStates, converted to and from Python on both sides) from what ik_node's own work
-  adds. After SERVICE_WARMUP calls each, the servers take turns in SERVICE_BLOCKS blocks of
+  answer (the solution, no alternatives: the common request; no math): it separates what the
+  interface costs (messages with JointStates, converted to and from Python on both sides) from
+  what ik_node's own work adds. After SERVICE_WARMUP calls each, the servers take turns in SERVICE_BLOCKS blocks of
   SERVICE_BLOCK calls each (a b c, c b a, ...), so drift on a shared machine hits all alike;
   calls/s is calls over the summed time of the blocks.
 * JointState -> PoseStamped hop: this process publishes ``joint_states`` at each rate of
@@ -181,8 +181,7 @@ def canned_solve_ik_node(**node_options):
         message.header.stamp = stamp
         return message
 
-    answer.solution = joint_state(result.best)
-    answer.alternatives = [joint_state(solution.q) for solution in result.solutions]
+    answer.solution = joint_state(result.best)   # the common request: no alternatives
     node.create_service(SolveIK, CANNED_SERVICE, lambda request, response: answer)
     return node
 
