@@ -92,8 +92,9 @@ class IKNode(Node):
         """Fill the answer to a SolveIK request."""
         seed = self.parse_seed(request.seed)
         target = (request.target.x, request.target.y, request.target.z)
+        # Without a seed or all_solutions, the first valid branch is the answer: stop there.
         result = kinematics.ik(target, self.arm, pitch=request.pitch, roll=request.roll,
-                               seed=seed)
+                               seed=seed, all_branches=request.all_solutions)
         self.fill_answer(response, result, request.all_solutions)
 
     def solve_pose(self, request: SolvePoseIK.Request, response: SolvePoseIK.Response) -> None:
