@@ -17,8 +17,9 @@ The bare processes are this file run with ``--role trigger|relay|canned``, spun 
   third server, ``--role canned``, answers the same SolveIK requests with one prebuilt typical
   answer (the solution, no alternatives: the common request; no math): it separates what the
   interface costs (messages with JointStates, converted to and from Python on both sides) from
-  what ik_node's own work adds. After SERVICE_WARMUP calls each, the servers take turns in SERVICE_BLOCKS blocks of
-  SERVICE_BLOCK calls each (a b c, c b a, ...), so drift on a shared machine hits all alike;
+  what ik_node's own work adds. After SERVICE_WARMUP calls each, the servers take turns in
+  SERVICE_BLOCKS blocks of SERVICE_BLOCK calls each (a b c, c b a, ...), so drift on a shared
+  machine hits all alike;
   calls/s is calls over the summed time of the blocks.
 * JointState -> PoseStamped hop: this process publishes ``joint_states`` at each rate of
   RATES_HZ and subscribes ``ee_pose``; the latency runs from just before ``publish`` to the start

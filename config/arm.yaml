@@ -1,6 +1,8 @@
-# The arm: the one place for its geometry, joint names and joint limits (ROS parameter file).
-# Every node of arm_kinematics loads this file; the pure core reads the same keys
-# (arm_kinematics.config.ArmConfig.from_yaml). Units: metres and radians. Frame: base_link.
+# The arm: the one place for its geometry, joint names, joint limits and nominal inertials (ROS
+# parameter file). Every node of arm_kinematics loads this file; the pure core reads the same
+# keys (arm_kinematics.core.config.ArmConfig.from_yaml, and
+# arm_kinematics.dynamics.rigid_body.load_inertials). Units: SI (metres, radians, kilograms).
+# Frame: base_link.
 #
 # Chain (from the derivation in the package's README):
 #   T = Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)
@@ -22,3 +24,37 @@
       # Speed [rad/s] and torque [N·m] limits per joint, for the URDF and the mock arm's motors.
       velocity: [3.0, 3.0, 3.0, 4.0, 6.0]
       effort: [10.0, 10.0, 6.0, 3.0, 1.0]
+    # Nominal inertials (the URDF's <inertial> and <dynamics>, the rigid-body model). One value
+    # per moving link, in joint_names order: base_yaw_link, shoulder_link, elbow_link,
+    # wrist_pitch_link, wrist_roll_link (the link each joint turns). The COM is in the link's
+    # frame (its joint's frame: x along the link at q = 0, as in the chain above); the inertia
+    # is about the COM in axes parallel to that frame.
+    #
+    # Chosen so that the derivation's shoulder protocol (shoulder horizontal, q = 0, every
+    # other joint held still at 0) gives its figures: holding torque g_shoulder = -0.882 N m
+    # (9.81 m/s^2 x the 0.0899083 kg m of mass moment beyond the shoulder; negative: a positive
+    # shoulder angle tips the arm down, so the motor holds it up with a negative torque),
+    # B = 0.079994 N m s/rad and M_11 + armature = 0.052051 kg m^2 (links 0.0297054, rotor
+    # 0.0223456). shoulder_link's com_x and the shoulder armature carry the digits that make
+    # these exact; the rest are round estimates for an arm of this size: an upper arm with
+    # the elbow motor, a forearm with the wrist motor, a small wrist and a light tool flange.
+    inertial:
+      #      base_yaw  shoulder      elbow   wrist_pitch  wrist_roll
+      mass:  [0.30,    0.25,         0.10,   0.05,        0.03]     # [kg]
+      com_x: [0.0,     0.0916330275, 0.10,   0.04,        0.02]     # centre of mass, x [m]
+      com_y: [0.0,     0.0,          0.01,   0.01,        0.0]      # ... y [m]
+      com_z: [-0.02,   0.0,          0.0,    0.015,       0.0]      # ... z [m]
+      ixx:   [1.6e-4,  5.0e-5,       2.0e-5, 1.0e-5,      8.0e-6]   # inertia about the COM [kg m^2]
+      ixy:   [0.0,     0.0,          0.0,    0.0,         0.0]      # [kg m^2]
+      ixz:   [0.0,     0.0,          0.0,    0.0,         0.0]      # [kg m^2]
+      iyy:   [1.6e-4,  1.0e-3,       3.5e-4, 3.0e-5,      8.0e-6]   # [kg m^2]
+      iyz:   [0.0,     0.0,          0.0,    0.0,         0.0]      # [kg m^2]
+      izz:   [2.4e-4,  1.0e-3,       3.5e-4, 3.0e-5,      8.0e-6]   # [kg m^2]
+    joint_dynamics:
+      # Rotor inertia reflected through the gearbox (rotor inertia x ratio^2) [kg m^2]; base and
+      # shoulder share a motor and gearbox.
+      armature: [0.0223455971, 0.0223455971, 0.012, 0.003, 0.001]
+      damping: [0.05, 0.079994, 0.04, 0.01, 0.005]   # viscous friction B [N m s/rad]
+      # Coulomb friction Fc [N m]. Zero, as in the derivation's model: with Fc > 0 its
+      # constant-velocity experiment measures B + Fc / speed.
+      friction: [0.0, 0.0, 0.0, 0.0, 0.0]

@@ -29,6 +29,7 @@ NOISELESS_TOLERANCE = 1e-3            # relative, the issue's 0.1 %
 NOISY_TOLERANCE = 0.02                # relative, the 2 %
 ZERO_TOLERANCE = 1e-6                 # [N m] for parameters whose true value is 0, noiseless
 SEED_TABLE = {'G': 0.882, 'B': 0.079994, 'I': 0.052051}   # the derivation's shoulder figures
+# (G is a magnitude there: on this chain the holding torque of the level shoulder is -0.882 N m)
 SEED_STEP_TORQUE = 1.0                # the derivation's T_I [N m]
 Z999 = 3.2905267314919255             # two-sided 99.9 % quantile of the normal distribution
 
@@ -349,8 +350,8 @@ def test_experiments_reproduce_the_derivations_table():
         return idf.fit_experiments(log, ['shoulder'], initial_window=window)['shoulder']
 
     table = fit(idf.INITIAL_WINDOW)
-    assert table.gravity_at[1] == pytest.approx(SEED_TABLE['G'], abs=1e-12)
-    assert table['gravity_cos'].value == pytest.approx(SEED_TABLE['G'], abs=1e-12)
+    assert table.gravity_at[1] == pytest.approx(-SEED_TABLE['G'], abs=1e-12)
+    assert table['gravity_cos'].value == pytest.approx(-SEED_TABLE['G'], abs=1e-12)
     assert table['damping'].value == pytest.approx(damping, rel=1e-9)
     assert table['damping'].value == pytest.approx(SEED_TABLE['B'], rel=1e-4)
     bias = damping / inertia * idf.INITIAL_WINDOW / 2

@@ -4,10 +4,19 @@ URDF of the configured arm, for RViz and robot_state_publisher (plain Python, no
 Each joint's origin is the translation that precedes its rotation in the chain
 ``Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)``, its axis
 the rotation's axis; the fixed frame ``tool0`` sits on the tool point. Lengths in metres.
+
+Every moving link carries its ``<inertial>`` (mass [kg], origin = centre of mass in the link
+frame [m], inertia about it [kg m^2]) and every joint its ``<dynamics damping friction>``
+(viscous [N m s/rad], Coulomb [N m]), from
+:class:`~arm_kinematics.dynamics.rigid_body.ArmInertials`. base_link has none (KDL and
+robot_state_publisher warn about a root link with an inertia). URDF has no element for the
+rotor's armature: a comment on each joint states it (add it to ``model.armature`` when loading
+the URDF into Pinocchio).
 """
 
 from __future__ import annotations
 
+from typing import Any, Optional
 from xml.sax.saxutils import quoteattr
 
 from arm_kinematics.core.config import ArmConfig
@@ -33,8 +42,20 @@ def link_name(joint: str) -> str:
     return f'{joint}_link'
 
 
-def arm_urdf(arm: ArmConfig, robot_name: str = 'arm_kinematics') -> str:
-    """URDF text of the arm: base_link, one revolute joint per configured joint, tool0."""
+def arm_urdf(arm: ArmConfig, inertials: Optional[Any] = None,
+             robot_name: str = 'arm_kinematics') -> str:
+    """
+    URDF text of the arm: base_link, one revolute joint per configured joint, tool0.
+
+    ``inertials``: an :class:`~arm_kinematics.dynamics.rigid_body.ArmInertials` for this arm's
+    joints; None takes the nominal ones of the packaged ``config/arm.yaml``, given this arm's
+    joint names.
+    """
+    if inertials is None:
+        # Imported here: dynamics builds on core (rigid_body uses joint_origins below).
+        from arm_kinematics.dynamics.rigid_body import nominal_inertials
+
+        inertials = nominal_inertials().replace(joint_names=arm.joint_names)
     origins = joint_origins(arm)
     lines = ['<?xml version="1.0"?>', f'<robot name={quoteattr(robot_name)}>',
              _link(BASE_FRAME, (0.0, 0.0, arm.l0))]
@@ -52,8 +73,12 @@ def arm_urdf(arm: ArmConfig, robot_name: str = 'arm_kinematics') -> str:
             f'    <axis xyz="{_vector(axis)}"/>',
             f'    <limit lower="{arm.lower[index]!r}" upper="{arm.upper[index]!r}" '
             f'effort="{arm.effort[index]!r}" velocity="{arm.velocity[index]!r}"/>',
+            f'    <dynamics damping="{inertials.damping[index]!r}" '
+            f'friction="{inertials.friction[index]!r}"/>',
+            f'    <!-- armature (rotor inertia through the gearbox, no URDF element): '
+            f'{inertials.armature[index]!r} kg m^2 -->',
             '  </joint>',
-            _link(child, reach),
+            _link(child, reach, _inertial(inertials, index)),
         ]
         parent = child
     lines += [
@@ -69,20 +94,35 @@ def arm_urdf(arm: ArmConfig, robot_name: str = 'arm_kinematics') -> str:
     return '\n'.join(lines)
 
 
-def _link(name: str, towards: tuple[float, float, float]) -> str:
+def _inertial(inertials: Any, index: int) -> list[str]:
+    """Return the ``<inertial>`` element of link ``index``: mass, COM, inertia about the COM."""
+    ixx, ixy, ixz, iyy, iyz, izz = inertials.inertia[index]
+    return [
+        '    <inertial>',
+        f'      <origin xyz="{_vector(inertials.com[index])}" rpy="0 0 0"/>',
+        f'      <mass value="{inertials.mass[index]!r}"/>',
+        f'      <inertia ixx="{ixx!r}" ixy="{ixy!r}" ixz="{ixz!r}" iyy="{iyy!r}" '
+        f'iyz="{iyz!r}" izz="{izz!r}"/>',
+        '    </inertial>',
+    ]
+
+
+def _link(name: str, towards: tuple[float, float, float],
+          inertial: Optional[list[str]] = None) -> str:
     """Describe a link drawn as a box from its origin to ``towards`` [m] (none if zero)."""
-    size = tuple(max(abs(v), 2 * LINK_RADIUS) for v in towards)
-    if not any(towards):
+    body = list(inertial or [])
+    if any(towards):
+        size = tuple(max(abs(v), 2 * LINK_RADIUS) for v in towards)
+        middle = tuple(0.5 * v for v in towards)
+        body += [
+            '    <visual>',
+            f'      <origin xyz="{_vector(middle)}" rpy="0 0 0"/>',
+            f'      <geometry><box size="{_vector(size)}"/></geometry>',
+            '    </visual>',
+        ]
+    if not body:
         return f'  <link name="{name}"/>'
-    middle = tuple(0.5 * v for v in towards)
-    return '\n'.join((
-        f'  <link name="{name}">',
-        '    <visual>',
-        f'      <origin xyz="{_vector(middle)}" rpy="0 0 0"/>',
-        f'      <geometry><box size="{_vector(size)}"/></geometry>',
-        '    </visual>',
-        '  </link>',
-    ))
+    return '\n'.join([f'  <link name="{name}">', *body, '  </link>'])
 
 
 def _vector(values: tuple[float, ...]) -> str:

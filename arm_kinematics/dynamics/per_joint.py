@@ -10,6 +10,15 @@ tau [N m] is the motor torque, q [rad], qd [rad/s], qdd [rad/s^2]; I [kg m^2] in
 Fc [N m] Coulomb friction (optional, 0 when not modelled). The model is linear in
 (I, B, gc, gs, Fc), which is what identification fits (:func:`regressor`).
 
+Sign of G: G is the motor torque that holds the joint, so gravity's own torque on it is -G.
+A positive shoulder, elbow or wrist pitch angle tips its link down (the chain's ``Ry`` turns x
+towards -z), so gravity pulls those joints towards positive q and a level link needs a
+negative holding torque: gc < 0 (the packaged shoulder: gc = -0.882 N m, G(0) = -0.882 N m;
+the derivation reports the magnitude 0.882). With zero torque, qdd = -G / I > 0 at q = 0: the
+arm falls towards positive q, as the rigid-body model (:mod:`.rigid_body`) and the URDF say.
+Under this model each joint is alone (no coupling); it is the mock's alternative plant
+(``dynamics.model: per_joint``) and the model the derivation's experiments are exact on.
+
 Arrays: per-joint parameters have shape (5,); states (5,) or (N, 5), in joint_names order.
 """
 
@@ -71,7 +80,7 @@ class ArmDynamics:
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Return the holding torque G(q) [N m] for q [rad], shape (5,) or (N, 5)."""
-        return np.asarray(self.gravity_cos) * np.cos(q) + np.asarray(self.gravity_sin) * np.sin(q)
+        return holding_torque(np.asarray(self.gravity_cos), np.asarray(self.gravity_sin), q)
 
     def torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Return the motor torque [N m] that gives acceleration qdd at state (q, qd)."""
@@ -82,6 +91,60 @@ class ArmDynamics:
         """Return the acceleration qdd [rad/s^2] under motor torque tau [N m] at (q, qd)."""
         friction = np.asarray(self.damping) * qd + np.asarray(self.coulomb) * np.sign(qd)
         return (tau - friction - self.gravity(q)) / np.asarray(self.inertia)
+
+
+def holding_torque(gc: np.ndarray, gs: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Return G(q) = gc cos q + gs sin q [N m], the torque that holds each joint still."""
+    return gc * np.cos(q) + gs * np.sin(q)
+
+
+class PerJointArm:
+    """
+    The per-joint model behind the same calls as :class:`.rigid_body.RigidBodyArm`.
+
+    M is diag(I), there is no Coriolis term and g(q) = G(q); friction is B v + Fc sign(v),
+    which, as for the rigid body, :meth:`inverse_dynamics` and :meth:`forward_dynamics` leave
+    out. Vectors (5,) in joint order, SI units.
+    """
+
+    def __init__(self, dynamics: ArmDynamics) -> None:
+        self.dynamics = dynamics
+        self.inertia = np.array(dynamics.inertia)
+        self.damping = np.array(dynamics.damping)
+        self.coulomb = np.array(dynamics.coulomb)
+        self.has_coulomb = bool(np.any(self.coulomb > 0.0))
+        self._gc, self._gs = np.array(dynamics.gravity_cos), np.array(dynamics.gravity_sin)
+        self._inverse_mass = np.diag(1.0 / self.inertia)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Return G(q) [N m]."""
+        return holding_torque(self._gc, self._gs, q)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Return diag(I) (5, 5) [kg m^2]."""
+        return np.diag(self.inertia)
+
+    def inverse_mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Return diag(1 / I) (5, 5)."""
+        return self._inverse_mass.copy()
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Return G(q) [N m] (no Coriolis or centrifugal torque in this model)."""
+        return self.gravity(q)
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Return I a + G(q) [N m], friction not included."""
+        return self.inertia * a + self.gravity(q)
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Return (tau - G(q)) / I [rad/s^2]; subtract friction from tau first."""
+        return (tau - self.gravity(q)) / self.inertia
+
+    def friction(self, v: np.ndarray) -> np.ndarray:
+        """Return B v + Fc sign(v) [N m]."""
+        if self.has_coulomb:
+            return self.damping * v + self.coulomb * np.sign(v)
+        return self.damping * v
 
 
 def regressor(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, coulomb: bool = False) -> np.ndarray:

@@ -1,36 +1,73 @@
 """
-The mock arm's simulation core: joint dynamics, its controllers and sensor noise (numpy, no ROS).
+The mock arm's simulation core: the plant, its controllers and sensor noise (numpy, no ROS).
 
-Each joint follows the model of :mod:`arm_kinematics.dynamics.per_joint`::
+The plant (``model``):
 
-    tau = I * qdd + B * qd + G(q) + Fc * sign(qd)
+* ``rigid_body`` (default): the arm as linked rigid bodies on Pinocchio
+  (:class:`~arm_kinematics.dynamics.rigid_body.RigidBodyArm`), from its inertials
+  (:class:`~arm_kinematics.dynamics.rigid_body.ArmInertials`)::
 
-integrated at a fixed step ``dt = 1 / physics_rate`` by **semi-implicit (symplectic) Euler**::
+      (M(q) + armature) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
+
+* ``per_joint``: the derivation's model, each joint alone
+  (:class:`~arm_kinematics.dynamics.per_joint.PerJointArm`, from
+  :class:`~arm_kinematics.dynamics.per_joint.ArmDynamics`)::
+
+      I qdd + B qd + G(q) + Fc sign(qd) = tau
+
+Both answer the same calls (gravity, mass matrix, inverse and forward dynamics, friction); this
+module holds no model of its own.
+
+Integration: a fixed step ``dt = 1 / physics_rate``, **semi-implicit Euler**::
 
     qd[n+1] = qd[n] + dt * qdd(q[n], qd[n], tau[n]);     q[n+1] = q[n] + dt * qd[n+1]
 
-so one step's velocity change is exactly ``dt * (tau - B qd - G - Fc sign(qd)) / I`` and a
-constant torque settles on exactly the continuous terminal velocity. Coulomb friction sticks: a
-joint at rest stays there while ``|tau - G| <= Fc``, and a joint whose velocity would cross zero
-within a step stops. Position limits stop the joint on the limit with its velocity zeroed; the
-motor torque is saturated at the effort limit (the torque published is the one applied).
+with ``qdd`` from the forward dynamics (ABA) under the applied torque less viscous friction
+``B qd[n]``. It is first order: symplectic for the per-joint plant's constant inertia, not
+quite for M(q), so the frictionless arm's energy error grows as O(h) (0.012 J of 0.78 J over a
+10 s tumble at 1 kHz, half that at 2 kHz; test_rigid_body). Coulomb friction is implicit: an
+impulse of at most ``Fc dt`` per joint, the one that stops the joint if it can (solved through
+M^-1 by projected Gauss-Seidel), so a joint at rest sticks while its load stays within Fc and
+friction never reverses a motion. The motor torque is saturated at the effort limit (the
+torque published is the one applied).
 
-Controllers (the last command kind wins):
+Hard stops (position limits): when a step would carry joints past a limit, a velocity impulse
+through M^-1 acts on those joints only, the smallest that brings each onto its limit within the
+step (velocity ``(limit - q) / dt``, zero when already there) and only ever pushes them inward;
+the same impulse changes the other joints' velocities as the coupled inertia dictates (momentum
+goes to them; kinetic energy only decreases). On the per-joint plant that is simply stopping the
+joint.
 
-* position: a reference r moves to the target at up to the joint's speed limit, and a PD loop
-  with gravity compensation pulls the joint after it, ``tau = Kp (r - q) - Kd qd + G(q)``, so
-  ``I q'' + (B + Kd) q' + Kp q = Kp r``: ``Kp = I wn^2``, ``Kd = 2 I wn - B`` put a double pole
-  at ``-wn`` (critically damped, :func:`critically_damped_gains`). Its impulse response is
-  positive, so from rest and below the torque limits the joint neither overshoots the target
-  nor outruns the reference's speed;
-* trajectory: the same gains track a :class:`Trajectory` (cubic Hermite between points when
-  velocities are given, else linear) with feed-forward,
-  ``tau = Kp (q_ref - q) + Kd (qd_ref - qd) + B qd_ref + I qdd_ref + G(q)``, so that the
-  tracking error obeys ``I e'' + (B + Kd) e' + Kp e = 0``;
+Controllers, per joint (the last command kind a joint accepted wins):
+
+* position: a reference r moves to the target at up to the joint's speed limit, and
+  computed-torque control pulls the joint after it,
+  ``tau = M(q) a + C(q, qd) qd + g(q) + B qd + Fc sign(qd)`` with ``a = Kp (r - q) - Kd qd``,
+  ``Kp = wn^2``, ``Kd = 2 wn`` (:func:`computed_torque_gains`), from the plant's own model. So
+  each joint obeys ``q'' + Kd q' + Kp q = Kp r``: a double pole at ``-wn``, uncoupled, whose
+  impulse response is positive, so from rest and below the torque limits a joint neither
+  overshoots its target nor outruns the reference's speed;
+* trajectory: the same law tracks a :class:`Trajectory` (cubic Hermite between points when
+  velocities are given, else linear) with ``a = qdd_ref + Kp (q_ref - q) + Kd (qd_ref - qd)``
+  (inverse-dynamics feed-forward): the error obeys ``e'' + Kd e' + Kp e = 0``;
 * effort: the command is the motor torque (no compensation).
 
-A new command continues from its own controller's reference when that kind is already active,
-else from the arm's actual state.
+While every joint is position- or trajectory-controlled and no torque saturates, the plant's
+acceleration equals ``a`` (plant and controller share the model), which the step takes as it is
+instead of running the forward dynamics on the controller's own inverse dynamics: the same
+motion without its rounding, so an arm held still stays exactly still and publishes exactly
+``g(q)``. Otherwise (effort joints, saturation) the forward dynamics integrate the torque.
+
+Per-joint command modes: ``command_positions`` and ``command_efforts`` take ``joints`` (names):
+only those joints change kind, the others keep theirs. With some joints under effort and others
+held or tracking, the controlled joints' torques come from the partitioned model
+(``M_ee a_e = tau_e - n_e - M_ep a_p``; ``tau_p = M_pe a_e + M_pp a_p + n_p``), so they follow
+their references whatever the effort joints do: the derivation's shoulder protocol (the shoulder
+under effort, the rest held) sees ``M_11 + armature`` as the shoulder's inertia. ``mode`` is the
+kind every joint shares, or MIXED; ``modes`` gives each joint's.
+
+A new command continues, per joint, from its own controller's reference when that kind is
+already active there, else from the arm's actual state.
 
 The controllers see the true state; Gaussian noise is added only to the published samples, from
 a generator seeded with ``seed``, so a run is a function of its seed and its commands.
@@ -39,32 +76,49 @@ Units: [rad], [rad/s], [rad/s^2], [N m], [s]; arrays (5,) in joint_names order.
 
 from __future__ import annotations
 
+import bisect
 import collections
 import dataclasses
 import enum
 import math
-from typing import Any, Deque, NamedTuple, Optional, Sequence
+import pathlib
+from typing import Any, Deque, NamedTuple, Optional, Sequence, Union
 
-from arm_kinematics.core.config import ArmConfig
-from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
+from arm_kinematics.core.config import ArmConfig, ConfigError, load_parameter_file
+from arm_kinematics.dynamics.per_joint import (
+    ArmDynamics, default_dynamics_path, load_dynamics, PARAMETER_NAMES, PerJointArm)
+from arm_kinematics.dynamics.rigid_body import (
+    ArmInertials, format_inertials, load_true_inertials, RigidBodyArm)
 import numpy as np
 
 PHYSICS_RATE_HZ = 1000.0
-# Closed-loop natural frequency of the position/trajectory PD loop, every joint [rad/s]:
-# settles a 1 rad step error to 1 mrad in about 9.2 / wn = 0.37 s.
+# Closed-loop natural frequency of the computed-torque loop, every joint [rad/s]: settles a
+# 1 rad step error to 1 mrad in about 9.2 / wn = 0.37 s.
 NATURAL_FREQUENCY_RAD_S = 25.0
 # Semi-implicit Euler is stable for wn * dt < 2; keep well inside (the step is 1 ms by default).
 MAX_FREQUENCY_STEP = 0.5
 # Fault-injection draws come from their own stream, so faults never shift the noise sequence.
 FAULT_STREAM = 1
+# The plants (parameter dynamics.model; the CLI spells them rigid-body, per-joint).
+RIGID_BODY = 'rigid_body'
+PER_JOINT = 'per_joint'
+PLANT_MODELS = (RIGID_BODY, PER_JOINT)
+DEFAULT_PLANT_MODEL = RIGID_BODY
+# Implicit Coulomb friction: Gauss-Seidel sweeps at most, and the velocity change [rad/s] below
+# which a sweep counts as converged.
+COULOMB_SWEEPS = 100
+COULOMB_TOLERANCE = 1e-13
+
+Plant = Union[RigidBodyArm, PerJointArm]
 
 
 class ControlMode(enum.Enum):
-    """The controller in charge: the kind of the last command accepted."""
+    """The controller in charge: the kind of the last command accepted (MIXED: per joint)."""
 
     POSITION = 'position'
     TRAJECTORY = 'trajectory'
     EFFORT = 'effort'
+    MIXED = 'mixed'
 
 
 class CommandError(ValueError):
@@ -92,36 +146,84 @@ class Sample(NamedTuple):
     effort: np.ndarray      # [N m], the torque applied (after saturation)
 
 
-def critically_damped_gains(dynamics: ArmDynamics,
-                            natural_frequency: float = NATURAL_FREQUENCY_RAD_S
-                            ) -> tuple[np.ndarray, np.ndarray]:
+def computed_torque_gains(natural_frequency: float = NATURAL_FREQUENCY_RAD_S
+                          ) -> tuple[float, float]:
     """
-    Return the PD gains (Kp [N m/rad], Kd [N m s/rad]), shape (5,), for a double pole at -wn.
+    Return the computed-torque gains (Kp [1/s^2], Kd [1/s]) for a double pole at -wn.
 
-    ``Kp = I wn^2``, ``Kd = 2 I wn - B`` (the joint's own damping B supplies the rest). Raises
-    ValueError when wn is so low that a joint's damping alone exceeds critical (Kd < 0).
+    ``Kp = wn^2``, ``Kd = 2 wn``: each joint's error then obeys ``e'' + Kd e' + Kp e = 0``,
+    critically damped whatever the inertia. ValueError unless wn is finite and > 0.
     """
-    inertia, damping = np.asarray(dynamics.inertia), np.asarray(dynamics.damping)
-    kp = inertia * natural_frequency ** 2
-    kd = 2.0 * inertia * natural_frequency - damping
-    if not natural_frequency > 0.0 or np.any(kd < 0.0):
-        raise ValueError(f'natural frequency {natural_frequency} rad/s is too low for damping '
-                         f'{dynamics.damping}: needs wn >= B / (2 I) > 0')
-    return kp, kd
+    if not (math.isfinite(natural_frequency) and natural_frequency > 0.0):
+        raise ValueError(f'natural frequency must be finite and > 0 rad/s, got '
+                         f'{natural_frequency}')
+    return natural_frequency ** 2, 2.0 * natural_frequency
+
+
+def make_plant(arm: ArmConfig, model: str = DEFAULT_PLANT_MODEL,
+               dynamics: Optional[ArmDynamics] = None,
+               inertials: Optional[ArmInertials] = None) -> Plant:
+    """
+    Return the plant ``model`` names: rigid_body (from ``inertials``) or per_joint.
+
+    Missing parameters default to the mock's packaged truth (``config/mock_hardware.yaml``).
+    ConfigError for an unknown model.
+    """
+    if model == RIGID_BODY:
+        return RigidBodyArm(arm, inertials if inertials is not None else load_true_inertials())
+    if model == PER_JOINT:
+        return PerJointArm(dynamics if dynamics is not None else load_dynamics())
+    raise ConfigError(f'dynamics.model must be one of {", ".join(PLANT_MODELS)}, '
+                      f'got {model!r}')
+
+
+def load_plant_model(path: str | pathlib.Path | None = None,
+                     node_key: str = 'mock_hardware') -> str:
+    """Return ``dynamics.model`` of a mock parameter file (default: the packaged one)."""
+    params = load_parameter_file(path or default_dynamics_path(), node_key=node_key)
+    model = params.get('dynamics.model', DEFAULT_PLANT_MODEL)
+    if model not in PLANT_MODELS:
+        raise ConfigError(f'dynamics.model must be one of {", ".join(PLANT_MODELS)}, '
+                          f'got {model!r}')
+    return model
 
 
 def format_ground_truth(dynamics: ArmDynamics, arm: ArmConfig,
-                        natural_frequency: float = NATURAL_FREQUENCY_RAD_S) -> str:
-    """Return a text table of the true dynamics and the PD gains, one row per joint."""
-    kp, kd = critically_damped_gains(dynamics, natural_frequency)
-    columns = [getattr(dynamics, name) for name in PARAMETER_NAMES] + [kp, kd]
-    header = ('joint', 'I [kg m2]', 'B [N m s]', 'gc [N m]', 'gs [N m]', 'Fc [N m]',
-              'Kp [N m/rad]', 'Kd [N m s]')
-    lines = [f'{header[0]:<14}' + ''.join(f'{h:>14}' for h in header[1:])]
+                        natural_frequency: float = NATURAL_FREQUENCY_RAD_S,
+                        inertials: Optional[ArmInertials] = None,
+                        model: Optional[str] = None) -> str:
+    """
+    Return a text report of the true dynamics: the plant, its parameters and the controller.
+
+    The per-joint table (I, B, gc, gs, Fc: the ``per_joint`` plant's parameters) and, with
+    ``inertials``, the rigid body's table with, at the derivation's hold pose (every joint at
+    0), each joint's holding torque, damping and effective inertia M_ii + armature. ``model``
+    (the plant in use) comes first, the other marked as not in use.
+    """
+    kp, kd = computed_torque_gains(natural_frequency)
+    header = ('joint', 'I [kg m2]', 'B [N m s]', 'gc [N m]', 'gs [N m]', 'Fc [N m]')
+    per_joint = [f'{header[0]:<14}' + ''.join(f'{h:>14}' for h in header[1:])]
+    columns = [getattr(dynamics, name) for name in PARAMETER_NAMES]
     for index, name in enumerate(arm.joint_names):
-        lines.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in columns))
-    lines.append(f'PD natural frequency {natural_frequency:g} rad/s (critically damped); '
-                 'B: viscous friction [N m s/rad]')
+        per_joint.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in columns))
+    per_joint.append('G = gc cos q + gs sin q, the torque that holds the joint; B: viscous '
+                     'friction [N m s/rad]')
+    sections = {PER_JOINT: per_joint}
+    if inertials is not None:
+        figures = RigidBodyArm(arm, inertials).joint_figures(np.zeros(len(arm.joint_names)))
+        rigid = [format_inertials(inertials),
+                 'at the hold pose (every joint at 0), each joint alone, the others held:',
+                 f'{"joint":<14}{"g(q) [N m]":>14}{"B [N m s]":>14}{"M_ii+arm":>14}']
+        for index, name in enumerate(arm.joint_names):
+            rigid.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in figures))
+        sections[RIGID_BODY] = rigid
+    order = sorted(sections, key=lambda name: name != (model or PER_JOINT))
+    lines = [f'plant: {model}'] if model else []
+    for name in order:
+        unused = ' (not in use)' if model and name != model else ''
+        lines += [f'{name} plant{unused}:', *sections[name], '']
+    lines.append(f'controllers: computed torque, Kp = wn^2 = {kp:g} 1/s^2, Kd = 2 wn = {kd:g} '
+                 f'1/s (wn {natural_frequency:g} rad/s, critically damped)')
     return '\n'.join(lines)
 
 
@@ -132,111 +234,162 @@ class Trajectory:
     times (K,) strictly increasing, positions (K, 5) [rad], velocities (K, 5) [rad/s] or None.
     With velocities each segment is a cubic Hermite spline; without, positions are linear in
     time. Before the first knot the first position is held, after the last knot the last one.
+    Every sample is a new array (never a view of the knots). Each segment is kept as its
+    polynomial in the time since its first knot, so a sample costs a few vector operations.
     """
 
     def __init__(self, times: np.ndarray, positions: np.ndarray,
                  velocities: Optional[np.ndarray]) -> None:
         self.times, self.positions, self.velocities = times, positions, velocities
+        self._knot_times = [float(t) for t in times]
+        h = np.diff(times)[:, None]
+        p0, p1 = positions[:-1], positions[1:]
+        if velocities is None:
+            c1, c2, c3 = (p1 - p0) / h, np.zeros_like(p0), np.zeros_like(p0)
+        else:
+            v0, v1 = velocities[:-1], velocities[1:]
+            c1 = v0
+            c2 = (3.0 * (p1 - p0) / h - 2.0 * v0 - v1) / h
+            c3 = (2.0 * (p0 - p1) / h + v0 + v1) / (h * h)
+        # Per segment: q = c0 + c1 u + c2 u^2 + c3 u^3, u = t - times[i], and the derivatives'
+        # coefficients 2 c2, 3 c3, 6 c3.
+        self._segments = [(a, b, c, d, 2.0 * c, 3.0 * d, 6.0 * d)
+                          for a, b, c, d in zip(p0, c1, c2, c3)]
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the reference position [rad], velocity [rad/s], acceleration [rad/s^2] at t."""
-        times, positions = self.times, self.positions
-        zero = np.zeros(positions.shape[1])
-        if t <= times[0]:
-            return positions[0], zero, zero
-        if t >= times[-1]:
-            return positions[-1], zero, zero
-        i = int(np.searchsorted(times, t, side='right')) - 1
-        h = times[i + 1] - times[i]
-        s = (t - times[i]) / h
-        p0, p1 = positions[i], positions[i + 1]
-        if self.velocities is None:
-            return p0 + s * (p1 - p0), (p1 - p0) / h, zero
-        m0, m1 = self.velocities[i] * h, self.velocities[i + 1] * h
-        s2, s3 = s * s, s * s * s
-        q = ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (3 * s2 - 2 * s3) * p1
-             + (s3 - s2) * m1)
-        dq = (6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (6 * s - 6 * s2) * p1 + (
-            3 * s2 - 2 * s) * m1
-        ddq = (12 * s - 6) * p0 + (6 * s - 4) * m0 + (6 - 12 * s) * p1 + (6 * s - 2) * m1
-        return q, dq / h, ddq / (h * h)
+        knots = self._knot_times
+        if t <= knots[0] or t >= knots[-1]:
+            zero = np.zeros(self.positions.shape[1])
+            return self.positions[0 if t <= knots[0] else -1].copy(), zero, zero.copy()
+        i = bisect.bisect_right(knots, t) - 1
+        c0, c1, c2, c3, c2x2, c3x3, c3x6 = self._segments[i]
+        u = t - knots[i]
+        return (c0 + u * (c1 + u * (c2 + u * c3)), c1 + u * (c2x2 + u * c3x3),
+                c2x2 + u * c3x6)
 
 
 class ArmSimulation:
     """
-    The simulated arm: state, controllers, fixed-step physics and noisy samples.
+    The simulated arm: plant, state, controllers, fixed-step physics and noisy samples.
 
-    Starts at rest at ``initial_positions`` [rad] (default zeros), holding them under position
-    control. ``time`` is the simulated time [s] since the start, ``steps`` the physics steps taken.
+    ``model`` picks the plant (:data:`PLANT_MODELS`): ``rigid_body`` from ``inertials``,
+    ``per_joint`` from ``dynamics``; either defaults to the mock's packaged truth. Starts at
+    rest at ``initial_positions`` [rad] (default zeros), holding them under position control.
+    ``time`` is the simulated time [s] since the start, ``steps`` the physics steps taken.
     """
 
-    def __init__(self, arm: ArmConfig, dynamics: ArmDynamics,
+    def __init__(self, arm: ArmConfig, dynamics: Optional[ArmDynamics] = None,
                  physics_rate: float = PHYSICS_RATE_HZ,
                  initial_positions: Optional[Sequence[float]] = None,
                  noise: Noise = Noise(), seed: int = 0,
-                 natural_frequency: float = NATURAL_FREQUENCY_RAD_S) -> None:
+                 natural_frequency: float = NATURAL_FREQUENCY_RAD_S, *,
+                 model: str = DEFAULT_PLANT_MODEL,
+                 inertials: Optional[ArmInertials] = None) -> None:
         if not (math.isfinite(physics_rate) and physics_rate > 0.0):
             raise ValueError(f'physics_rate must be a finite rate > 0 Hz, got {physics_rate}')
-        self.arm, self.dynamics = arm, dynamics
+        self.arm = arm
         self.physics_rate, self.dt = float(physics_rate), 1.0 / physics_rate
+        kp, kd = computed_torque_gains(natural_frequency)
         if natural_frequency * self.dt > MAX_FREQUENCY_STEP:
             raise ValueError(f'natural frequency {natural_frequency} rad/s is too high for '
                              f'{physics_rate} Hz physics (wn * dt must be <= '
                              f'{MAX_FREQUENCY_STEP})')
-        self.kp, self.kd = critically_damped_gains(dynamics, natural_frequency)
+        self.model = model
+        self.dynamics = dynamics if dynamics is not None else load_dynamics()
+        if model == RIGID_BODY and inertials is None:
+            inertials = load_true_inertials()
+        self.inertials = inertials
+        self.plant: Plant = make_plant(arm, model, self.dynamics, inertials)
+        count = len(arm.joint_names)
+        self.kp, self.kd = np.full(count, kp), np.full(count, kd)
         self.noise = noise
         self._rng = np.random.default_rng(seed)
         self._lower, self._upper = np.array(arm.lower), np.array(arm.upper)
         self._effort_limit, self._speed_limit = np.array(arm.effort), np.array(arm.velocity)
         self._max_move = self._speed_limit * self.dt    # reference step at the speed limit [rad]
-        self._inertia, self._damping = np.array(dynamics.inertia), np.array(dynamics.damping)
-        self._gc, self._gs = np.array(dynamics.gravity_cos), np.array(dynamics.gravity_sin)
-        self._coulomb = np.array(dynamics.coulomb)
-        self._sticky = self._coulomb > 0.0
-        self._any_sticky = bool(self._sticky.any())
-        q0 = np.zeros(len(arm.joint_names)) if initial_positions is None else (
+        self._friction_impulse = self.plant.coulomb * self.dt     # [N m s] per step at most
+        self._sticky = np.flatnonzero(self.plant.coulomb > 0.0)
+        q0 = np.zeros(count) if initial_positions is None else (
             self.check_positions(initial_positions, 'initial positions'))
         self.steps = 0
-        self.q, self.qd, self.effort = q0.copy(), np.zeros_like(q0), np.zeros_like(q0)
-        self.mode = ControlMode.POSITION
+        self.q, self.qd, self.effort = q0.copy(), np.zeros(count), np.zeros(count)
         self.target = q0.copy()                       # position command [rad]
-        self.q_ref, self.qd_ref = q0.copy(), np.zeros_like(q0)
-        self.effort_command = np.zeros_like(q0)       # [N m]
+        self.q_ref, self.qd_ref = q0.copy(), np.zeros(count)
+        self.effort_command = np.zeros(count)         # [N m]
         self.trajectory: Optional[Trajectory] = None
-        self.effort = self._saturate(self._control())
+        self._modes = [ControlMode.POSITION] * count
+        self._arrived = True           # the position reference has reached the target
+        self._update_masks()
+        self.effort = self._saturate(self._control()[0])
 
     @property
     def time(self) -> float:
         """Return the simulated time [s]."""
         return self.steps * self.dt
 
+    @property
+    def mode(self) -> ControlMode:
+        """Return the kind every joint is under, or ControlMode.MIXED."""
+        return self._kind
+
+    @property
+    def modes(self) -> tuple[ControlMode, ...]:
+        """Return each joint's control kind, in joint order."""
+        return tuple(self._modes)
+
     # --- commands (each validates fully before it changes anything) ----------------------------
 
     def check_positions(self, values: Sequence[float], what: str) -> np.ndarray:
         """Return values as (5,) [rad]; CommandError if the length, finiteness or limits fail."""
-        q = self._vector(values, what)
+        return self._check_positions(values, what, np.arange(len(self.arm.joint_names)))
+
+    def _check_positions(self, values: Sequence[float], what: str,
+                         index: np.ndarray) -> np.ndarray:
+        q = self._vector(values, what, len(index))
+        names = [self.arm.joint_names[i] for i in index]
         outside = [f'{n} {v:.6g}' for n, v, lo, hi in zip(
-            self.arm.joint_names, q, self._lower, self._upper) if not lo <= v <= hi]
+            names, q, self._lower[index], self._upper[index]) if not lo <= v <= hi]
         if outside:
             raise CommandError('limits', f'{what}: {", ".join(outside)} outside the position '
                                'limits [rad]')
         return q
 
-    def command_positions(self, values: Sequence[float]) -> None:
-        """Track these joint positions [rad] (joint order) with the PD loop."""
-        target = self.check_positions(values, 'position command')
-        self._take_reference(ControlMode.POSITION)
-        self.mode, self.target = ControlMode.POSITION, target
+    def command_positions(self, values: Sequence[float],
+                          joints: Optional[Sequence[str]] = None) -> None:
+        """
+        Track these joint positions [rad] under computed-torque control.
 
-    def command_efforts(self, values: Sequence[float]) -> None:
-        """Apply these motor torques [N m] (joint order) until the next command."""
-        tau = self._vector(values, 'effort command')
-        over = [f'{n} {v:.6g}' for n, v, limit in zip(
-            self.arm.joint_names, tau, self._effort_limit) if abs(v) > limit]
+        ``joints`` None: every joint, values in joint order; else the names of the joints to
+        put under position control (each once), values in that order; the others keep their
+        command.
+        """
+        index = self._joint_index(joints, 'position command')
+        target = self._check_positions(values, 'position command', index)
+        self._switch(index, ControlMode.POSITION)
+        self.target = self.target.copy()
+        self.target[index] = target
+        self._arrived = False
+
+    def command_efforts(self, values: Sequence[float],
+                        joints: Optional[Sequence[str]] = None) -> None:
+        """
+        Apply these motor torques [N m] until the next command.
+
+        ``joints`` None: every joint, values in joint order; else the names of the joints to
+        put under effort (each once), values in that order; the others keep their command (a
+        held joint stays held, whatever the torque on the others).
+        """
+        index = self._joint_index(joints, 'effort command')
+        tau = self._vector(values, 'effort command', len(index))
+        over = [f'{self.arm.joint_names[i]} {v:.6g}' for i, v in zip(index, tau)
+                if abs(v) > self._effort_limit[i]]
         if over:
             raise CommandError('limits', f'effort command: {", ".join(over)} beyond the effort '
                                'limits [N m]')
-        self.mode, self.effort_command = ControlMode.EFFORT, tau
+        self._switch(index, ControlMode.EFFORT)
+        self.effort_command = self.effort_command.copy()
+        self.effort_command[index] = tau
 
     def command_trajectory(self, joint_names: Sequence[str], times_from_start: Sequence[float],
                            positions: Sequence[Sequence[float]],
@@ -267,12 +420,12 @@ class ArmSimulation:
         if times[-1] <= self.time:
             raise CommandError('time', f'trajectory ends at {times[-1]:.6g} s, before now '
                                f'({self.time:.6g} s)')
-        self._take_reference(ControlMode.TRAJECTORY)
+        self._switch(np.arange(len(order)), ControlMode.TRAJECTORY)
         if times[0] > self.time:      # from where the reference is now to the first point
             times = np.concatenate(([self.time], times))
             knots = np.vstack((self.q_ref, knots))
             slopes = None if slopes is None else np.vstack((self.qd_ref, slopes))
-        self.mode, self.trajectory = ControlMode.TRAJECTORY, Trajectory(times, knots, slopes)
+        self.trajectory = Trajectory(times, knots, slopes)
         return self.trajectory
 
     def _trajectory_velocities(self, velocities: Sequence[Sequence[float]],
@@ -302,6 +455,19 @@ class ArmSimulation:
                                f'got {", ".join(names) or "no names"}')
         return [names.index(n) for n in self.arm.joint_names]
 
+    def _joint_index(self, joints: Optional[Sequence[str]], what: str) -> np.ndarray:
+        """Return the indices of ``joints`` (None: all); CommandError naming a bad name."""
+        if joints is None:
+            return np.arange(len(self.arm.joint_names))
+        names = list(joints)
+        unknown = [str(n) for n in names if n not in self.arm.joint_names]
+        if unknown:
+            raise CommandError('joint names', f'{what}: unknown joint(s) {", ".join(unknown)}')
+        if not names or len(set(names)) != len(names):
+            raise CommandError('joint names', f'{what}: needs one or more joints, each once, '
+                               f'got {", ".join(names) or "no names"}')
+        return np.array([self.arm.joint_names.index(n) for n in names])
+
     def _vector(self, values: Sequence[float], what: str,
                 length: Optional[int] = None) -> np.ndarray:
         length = len(self.arm.joint_names) if length is None else length
@@ -322,29 +488,58 @@ class ArmSimulation:
         qd = (np.zeros_like(q) if velocities is None
               else self._vector(velocities, 'state velocities'))
         self.q, self.qd = q, qd
-        self.mode, self.target = ControlMode.POSITION, q.copy()
+        self._modes = [ControlMode.POSITION] * len(q)
+        self._update_masks()
+        self.target = q.copy()
         self.q_ref, self.qd_ref = q.copy(), qd.copy()
+        self._arrived = True
 
-    def _take_reference(self, mode: ControlMode) -> None:
-        """Start a command of ``mode`` from its reference if it is active, else from the state."""
-        if self.mode is not mode:
-            self.q_ref, self.qd_ref = self.q.copy(), self.qd.copy()
+    def _switch(self, index: np.ndarray, mode: ControlMode) -> None:
+        """Put joints ``index`` under ``mode``; a joint changing kind starts from its state."""
+        changing = [i for i in index if self._modes[i] is not mode]
+        if changing:
+            self.q_ref, self.qd_ref = self.q_ref.copy(), self.qd_ref.copy()
+            self.q_ref[changing] = self.q[changing]
+            self.qd_ref[changing] = self.qd[changing]
+            for i in changing:
+                self._modes[i] = mode
+            self._arrived = False
+        self._update_masks()
+
+    def _update_masks(self) -> None:
+        modes = self._modes
+        self._kind = modes[0] if all(m is modes[0] for m in modes) else ControlMode.MIXED
+        self._position = np.array([m is ControlMode.POSITION for m in modes])
+        self._tracking = np.array([m is ControlMode.TRAJECTORY for m in modes])
+        self._any_held, self._any_tracking = bool(self._position.any()), bool(
+            self._tracking.any())
+        effort = np.flatnonzero([m is ControlMode.EFFORT for m in modes])
+        self._effort_index, self._effort_block = effort, np.ix_(effort, effort)
+        # Effort joints with Coulomb friction: their motion needs the plant's implicit friction.
+        self._effort_sticks = bool(np.any(self.plant.coulomb[effort] > 0.0))
 
     # --- physics -------------------------------------------------------------------------------
 
     def step(self, count: int = 1) -> None:
         """Advance the simulation by ``count`` physics steps of dt."""
         dt, lower, upper = self.dt, self._lower, self._upper
+        plant, coulomb = self.plant, len(self._sticky) > 0
+        low, high = -self._effort_limit, self._effort_limit
+        count_nonzero, maximum, minimum = np.count_nonzero, np.maximum, np.minimum
         for _ in range(count):
-            tau = self._saturate(self._control())
-            qd_next = self.qd + dt * self.acceleration(self.q, self.qd, tau)
-            if self._any_sticky:
-                qd_next[self._sticky & (qd_next * self.qd < 0.0)] = 0.0
-            q_next = self.q + dt * qd_next
-            stopped = (q_next < lower) | (q_next > upper)
-            if stopped.any():
-                q_next = np.clip(q_next, lower, upper)
-                qd_next[stopped] = 0.0
+            q, qd = self.q, self.qd
+            command, qdd = self._control()
+            tau = minimum(maximum(command, low), high)
+            if qdd is None or count_nonzero(tau != command):
+                qdd = plant.forward_dynamics(q, qd, tau - plant.damping * qd)
+                qd_next = qd + dt * qdd
+                if coulomb:
+                    qd_next = self._coulomb_friction(q, qd_next)
+            else:       # the controller's own acceleration: see the module's docstring
+                qd_next = qd + dt * qdd
+            q_next = q + dt * qd_next
+            if count_nonzero(q_next < lower) or count_nonzero(q_next > upper):
+                q_next, qd_next = self._hard_stop(q, qd_next, q_next)
             self.q, self.qd, self.effort = q_next, qd_next, tau
             self.steps += 1
 
@@ -352,32 +547,169 @@ class ArmSimulation:
         """Advance by the whole number of steps nearest to ``seconds`` [s]."""
         self.step(int(round(seconds * self.physics_rate)))
 
-    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Return qdd [rad/s^2] under motor torque tau [N m], with sticking Coulomb friction."""
-        net = tau - self._damping * qd - self._gc * np.cos(q) - self._gs * np.sin(q)
-        if self._any_sticky:
-            at_rest = qd == 0.0
-            coulomb = np.where(at_rest, np.clip(net, -self._coulomb, self._coulomb),
-                               self._coulomb * np.sign(qd))
-            net = net - coulomb
-        return net / self._inertia
-
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """Return the holding torque G(q) [N m]."""
-        return self._gc * np.cos(q) + self._gs * np.sin(q)
+        """Return the plant's holding torque g(q) [N m]."""
+        return self.plant.gravity(np.asarray(q, dtype=float))
 
-    def _control(self) -> np.ndarray:
-        """Return the commanded motor torque [N m] for this step, advancing the reference."""
-        if self.mode is ControlMode.EFFORT:
-            return self.effort_command
-        if self.mode is ControlMode.POSITION:
-            move = np.minimum(np.maximum(self.target - self.q_ref, -self._max_move),
-                              self._max_move)
-            self.q_ref = self.q_ref + move
-            return self.kp * (self.q_ref - self.q) - self.kd * self.qd + self.gravity(self.q)
-        self.q_ref, self.qd_ref, qdd_ref = self.trajectory.sample(self.time)
-        return (self.kp * (self.q_ref - self.q) + self.kd * (self.qd_ref - self.qd)
-                + self._damping * self.qd_ref + self._inertia * qdd_ref + self.gravity(self.q))
+    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Return the plant's qdd [rad/s^2] under torque tau [N m], friction B qd + Fc sign(qd)."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        return self.plant.forward_dynamics(q, qd, np.asarray(tau, dtype=float)
+                                           - self.plant.friction(qd))
+
+    def _coulomb_friction(self, q: np.ndarray, qd_free: np.ndarray) -> np.ndarray:
+        """
+        Return the velocities after this step's Coulomb friction impulse, at most Fc dt each.
+
+        The impulse p (on the sticky joints) gives qd = qd_free - M^-1 p with, per joint,
+        p = Fc dt sign(qd) when it slides and |p| <= Fc dt when it stops: projected
+        Gauss-Seidel on M^-1 (one sweep on the per-joint plant), a sliding guess first.
+        """
+        sticky, bound = self._sticky, self._friction_impulse
+        inverse_mass = self.plant.inverse_mass_matrix(q)
+        slide = np.zeros_like(qd_free)
+        slide[sticky] = bound[sticky] * np.sign(qd_free[sticky])
+        qd = qd_free - inverse_mass @ slide
+        if np.all(qd[sticky] * qd_free[sticky] > 0.0):
+            return qd                 # every sticky joint keeps sliding the same way
+        impulse, qd = np.zeros_like(qd_free), qd_free.copy()
+        for _ in range(COULOMB_SWEEPS):
+            largest = 0.0
+            for i in sticky:
+                wanted = impulse[i] + qd[i] / inverse_mass[i, i]
+                new = min(max(wanted, -bound[i]), bound[i])
+                change = new - impulse[i]
+                if change != 0.0:
+                    qd -= inverse_mass[:, i] * change
+                    impulse[i] = new
+                    largest = max(largest, abs(change * inverse_mass[i, i]))
+            if largest <= COULOMB_TOLERANCE:
+                break
+        stuck = sticky[np.abs(impulse[sticky]) < bound[sticky]]
+        qd[stuck] = 0.0
+        return qd
+
+    def _hard_stop(self, q: np.ndarray, qd: np.ndarray,
+                   q_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return (q_next, qd_next) after the hard stops' impulse (see the module's docstring).
+
+        A small linear complementarity problem: the impulse lam on the active joints solves
+        (M^-1)_aa lam = (limit - q_a) / dt - qd_a and must push each inwards; an inactive joint
+        must end within its limits. Solved by principal pivoting with the least-index rule
+        (Murty's; finite for the positive definite M^-1): one joint in or out of the active
+        set at a time, starting from those the free step carries past a limit.
+        """
+        lower, upper, dt = self._lower, self._upper, self.dt
+        inverse_mass = self.plant.inverse_mass_matrix(q)
+        high = q_next > upper
+        active = high | (q_next < lower)
+        if np.count_nonzero(active) == 1:
+            # One joint past a limit (the common case): its impulse always pushes inwards.
+            j = int(np.argmax(active))
+            limit = upper[j] if high[j] else lower[j]
+            wanted = (limit - q[j]) / dt
+            qd_next = qd + inverse_mass[:, j] * ((wanted - qd[j]) / inverse_mass[j, j])
+            qd_next[j] = wanted
+            q_next = q + dt * qd_next
+            q_next[j] = limit
+            if not (np.count_nonzero(q_next > upper) or np.count_nonzero(q_next < lower)):
+                return q_next, qd_next
+        for _ in range(2 ** len(q) + 1):
+            index = np.flatnonzero(active)
+            qd_next, q_next = qd, q + dt * qd
+            if len(index):
+                limit = np.where(high, upper, lower)[index]
+                wanted = (limit - q[index]) / dt
+                if len(index) == 1:
+                    impulse = (wanted - qd[index]) / inverse_mass[index[0], index[0]]
+                else:
+                    impulse = np.linalg.solve(inverse_mass[np.ix_(index, index)],
+                                              wanted - qd[index])
+                outwards = np.where(high[index], impulse > 0.0, impulse < 0.0)
+                if outwards.any():
+                    active[index[np.argmax(outwards)]] = False
+                    continue
+                qd_next = qd + inverse_mass[:, index] @ impulse
+                qd_next[index] = wanted
+                q_next = q + dt * qd_next
+                q_next[index] = limit
+            beyond_high = q_next > upper
+            joining = (beyond_high | (q_next < lower)) & ~active
+            if not joining.any():
+                return q_next, qd_next
+            first = int(np.argmax(joining))
+            active[first], high[first] = True, beyond_high[first]
+        # Not settled (never seen): stop the offending joints where they are.
+        stopped = (q_next > upper) | (q_next < lower)
+        qd_next = qd_next.copy()
+        qd_next[stopped] = 0.0
+        return np.clip(q_next, lower, upper), qd_next
+
+    def _control(self) -> tuple[np.ndarray, Optional[np.ndarray]]:
+        """
+        Return this step's motor torque command [N m], advancing the references.
+
+        With it, the acceleration [rad/s^2] the plant will take under that torque when every
+        joint is controlled (None when a joint is under effort).
+        """
+        kind = self._kind
+        if kind is ControlMode.EFFORT:
+            return self.effort_command, None
+        q, qd = self.q, self.qd
+        if kind is ControlMode.POSITION:
+            if not self._arrived:
+                move = np.minimum(np.maximum(self.target - self.q_ref, -self._max_move),
+                                  self._max_move)
+                self.q_ref = self.q_ref + move
+                self._arrived = not np.count_nonzero(self.q_ref != self.target)
+            qdd = self.kp * (self.q_ref - q) - self.kd * qd
+        elif kind is ControlMode.TRAJECTORY:
+            self.q_ref, self.qd_ref, qdd_ref = self.trajectory.sample(self.time)
+            qdd = qdd_ref + self.kp * (self.q_ref - q) + self.kd * (self.qd_ref - qd)
+        else:
+            return self._mixed_control()
+        return self.plant.inverse_dynamics(q, qd, qdd) + self.plant.friction(qd), qdd
+
+    def _mixed_control(self) -> tuple[np.ndarray, Optional[np.ndarray]]:
+        """Return :meth:`_control`'s answer when joints are under different kinds."""
+        q, qd = self.q, self.qd
+        qdd = np.zeros(len(q))
+        held, tracking = self._position, self._tracking
+        if self._any_held:
+            if not self._arrived:
+                move = np.minimum(np.maximum(self.target - self.q_ref, -self._max_move),
+                                  self._max_move)
+                self.q_ref = np.where(held, self.q_ref + move, self.q_ref)
+                self._arrived = not np.count_nonzero((self.q_ref != self.target) & held)
+            qdd = np.where(held, self.kp * (self.q_ref - q) - self.kd * qd, qdd)
+        if self._any_tracking:
+            reference, rate, qdd_ref = self.trajectory.sample(self.time)
+            self.q_ref = np.where(tracking, reference, self.q_ref)
+            self.qd_ref = np.where(tracking, rate, self.qd_ref)
+            qdd = np.where(tracking, qdd_ref + self.kp * (self.q_ref - q)
+                           + self.kd * (self.qd_ref - qd), qdd)
+        friction = self.plant.friction(qd)
+        effort = self._effort_index
+        if not len(effort):
+            return self.plant.inverse_dynamics(q, qd, qdd) + friction, qdd
+        # The effort joints' accelerations follow from their torques and the others' motion
+        # (qdd is 0 on them so far): the forward dynamics of the whole torque vector,
+        # partitioned, M_ee qdd_e = tau_e - n_e - M_ep qdd_p.
+        mass = self.plant.mass_matrix(q)
+        bias = self.plant.nonlinear_effects(q, qd) + friction
+        command = self.effort_command
+        if len(effort) == 1:
+            j = effort[0]
+            qdd[j] = (command[j] - bias[j] - mass[j] @ qdd) / mass[j, j]
+            tau = mass @ qdd + bias
+            tau[j] = command[j]
+        else:
+            rest = command[effort] - bias[effort] - mass[effort] @ qdd
+            qdd[effort] = np.linalg.solve(mass[self._effort_block], rest)
+            tau = mass @ qdd + bias
+            tau[effort] = command[effort]
+        return tau, (None if self._effort_sticks else qdd)
 
     def _saturate(self, tau: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(tau, -self._effort_limit), self._effort_limit)

@@ -43,9 +43,11 @@ MOVE_PEAK_FACTOR = 1.5          # a rest-to-rest cubic peaks at 1.5 x its mean s
 STEP_RESPONSE_SHARE = 0.5       # a sample shows the step once its torque moved this share of T_I
 EXCITATION_KNOT_PERIOD = 0.02   # knots of the excitation trajectory [s] (Hermite: error ~1e-8 rad)
 TIME_EPSILON = 1e-9             # [s], for comparing planned times
-# The derivation's table (Q3), the shoulder held horizontal: G = 0.882 N m (gc, at q = 0),
-# B = 0.079994 N m s/rad, I = 0.052051 kg m^2 (from a T_I = 1.0 N m step).
-DERIVATION_TABLE = {'shoulder': {'gravity_cos': 0.882, 'damping': 0.079994,
+# The derivation's table (Q3), the shoulder held horizontal: |G| = 0.882 N m (gc, at q = 0),
+# B = 0.079994 N m s/rad, I = 0.052051 kg m^2 (from a T_I = 1.0 N m step). The derivation gives
+# G's magnitude; under the chain's axes gravity pulls a level shoulder towards positive q, so
+# the torque that holds it is negative: gc = -0.882 N m.
+DERIVATION_TABLE = {'shoulder': {'gravity_cos': -0.882, 'damping': 0.079994,
                                  'inertia': 0.052051}}
 
 

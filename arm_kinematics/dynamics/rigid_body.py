@@ -1,0 +1,419 @@
+"""
+The arm as a rigid-body system: its inertial parameters and a Pinocchio model (no ROS import).
+
+Per moving link (``<joint>_link``, the link each joint turns, in joint_names order): mass m
+[kg], centre of mass c in the link frame [m] and the inertia about the centre of mass, in axes
+parallel to the link frame (ixx, ixy, ixz, iyy, iyz, izz) [kg m^2]. Per joint: the rotor
+inertia reflected through the gearbox, ``armature`` [kg m^2]; viscous friction ``damping`` B
+[N m s/rad]; Coulomb friction ``friction`` Fc [N m]. The equation of motion::
+
+    (M(q) + diag(armature)) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
+
+M is the links' joint-space inertia, C q̇ the Coriolis and centrifugal torques, g(q) the
+torque that holds the arm still against gravity (9.81 m/s^2 along -z of base_link), tau the
+motor torques [N m]. Pinocchio computes every term but friction, which ABA and RNEA do not model
+(:meth:`RigidBodyArm.friction` gives it); ``mass_matrix``, ``inverse_dynamics`` and
+``forward_dynamics`` include the armature (``model.armature``).
+
+Sign of gravity: a positive shoulder, elbow or wrist pitch angle tips its link down (``Ry`` turns
+x towards -z), so gravity pulls those joints towards positive angles and the torque that holds
+a link level is negative. At the hold pose of the derivation's protocol (every joint at 0: the
+arm horizontal) the packaged arm needs g_shoulder = -0.882 N m.
+
+The model is built from :class:`~arm_kinematics.core.config.ArmConfig` and
+:class:`ArmInertials` (not from URDF text), with the joints where
+:func:`arm_kinematics.core.urdf.joint_origins` puts them; the URDF is written from the same
+two objects, and a test loads it back into Pinocchio to compare.
+
+Parameters (flat ROS names, every one an array of 5 doubles in joint_names order, like
+``joint_limits.*``): ``inertial.mass``, ``inertial.com_x``, ``inertial.com_y``,
+``inertial.com_z``, ``inertial.ixx``, ``inertial.ixy``, ``inertial.ixz``, ``inertial.iyy``,
+``inertial.iyz``, ``inertial.izz``, ``joint_dynamics.armature``, ``joint_dynamics.damping``,
+``joint_dynamics.friction``. ``config/arm.yaml`` holds the nominal arm (no prefix); the mock
+arm's truth in ``config/mock_hardware.yaml`` carries the prefix ``dynamics.``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import pathlib
+from typing import Any, Mapping, NamedTuple, Optional, Sequence
+
+from arm_kinematics.core.config import (
+    ArmConfig, ConfigError, default_config, default_config_path, is_real_number, JOINT_COUNT,
+    load_parameter_file)
+from arm_kinematics.core.names import TOOL_FRAME
+from arm_kinematics.core.urdf import joint_origins, link_name
+import numpy as np
+import pinocchio as pin
+
+GRAVITY_M_S2 = 9.81                      # along -z of base_link [m/s^2]
+COM_KEYS = ('com_x', 'com_y', 'com_z')   # [m], link frame
+INERTIA_KEYS = ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')   # about the COM [kg m^2]
+LINK_KEYS = ('mass',) + COM_KEYS + INERTIA_KEYS
+JOINT_KEYS = ('armature', 'damping', 'friction')
+LINK_PREFIX = 'inertial.'
+JOINT_PREFIX = 'joint_dynamics.'
+# The mock arm's true values carry this prefix before the names above.
+TRUTH_PREFIX = 'dynamics.'
+# Principal moments may break the triangle inequality by this share of their sum (rounding).
+TRIANGLE_TOLERANCE = 1e-9
+# Pinocchio's joint models, by the axis urdf.joint_origins gives.
+_JOINT_MODELS = {(1, 0, 0): pin.JointModelRX, (0, 1, 0): pin.JointModelRY,
+                 (0, 0, 1): pin.JointModelRZ}
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmInertials:
+    """
+    Inertial parameters of the arm's moving links and its joints (SI units, joint order).
+
+    ``mass`` (5,) [kg]; ``com`` (5, 3) [m], the centre of mass in the link frame; ``inertia``
+    (5, 6) [kg m^2], (ixx, ixy, ixz, iyy, iyz, izz) about the centre of mass; ``armature``,
+    ``damping``, ``friction`` (5,) per joint [kg m^2], [N m s/rad], [N m]. Link ``i`` is the
+    one joint ``joint_names[i]`` turns (``<joint>_link``). Validated on construction:
+    ConfigError names the parameter, the link (or joint) and the property violated.
+    """
+
+    joint_names: tuple[str, ...]
+    mass: tuple[float, ...]
+    com: tuple[tuple[float, float, float], ...]
+    inertia: tuple[tuple[float, ...], ...]
+    armature: tuple[float, ...]
+    damping: tuple[float, ...]
+    friction: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        names = tuple(self.joint_names)
+        if len(names) != JOINT_COUNT or not all(isinstance(n, str) and n for n in names):
+            raise ConfigError(f'joint_names must be {JOINT_COUNT} non-empty strings, '
+                              f'got {names!r}')
+        object.__setattr__(self, 'joint_names', names)
+        links = [link_name(n) for n in names]
+        mass = _floats(LINK_PREFIX + 'mass', self.mass, links)
+        com = _rows(LINK_PREFIX + 'com', self.com, 3, links)
+        inertia = _rows(LINK_PREFIX + 'inertia', self.inertia, 6, links)
+        for link, m, values in zip(links, mass, inertia):
+            if not m > 0.0:
+                raise ConfigError(f'{LINK_PREFIX}mass of {link} must be > 0 kg, got {m!r}')
+            _check_inertia(link, values)
+        joint_values = {key: _floats(JOINT_PREFIX + key, getattr(self, key), names)
+                        for key in JOINT_KEYS}
+        for key, values in joint_values.items():
+            for joint, value in zip(names, values):
+                if value < 0.0:
+                    raise ConfigError(f'{JOINT_PREFIX}{key} of {joint} must be >= 0, '
+                                      f'got {value!r}')
+        object.__setattr__(self, 'mass', mass)
+        object.__setattr__(self, 'com', com)
+        object.__setattr__(self, 'inertia', inertia)
+        for key, values in joint_values.items():
+            object.__setattr__(self, key, values)
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Return the moving links' names, ``<joint>_link`` in joint order."""
+        return tuple(link_name(n) for n in self.joint_names)
+
+    def inertia_matrix(self, index: int) -> np.ndarray:
+        """Return link ``index``'s inertia about its centre of mass as a (3, 3) matrix."""
+        return _inertia_matrix(self.inertia[index])
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any], prefix: str = '',
+                        joint_names: Optional[Sequence[str]] = None) -> 'ArmInertials':
+        """
+        Build from flat parameter names (``inertial.mass``, ``joint_dynamics.damping``, ...).
+
+        Each name is looked up after ``prefix`` (``dynamics.`` for the mock's truth).
+        ``joint_names`` default to ``params['joint_names']`` (arm.yaml holds both).
+        """
+        names = [prefix + LINK_PREFIX + key for key in LINK_KEYS]
+        names += [prefix + JOINT_PREFIX + key for key in JOINT_KEYS]
+        missing = [n for n in names if n not in params]
+        if joint_names is None and 'joint_names' not in params:
+            missing.insert(0, 'joint_names')
+        if missing:
+            raise ConfigError(f'missing parameter(s) {", ".join(missing)}')
+        joint_names = tuple(params['joint_names'] if joint_names is None else joint_names)
+
+        def column(key: str, group: str = LINK_PREFIX) -> list:
+            name = prefix + group + key
+            values = params[name]
+            if isinstance(values, (str, bytes)) or not hasattr(values, '__len__'):
+                raise ConfigError(f'{name} must be a list of {JOINT_COUNT} numbers, '
+                                  f'got {values!r}')
+            if len(values) != len(joint_names):
+                raise ConfigError(f'{name} needs {len(joint_names)} values (one per link, '
+                                  f'joint_names order), got {len(values)}')
+            return list(values)
+
+        com = list(zip(*(column(key) for key in COM_KEYS)))
+        inertia = list(zip(*(column(key) for key in INERTIA_KEYS)))
+        return cls(joint_names=joint_names, mass=tuple(column('mass')), com=tuple(com),
+                   inertia=tuple(inertia),
+                   **{key: tuple(column(key, JOINT_PREFIX)) for key in JOINT_KEYS})
+
+    def to_parameters(self, prefix: str = '') -> dict[str, list[float]]:
+        """Return flat parameter names and values, the inverse of :meth:`from_parameters`."""
+        params = {prefix + LINK_PREFIX + 'mass': list(self.mass)}
+        for index, key in enumerate(COM_KEYS):
+            params[prefix + LINK_PREFIX + key] = [row[index] for row in self.com]
+        for index, key in enumerate(INERTIA_KEYS):
+            params[prefix + LINK_PREFIX + key] = [row[index] for row in self.inertia]
+        for key in JOINT_KEYS:
+            params[prefix + JOINT_PREFIX + key] = list(getattr(self, key))
+        return params
+
+    def replace(self, **changes: Any) -> 'ArmInertials':
+        """Return a copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _floats(name: str, values: Sequence[Any], owners: Sequence[str]) -> tuple[float, ...]:
+    """Return values as finite floats, one per owner; ConfigError naming the owner otherwise."""
+    values = tuple(values)
+    if len(values) != len(owners):
+        raise ConfigError(f'{name} needs {len(owners)} values, got {len(values)}')
+    for owner, value in zip(owners, values):
+        if not is_real_number(value) or not math.isfinite(value):
+            raise ConfigError(f'{name} of {owner} must be a finite number, got {value!r}')
+    return tuple(float(v) for v in values)
+
+
+def _rows(name: str, rows: Sequence[Sequence[Any]], width: int,
+          owners: Sequence[str]) -> tuple[tuple[float, ...], ...]:
+    rows = tuple(rows)
+    if len(rows) != len(owners):
+        raise ConfigError(f'{name} needs {len(owners)} rows, got {len(rows)}')
+    out = []
+    for owner, row in zip(owners, rows):
+        row = tuple(row)
+        if len(row) != width:
+            raise ConfigError(f'{name} of {owner} needs {width} values, got {len(row)}')
+        out.append(_floats(name, row, [owner] * width))
+    return tuple(out)
+
+
+def _inertia_matrix(values: Sequence[float]) -> np.ndarray:
+    ixx, ixy, ixz, iyy, iyz, izz = values
+    return np.array(((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz)))
+
+
+def _check_inertia(link: str, values: Sequence[float]) -> None:
+    """Raise ConfigError naming the link unless its inertia is positive definite, physical."""
+    moments = np.linalg.eigvalsh(_inertia_matrix(values))     # ascending, symmetric by build
+    shown = ', '.join(f'{m:.6g}' for m in moments)
+    if not moments[0] > 0.0:
+        raise ConfigError(f'{LINK_PREFIX}inertia of {link} is not positive definite: '
+                          f'principal moments {shown} kg m^2')
+    if moments[0] + moments[1] < moments[2] - TRIANGLE_TOLERANCE * moments.sum():
+        raise ConfigError(f'{LINK_PREFIX}inertia of {link} breaks the triangle inequality of '
+                          f'its principal moments ({shown} kg m^2: the two smallest must sum '
+                          'to at least the largest)')
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------------------------
+
+def load_inertials(path: str | pathlib.Path | None = None, node_key: str = '/**',
+                   prefix: str = '',
+                   joint_names: Optional[Sequence[str]] = None) -> ArmInertials:
+    """
+    Load inertials from a ROS parameter file (default: the nominal arm, ``config/arm.yaml``).
+
+    ``node_key`` is tried as given, with a leading '/' and as ``/**``; ``joint_names`` default
+    to the file's, else to the packaged arm's.
+    """
+    path = pathlib.Path(path or default_config_path())
+    for key in dict.fromkeys((node_key, '/' + node_key.lstrip('/'), '/**')):
+        try:
+            params = load_parameter_file(path, node_key=key)
+        except ConfigError as error:
+            if 'ros__parameters' not in str(error):
+                raise
+            continue
+        if joint_names is None and 'joint_names' not in params:
+            joint_names = default_config().joint_names
+        try:
+            return ArmInertials.from_parameters(params, prefix, joint_names)
+        except ConfigError as error:
+            raise ConfigError(f'{path}: {error}') from None
+    raise ConfigError(f"{path} has no '{node_key}: ros__parameters:' section")
+
+
+@functools.lru_cache(maxsize=1)
+def nominal_inertials() -> ArmInertials:
+    """Return the packaged arm's nominal inertials (``config/arm.yaml``, read once)."""
+    return load_inertials()
+
+
+def default_truth_path() -> pathlib.Path:
+    """Return the packaged mock arm parameter file (``config/mock_hardware.yaml``)."""
+    return default_config_path().parent / 'mock_hardware.yaml'
+
+
+def load_true_inertials(path: str | pathlib.Path | None = None,
+                        node_key: str = 'mock_hardware') -> ArmInertials:
+    """Load the mock arm's true inertials (``dynamics.inertial.*``, ``dynamics.joint_*``)."""
+    return load_inertials(path or default_truth_path(), node_key, TRUTH_PREFIX)
+
+
+# ---------------------------------------------------------------------------------------------
+# The Pinocchio model
+# ---------------------------------------------------------------------------------------------
+
+def build_model(arm: ArmConfig, inertials: ArmInertials) -> pin.Model:
+    """
+    Return the arm's Pinocchio model, built joint by joint from the configuration.
+
+    Joint ``i`` (named as in arm.joint_names, revolute about the chain's axis) sits at
+    ``joint_origins(arm)[i]`` in its parent's frame and carries link ``i``'s inertia; the
+    frames are the joints, the links (``<joint>_link``) and ``tool0`` (on the last joint's
+    origin, the tool point). ``model.armature``, ``model.damping``, ``model.friction`` and the
+    limits are set from the configuration; gravity is 9.81 m/s^2 along -z.
+    """
+    if tuple(inertials.joint_names) != tuple(arm.joint_names):
+        raise ConfigError(f'inertials are for joints {inertials.joint_names}, the arm has '
+                          f'{arm.joint_names}')
+    model = pin.Model()
+    model.name = 'arm_kinematics'
+    parent = 0
+    parent_frame = 0
+    for index, (name, (xyz, axis)) in enumerate(zip(arm.joint_names, joint_origins(arm))):
+        placement = pin.SE3(np.eye(3), np.array(xyz, dtype=float))
+        joint = model.addJoint(
+            parent, _JOINT_MODELS[tuple(axis)](), placement, name,
+            np.array([arm.effort[index]]), np.array([arm.velocity[index]]),
+            np.array([arm.lower[index]]), np.array([arm.upper[index]]))
+        joint_frame = model.addJointFrame(joint, parent_frame)
+        model.appendBodyToJoint(
+            joint, pin.Inertia(inertials.mass[index], np.array(inertials.com[index]),
+                               inertials.inertia_matrix(index)), pin.SE3.Identity())
+        parent_frame = model.addBodyFrame(link_name(name), joint, pin.SE3.Identity(),
+                                          joint_frame)
+        parent = joint
+    model.addFrame(pin.Frame(TOOL_FRAME, parent, parent_frame, pin.SE3.Identity(),
+                             pin.FrameType.OP_FRAME))
+    model.armature = np.array(inertials.armature)
+    model.damping = np.array(inertials.damping)
+    model.friction = np.array(inertials.friction)
+    model.gravity = pin.Motion(np.array((0.0, 0.0, -GRAVITY_M_S2)), np.zeros(3))
+    return model
+
+
+class JointFigures(NamedTuple):
+    """What each joint alone feels at a pose, the others held: the derivation's three figures."""
+
+    holding_torque: np.ndarray    # g(q) [N m]
+    damping: np.ndarray           # B [N m s/rad]
+    inertia: np.ndarray           # M_ii(q) + armature_i [kg m^2]
+
+
+class RigidBodyArm:
+    """
+    The arm's dynamics on its Pinocchio model, one ``pin.Data`` reused by every call.
+
+    Vectors are (5,) in joint order: q [rad], v [rad/s], a [rad/s^2], tau [N m]. Every result
+    is a new array (Pinocchio's bindings copy), so callers may keep it.
+    """
+
+    def __init__(self, arm: ArmConfig, inertials: ArmInertials) -> None:
+        self.arm, self.inertials = arm, inertials
+        self.model = build_model(arm, inertials)
+        self.data = self.model.createData()
+        self.damping = np.array(inertials.damping)
+        self.coulomb = np.array(inertials.friction)
+        self.armature = np.array(inertials.armature)
+        self.has_coulomb = bool(np.any(self.coulomb > 0.0))
+        self._tool = self.model.getFrameId(TOOL_FRAME)
+        # Pinocchio 4's bindings return crba's and computeMinverse's matrices whole; fill the
+        # lower triangle ourselves only where a version leaves it out.
+        probe = np.linspace(0.3, 1.5, self.model.nv)
+        self._complete = all(np.array_equal(m, m.T) for m in (
+            pin.crba(self.model, self.data, probe),
+            pin.computeMinverse(self.model, self.data, probe)))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Return g(q) [N m], the torque that holds the arm still at q."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Return the joint-space inertia M(q) + diag(armature) (5, 5) [kg m^2], symmetric."""
+        matrix = pin.crba(self.model, self.data, q)
+        return matrix if self._complete else _symmetric(matrix)
+
+    def inverse_mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Return the inverse of :meth:`mass_matrix` (5, 5), symmetric."""
+        matrix = pin.computeMinverse(self.model, self.data, q)
+        return matrix if self._complete else _symmetric(matrix)
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Return C(q, v) v + g(q) [N m]."""
+        return pin.nonLinearEffects(self.model, self.data, q, v)
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Return the torque (M + armature) a + C v + g [N m] (RNEA), friction not included."""
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Return the acceleration under tau [N m] (ABA); subtract friction from tau first."""
+        return pin.aba(self.model, self.data, q, v, tau)
+
+    def friction(self, v: np.ndarray) -> np.ndarray:
+        """Return the joints' friction torque B v + Fc sign(v) [N m] (what ABA leaves out)."""
+        if self.has_coulomb:
+            return self.damping * v + self.coulomb * np.sign(v)
+        return self.damping * v
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Return the kinetic energy of links and rotors, 1/2 v' (M + armature) v [J]."""
+        return 0.5 * float(v @ self.mass_matrix(q) @ v)
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Return the links' potential energy, sum of m g z_com [J] (zero at z = 0)."""
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+    def tool_pose(self, q: np.ndarray) -> np.ndarray:
+        """Return T_base_tool (4, 4) of Pinocchio's tool0 frame, for checks against our FK."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self._tool].homogeneous.copy()
+
+    def joint_figures(self, q: np.ndarray) -> JointFigures:
+        """
+        Return each joint's holding torque, damping and effective inertia at rest at q.
+
+        Effective inertia: the joint moving alone while the others are held still (by their
+        position controllers) feels M_ii(q) + armature_i.
+        """
+        q = np.asarray(q, dtype=float)
+        return JointFigures(self.gravity(q), self.damping.copy(),
+                            np.diag(self.mass_matrix(q)).copy())
+
+
+def _symmetric(matrix: np.ndarray) -> np.ndarray:
+    """Return the symmetric matrix whose upper triangle ``matrix`` holds."""
+    upper = np.triu(matrix)
+    return upper + np.triu(upper, 1).T
+
+
+def format_inertials(inertials: ArmInertials) -> str:
+    """Return a text table of the inertial parameters, one row per link and joint."""
+    header = ('link', 'mass [kg]', 'com x y z [m]', 'ixx ixy ixz iyy iyz izz [kg m2]',
+              'armature', 'damping', 'friction')
+    rows = [header]
+    for index, link in enumerate(inertials.link_names):
+        rows.append((link, f'{inertials.mass[index]:.10g}',
+                     ' '.join(f'{v:.10g}' for v in inertials.com[index]),
+                     ' '.join(f'{v:.10g}' for v in inertials.inertia[index]),
+                     f'{inertials.armature[index]:.10g}', f'{inertials.damping[index]:.10g}',
+                     f'{inertials.friction[index]:.10g}'))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    lines = ['  '.join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip()
+             for row in rows]
+    lines.append('per joint: armature [kg m2] (rotor through the gearbox), damping '
+                 '[N m s/rad], friction (Coulomb) [N m]; inertia about the COM')
+    return '\n'.join(lines)
