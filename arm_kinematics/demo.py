@@ -28,7 +28,7 @@ from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_SERVICE
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
-from arm_kinematics.ros.mock_truth import read_true_dynamics
+from arm_kinematics.ros.mock_truth import read_truth
 from arm_kinematics.ros.session import ClientTimeout, RosSession
 from arm_kinematics_interfaces.srv import RunExperiments, SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
@@ -141,7 +141,7 @@ def comparison_rows(response: RunExperiments.Response, truth: ArmDynamics,
     """
     Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
 
-    ``truth``: e.g. :func:`~arm_kinematics.ros.mock_truth.read_true_dynamics` of the mock, in
+    ``truth``: e.g. :meth:`~arm_kinematics.ros.mock_truth.MockTruth.per_joint` of the mock, in
     ``joint_names`` order (default: the packaged arm's). Rows for the joints the run answered,
     then I, B, gc, gs; a joint missing from one table gives NaN there.
     """
@@ -216,7 +216,7 @@ def identify_the_arm(ros: RosSession) -> int:
         print(f'identification failed: {response.message}')
         return 1
     try:
-        truth = read_true_dynamics(ros)
+        truth = read_truth(ros, default_config()).per_joint(default_config())
     except ConfigError as error:
         print(f'demo: {error}', file=sys.stderr)
         return 1

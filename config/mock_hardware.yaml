@@ -65,3 +65,6 @@ mock_hardware:
     fault_freeze: false           # no joint_states while true
     fault_freeze_duration: 0.0    # setting it > 0 stops joint_states for that long [s]
     fault_latency: 0.0            # each joint_state published this long after its stamp [s]
+    # The joints forward_effort_controller/commands drives (ros2_control: the controller's
+    # joints), its values in this order; [all]: every joint. The others keep their command.
+    effort_joints: [all]

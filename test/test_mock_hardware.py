@@ -7,12 +7,13 @@ from arm_kinematics.core.config import ConfigError, default_config, load_paramet
 from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, default_dynamics_path, load_dynamics
-from arm_kinematics.dynamics.simulation import Trajectory
+from arm_kinematics.dynamics.rigid_body import load_true_inertials, RigidBodyArm
+from arm_kinematics.dynamics.simulation import ControlMode, Trajectory
 from arm_kinematics.nodes.mock_hardware import (
     CLOCK_QOS, MockHardware, PARAMETERS)
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
-from arm_kinematics.ros.mock_truth import read_true_dynamics
+from arm_kinematics.ros.mock_truth import read_truth
 from arm_kinematics.ros.session import RosSession
 from builtin_interfaces.msg import Duration, Time
 import numpy as np
@@ -33,9 +34,10 @@ pytestmark = pytest.mark.ros
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
-DYNAMICS = load_dynamics()
+DYNAMICS = load_dynamics()            # the per_joint plant's truth
+INERTIALS = load_true_inertials()     # the rigid_body plant's (the default)
+RIGID = RigidBodyArm(ARM, INERTIALS)
 GC, GS = np.array(DYNAMICS.gravity_cos), np.array(DYNAMICS.gravity_sin)
-B = np.array(DYNAMICS.damping)
 NS = 10 ** 9
 SETTLED_RAD = 1e-3
 HOLD = [0.1, 0.2, 0.3, 0.4, 0.5]
@@ -54,8 +56,9 @@ def stamp_ns(message):
     return message.header.stamp.sec * NS + message.header.stamp.nanosec
 
 
-def gravity(q):
-    return GC * np.cos(q) + GS * np.sin(q)
+def gravity(q, model='rigid_body'):
+    """Return the torque that holds the arm still at q [N m], by the plant's own model."""
+    return RIGID.gravity(q) if model == 'rigid_body' else GC * np.cos(q) + GS * np.sin(q)
 
 
 def reached(states, target, tolerance=SETTLED_RAD):
@@ -147,19 +150,39 @@ def test_a_position_command_settles_in_sim_time_with_clock(ros):
     assert all(t % (NS // 100) == 0 for t in clock_ns)              # the samples' times
 
 
-def test_an_effort_command_reaches_the_terminal_velocity(ros):
+def test_an_effort_command_reaches_the_terminal_velocity_per_joint_plant(ros):
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
-    mock(ros, **FREE_JOINTS)
+    mock(ros, **FREE_JOINTS, **{'dynamics.model': 'per_joint'})
     commands = ros.node.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(commands)
-    tau = gravity(np.zeros(5)) + [0.1, 0.0, 0.0, 0.0, -0.02]
+    tau = gravity(np.zeros(5), 'per_joint') + [0.1, 0.0, 0.0, 0.0, -0.02]
     commands.publish(Float64MultiArray(data=tau.tolist()))
-    terminal = [0.1 / B[0], -0.02 / B[4]]
+    damping = np.array(DYNAMICS.damping)
+    terminal = [0.1 / damping[0], -0.02 / damping[4]]
     assert ros.spin_until(lambda: bool(states) and np.allclose(
         np.array(states[-1].velocity)[[0, 4]], terminal, rtol=1e-6, atol=0))
     last = states[-1]
     assert list(last.effort) == tau.tolist()
     assert list(last.position)[1:4] == [0.0, 0.0, 0.0]             # held by their gravity torque
+
+
+def test_effort_on_some_joints_while_the_others_are_held_rigid_body(ros):
+    """effort_joints: base yaw and wrist roll under effort, the rest held by position control."""
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    node = mock(ros, **FREE_JOINTS, effort_joints=['wrist_roll', 'base_yaw'])
+    commands = ros.node.create_publisher(Float64MultiArray, EFFORT_COMMAND_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(commands)
+    commands.publish(Float64MultiArray(data=[-0.02, 0.1]))       # in effort_joints' order
+    damping = np.array(INERTIALS.damping)
+    terminal = [0.1 / damping[0], -0.02 / damping[4]]
+    assert ros.spin_until(lambda: bool(states) and np.allclose(
+        np.array(states[-1].velocity)[[0, 4]], terminal, rtol=1e-6, atol=0))
+    last = states[-1]
+    assert last.effort[0] == 0.1 and last.effort[4] == -0.02
+    np.testing.assert_allclose(last.position[1:4], [0.0, 0.0, 0.0], atol=1e-6)   # held
+    assert node.sim.modes[1:4] == (ControlMode.POSITION,) * 3
+    result = node.set_parameters([Parameter('effort_joints', value=['elbow', 'nose'])])[0]
+    assert not result.successful and 'effort_joints' in result.reason
 
 
 def trajectory_message(start_ns, points, names=NAMES):
@@ -316,7 +339,7 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     node = Child.node('mock_hardware', '--params-file', str(params))
     try:
-        truth = read_true_dynamics(ros, timeout=DEADLINE_S)
+        truth = read_truth(ros, ARM, timeout=DEADLINE_S).dynamics
         assert truth == ArmDynamics(**{**vars(DYNAMICS), 'damping': tuple(damping)})
         client = ros.node.create_client(GetParameters, '/mock_hardware/get_parameters')
         response = ros.call(client, GetParameters.Request(names=['publish_rate']))
@@ -349,4 +372,4 @@ def test_installed_mock_refuses_a_bad_configuration(setting, words):
 
 def test_reading_the_truth_of_no_running_mock_is_a_configuration_error(ros):
     with pytest.raises(ConfigError, match='is not running'):
-        read_true_dynamics(ros, target='/no_such_mock', timeout=0.5)
+        read_truth(ros, ARM, target='/no_such_mock', timeout=0.5)

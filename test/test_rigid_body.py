@@ -209,6 +209,27 @@ def test_the_derivations_shoulder_figures_at_the_documented_pose():
     assert figures.holding_torque[SHOULDER] < 0.0      # it holds a link that would tip down
 
 
+def test_each_joint_alone_is_exactly_the_derivations_per_joint_model():
+    """The per-joint model is the rigid body's special case: one joint moving, the rest held."""
+    rng = np.random.default_rng(7)
+    for inertials in (INERTIALS, random_inertials(rng)):
+        model = RigidBodyArm(ARM, inertials)
+        for pose in (HOLD_POSE, rng.uniform(-np.pi, np.pi, 5)):
+            per_joint = model.per_joint_equivalent(pose)
+            for joint in range(5):
+                for angle in rng.uniform(-np.pi, np.pi, 20):
+                    q = np.array(pose, dtype=float)
+                    q[joint] = angle
+                    weights = reference_gravity(q, inertials)[joint]     # plain numpy
+                    assert per_joint.gravity(q)[joint] == pytest.approx(weights, abs=1e-12)
+                    assert model.mass_matrix(q)[joint, joint] == pytest.approx(
+                        per_joint.inertia[joint], abs=1e-14)
+            assert per_joint.damping == inertials.damping
+    shoulder = MODEL.per_joint_equivalent()
+    assert shoulder.gravity_cos[SHOULDER] == pytest.approx(-DERIVATION['holding torque'], rel=1e-8)
+    assert shoulder.inertia[SHOULDER] == pytest.approx(DERIVATION['inertia'], rel=1e-8)
+
+
 def test_every_moving_link_has_mass_and_a_physical_inertia():
     for index in range(5):
         assert INERTIALS.mass[index] > 0.0

@@ -257,31 +257,42 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
 def run_mock_params(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print the true dynamics of the running mock (or of a parameter file)."""
     from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-    from arm_kinematics.dynamics.simulation import format_ground_truth
+    from arm_kinematics.dynamics.rigid_body import load_true_inertials
+    from arm_kinematics.dynamics.simulation import format_ground_truth, load_plant_model
+    from arm_kinematics.ros.mock_truth import MockTruth
 
     if args.from_file is not None:
-        dynamics = load_dynamics(args.from_file or None)
+        path = args.from_file or None
+        truth = MockTruth(load_plant_model(path), load_dynamics(path), load_true_inertials(path))
     else:
-        from arm_kinematics.ros.mock_truth import read_true_dynamics
+        from arm_kinematics.ros.mock_truth import read_truth
         from arm_kinematics.ros.session import RosSession
 
         try:
             with RosSession('arm_kinematics_mock_params') as ros:
-                dynamics = read_true_dynamics(ros, target=args.node, timeout=args.timeout)
+                truth = read_truth(ros, arm, target=args.node, timeout=args.timeout)
         except ConfigError as error:
             print(f'arm-kinematics mock-params: {error}', file=sys.stderr)
             return EXIT_FAILED
     if args.json:
-        print(json.dumps({'joint_names': list(arm.joint_names),
-                          **{name: list(getattr(dynamics, name)) for name in PARAMETER_NAMES}}))
+        per_joint = truth.per_joint(arm)
+        print(json.dumps({
+            'joint_names': list(arm.joint_names), 'model': truth.model,
+            **{name: list(getattr(truth.dynamics, name)) for name in PARAMETER_NAMES},
+            'inertials': truth.inertials.to_parameters(),
+            'per_joint_at_hold_pose': {name: list(getattr(per_joint, name))
+                                       for name in PARAMETER_NAMES}}))
     else:
-        print(format_ground_truth(dynamics, arm))
+        print(format_ground_truth(truth.dynamics, arm, inertials=truth.inertials,
+                                  model=truth.model))
     return EXIT_OK
 
 
 def run_urdf(args: argparse.Namespace, arm: ArmConfig) -> int:
-    """Print (or write) the URDF."""
-    text = arm_urdf(arm)
+    """Print (or write) the URDF: --config's arm, with its inertials (default: the packaged)."""
+    from arm_kinematics.dynamics.rigid_body import load_inertials
+
+    text = arm_urdf(arm, load_inertials(args.config) if args.config else None)
     if args.output:
         try:
             with open(args.output, 'w') as stream:

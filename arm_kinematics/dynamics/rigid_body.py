@@ -46,6 +46,7 @@ from arm_kinematics.core.config import (
     load_parameter_file)
 from arm_kinematics.core.names import TOOL_FRAME
 from arm_kinematics.core.urdf import joint_origins, link_name
+from arm_kinematics.dynamics.per_joint import ArmDynamics
 import numpy as np
 import pinocchio as pin
 
@@ -392,6 +393,27 @@ class RigidBodyArm:
         q = np.asarray(q, dtype=float)
         return JointFigures(self.gravity(q), self.damping.copy(),
                             np.diag(self.mass_matrix(q)).copy())
+
+    def per_joint_equivalent(self, pose: Optional[Sequence[float]] = None) -> ArmDynamics:
+        """
+        Return the derivation's per-joint model that this arm is exactly, joint by joint.
+
+        Joint i moving alone about ``pose`` (default: every joint at 0, the derivation's hold
+        pose), the others held there, obeys ``tau = I qdd + B qd + gc cos q + gs sin q + Fc
+        sign(qd)`` exactly: I = M_ii + armature_i (M_ii does not depend on q_i), B and Fc the
+        joint's friction, and gravity's torque about the joint a sinusoid of q_i, so that gc
+        = g_i with q_i = 0 and gs = g_i with q_i = pi/2 (the others at ``pose``).
+        """
+        q = np.zeros(self.model.nq) if pose is None else np.array(pose, dtype=float)
+        gc, gs = np.empty(self.model.nq), np.empty(self.model.nq)
+        for i in range(self.model.nq):
+            at = q.copy()
+            at[i] = 0.0
+            gc[i] = self.gravity(at)[i]
+            at[i] = 0.5 * math.pi
+            gs[i] = self.gravity(at)[i]
+        return ArmDynamics(inertia=tuple(np.diag(self.mass_matrix(q))), damping=self.damping,
+                           gravity_cos=tuple(gc), gravity_sin=tuple(gs), coulomb=self.coulomb)
 
 
 def _symmetric(matrix: np.ndarray) -> np.ndarray:

@@ -23,7 +23,12 @@ tick integrates ``real_time_factor`` times the wall time since the last one, but
 next sample. So a tick publishes at most one sample and returns: an executor shared with other
 nodes hands each of their subscriptions one message per round, so they keep up at any factor;
 when the executor cannot keep up, simulated time runs slower than asked (no catch-up bursts).
-The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml).
+The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml):
+``dynamics.model`` picks the plant, ``rigid_body`` (``dynamics.inertial.*`` and
+``dynamics.joint_dynamics.*``) or the derivation's ``per_joint`` model (``dynamics.inertia``,
+``damping``, ``gravity_cos``, ``gravity_sin``, ``coulomb``). ``effort_joints`` names the joints
+that ``forward_effort_controller/commands`` drives (ros2_control: that controller's ``joints``);
+the others keep their last command, so a joint can move under effort while the rest are held.
 """
 
 from __future__ import annotations
@@ -38,8 +43,12 @@ from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
     TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+from arm_kinematics.dynamics.rigid_body import (
+    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX, load_true_inertials,
+    TRUTH_PREFIX)
 from arm_kinematics.dynamics.simulation import (
-    ArmSimulation, CommandError, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
+    ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, PLANT_MODELS,
+    PublishFaults, Sample)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
@@ -80,15 +89,30 @@ PARAMETERS = {
                               'from now [s]', False),
     'fault_latency': (0.0, 'fault: publish each joint_state this long after its stamp [s] '
                       '(rounded up to a tick)', False),
+    'effort_joints': (['all'], 'joints forward_effort_controller/commands drives, its values in '
+                      'this order ([all]: every joint, joint order); the others keep their '
+                      'command (held)', False),
 }
 NON_NEGATIVE = ('noise_position', 'noise_velocity', 'noise_effort', 'fault_freeze_duration',
                 'fault_latency')
+MODEL_PARAMETER = 'dynamics.model'
+MODEL_DESCRIPTION = 'the plant: ' + ' or '.join(PLANT_MODELS)
+INERTIAL_DESCRIPTIONS = {
+    **{TRUTH_PREFIX + LINK_PREFIX + key: f'rigid_body: true {key} per moving link '
+       '(joint order)' + (' [kg]' if key == 'mass' else ' [m], link frame' if key.startswith(
+           'com') else ' [kg m^2], about the COM') for key in LINK_KEYS},
+    **{TRUTH_PREFIX + JOINT_PREFIX + key: f'rigid_body: true {key} per joint '
+       + {'armature': '(rotor inertia through the gearbox) [kg m^2]',
+          'damping': '(viscous friction) [N m s/rad]',
+          'friction': '(Coulomb friction) [N m]'}[key] for key in JOINT_KEYS},
+}
 DYNAMICS_DESCRIPTIONS = {
-    'dynamics.inertia': 'true inertia I per joint [kg m^2]',
-    'dynamics.damping': 'true viscous friction B per joint [N m s/rad]',
-    'dynamics.gravity_cos': 'true gravity torque gc per joint, G = gc cos q + gs sin q [N m]',
-    'dynamics.gravity_sin': 'true gravity torque gs per joint [N m]',
-    'dynamics.coulomb': 'true Coulomb friction Fc per joint [N m]',
+    'dynamics.inertia': 'per_joint: true inertia I per joint [kg m^2]',
+    'dynamics.damping': 'per_joint: true viscous friction B per joint [N m s/rad]',
+    'dynamics.gravity_cos': 'per_joint: true holding torque gc per joint, G = gc cos q + gs sin '
+                            'q [N m] (negative for a level link)',
+    'dynamics.gravity_sin': 'per_joint: true holding torque gs per joint [N m]',
+    'dynamics.coulomb': 'per_joint: true Coulomb friction Fc per joint [N m]',
 }
 
 
@@ -100,14 +124,18 @@ class MockHardware(Node):
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)
         self.arm = declare_arm_parameters(self)
-        self.dynamics = self.declare_dynamics()
+        self.model, self.dynamics, self.inertials = self.declare_truth()
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        # Checked before declaring: start-up values (-p, --params-file) pass the same checks as
+        # run-time ones (a refused one ends the node with exit 1, naming it).
+        self.add_on_set_parameters_callback(self.check_parameters)
         p = {name: declare_parameter(self, name, default, text, read_only)
              for name, (default, text, read_only) in PARAMETERS.items()}
-        self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.sim = self.make_simulation(p)
         self.faults = PublishFaults(seed=p['seed'])
         self.steps_per_sample = max(1, round(p['physics_rate'] / p['publish_rate']))
         self.timer = None
+        self.effort_joints = None
         self.apply_parameters([Parameter(name, value=p[name]) for name, (_, _, read_only)
                                in PARAMETERS.items() if not read_only])
         self.origin_ns = 0 if self.sim_time else self.get_clock().now().nanoseconds
@@ -125,7 +153,6 @@ class MockHardware(Node):
                                  self.on_effort_command, COMMAND_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.on_trajectory,
                                  COMMAND_QOS)
-        self.add_on_set_parameters_callback(self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         self.timer = self.create_timer(self.tick_period(), self.on_tick, clock=steady_clock())
         self.get_logger().info(
@@ -134,12 +161,25 @@ class MockHardware(Node):
             + (f'sim time x {p["real_time_factor"]:g} (/clock)' if self.sim_time
                else 'real time'))
 
-    def declare_dynamics(self) -> ArmDynamics:
-        """Declare the true dynamics as read-only parameters (defaults from the packaged file)."""
+    def declare_truth(self) -> tuple[str, ArmDynamics, ArmInertials]:
+        """
+        Declare the true dynamics as read-only parameters (defaults from the packaged file).
+
+        Returns the plant model and both plants' parameters; ConfigError names a bad one.
+        """
+        model = declare_parameter(self, MODEL_PARAMETER, load_plant_model(), MODEL_DESCRIPTION,
+                                  read_only=True)
+        if model not in PLANT_MODELS:
+            raise ConfigError(f'{MODEL_PARAMETER} must be one of {", ".join(PLANT_MODELS)}, '
+                              f'got {model!r}')
         values = {name: declare_parameter(self, name, default, DYNAMICS_DESCRIPTIONS[name],
                                           read_only=True)
                   for name, default in load_dynamics().to_parameters().items()}
-        return ArmDynamics.from_parameters(values)
+        inertial = {name: declare_parameter(self, name, default, INERTIAL_DESCRIPTIONS[name],
+                                            read_only=True)
+                    for name, default in load_true_inertials().to_parameters(TRUTH_PREFIX).items()}
+        return (model, ArmDynamics.from_parameters(values),
+                ArmInertials.from_parameters(inertial, TRUTH_PREFIX, self.arm.joint_names))
 
     def make_simulation(self, p: dict[str, Any]) -> ArmSimulation:
         """Build the simulation from the start-up parameters; ConfigError names a bad one."""
@@ -148,7 +188,8 @@ class MockHardware(Node):
                               f'({p["physics_rate"]} Hz), got {p["publish_rate"]}')
         try:
             return ArmSimulation(self.arm, self.dynamics, p['physics_rate'],
-                                 p['initial_positions'], Noise(), p['seed'])
+                                 p['initial_positions'], Noise(), p['seed'], model=self.model,
+                                 inertials=self.inertials)
         except ValueError as error:     # CommandError included: initial positions
             raise ConfigError(str(error)) from None
 
@@ -166,6 +207,12 @@ class MockHardware(Node):
             if name == 'real_time_factor' and not value >= 0.0:
                 return SetParametersResult(successful=False,
                                            reason=f'{name} must be >= 0 (0 or inf: fastest)')
+            if name == 'effort_joints' and (value != ['all'] and (
+                    not value or len(set(value)) != len(value)
+                    or not set(value) <= set(self.arm.joint_names))):
+                return SetParametersResult(
+                    successful=False, reason=f'{name} must be [all] or joints of '
+                    f'{list(self.arm.joint_names)}, each once, got {list(value)}')
             if name == 'use_sim_time' and bool(value) != self.sim_time:
                 return SetParametersResult(successful=False,
                                            reason='use_sim_time is read at start-up only')
@@ -189,6 +236,8 @@ class MockHardware(Node):
                 self.faults.freeze_for(self.sim.time, value)
             elif name == 'fault_latency':
                 self.faults.latency = value
+            elif name == 'effort_joints':
+                self.effort_joints = None if list(value) == ['all'] else list(value)
 
     # --- commands ------------------------------------------------------------------------------
 
@@ -198,7 +247,8 @@ class MockHardware(Node):
 
     def on_effort_command(self, message: Float64MultiArray) -> None:
         """Apply the commanded joint torques [N m]."""
-        self.command(EFFORT_COMMAND_TOPIC, self.sim.command_efforts, message.data)
+        self.command(EFFORT_COMMAND_TOPIC, self.sim.command_efforts, message.data,
+                     self.effort_joints)
 
     def on_trajectory(self, message: JointTrajectory) -> None:
         """Follow a joint trajectory, timed from header.stamp (zero: now)."""
