@@ -51,6 +51,8 @@ IDENTIFICATION_NODES = (
     ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
     ('sysid_node', ('-p', 'use_sim_time:=true')),
 )
+# The joint the derivation identifies.
+IDENTIFIED_JOINT = 'shoulder'
 # Wall time the experiments may take [s] (about 10 s at 10x real time).
 IDENTIFY_TIMEOUT_S = 180.0
 # Deadlines [s]: the nodes up and talking; the arm settled; a node's clean exit.
@@ -188,8 +190,9 @@ def stop_nodes(children: list[Child]) -> None:
     for child in children:
         if child.alive():
             child.process.send_signal(signal.SIGINT)
-    for child in children:
-        child.stop(timeout=STOP_TIMEOUT_S)
+    for child in children:        # one signal each: a second one could land mid-shutdown
+        if not child.wait(STOP_TIMEOUT_S):
+            child.kill()
 
 
 def move_the_arm(ros: RosSession) -> int:
@@ -207,11 +210,17 @@ def move_the_arm(ros: RosSession) -> int:
 
 
 def identify_the_arm(ros: RosSession) -> int:
-    """Run the identification experiments and print them beside the truth; 1 on failure."""
-    print('\nidentification: sysid_node drives the mock (sim time, 10x) through the '
-          "derivation's experiments and a Fourier excitation", flush=True)
+    """
+    Run the derivation's protocol on the shoulder of the physical (rigid-body) mock.
+
+    The shoulder moves alone, the others held at the hold pose (every joint at 0); prints its
+    figures by both methods beside the truth there (holding torque, B, M_11 + armature) and the
+    derivation's. 1 on failure.
+    """
+    print('\nidentification: sysid_node drives the rigid-body mock (sim time, 10x) through the '
+          "derivation's experiments, the shoulder alone, the other joints held", flush=True)
     response = ros.call(ros.client(RunExperiments, SYSID_RUN_SERVICE),
-                        RunExperiments.Request(excitation=True), IDENTIFY_TIMEOUT_S)
+                        RunExperiments.Request(joints=[IDENTIFIED_JOINT]), IDENTIFY_TIMEOUT_S)
     if not response.success:
         print(f'identification failed: {response.message}')
         return 1
@@ -221,8 +230,10 @@ def identify_the_arm(ros: RosSession) -> int:
         print(f'demo: {error}', file=sys.stderr)
         return 1
     print(format_comparison(comparison_rows(response, truth)))
-    print('(derivation: the handwritten figures for the shoulder; error: relative, or absolute '
-          '[N m] where the truth is 0)')
+    print('(true: the arm at the hold pose, each joint alone: I = M_ii + armature, G = g(q); '
+          'derivation: the handwritten figures, G as a magnitude; error: relative, or absolute '
+          "[N m] where the truth is 0; the experiments' I runs high by about B/I x window/2, "
+          "the method's own bias)")
     return 0
 
 

@@ -27,7 +27,7 @@ pytestmark = pytest.mark.ros
 
 EXAMPLE = REPO / 'msg_examples' / 'mock_log'
 EXAMPLE_MAX_BYTES = 1_000_000
-TRUTH = load_dynamics()          # the mock's defaults: config/mock_hardware.yaml
+TRUTH = load_dynamics()          # the mock's per-joint plant: config/mock_hardware.yaml
 # Least squares on the mock's 100 Hz joint states, noiseless: relative for I and B, [N m] for G.
 LS_TOLERANCE = (0.01, 5e-4)
 STEP_S = 0.01                    # the mock's joint states: 100 Hz
@@ -35,8 +35,9 @@ STEP_S = 0.01                    # the mock's joint states: 100 Hz
 
 @pytest.fixture
 def mock():
+    # The per-joint plant: the per-joint fit below is exact on it (not on the coupled arm).
     node = Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p',
-                      'real_time_factor:=10.0')
+                      'real_time_factor:=10.0', '-p', 'dynamics.model:=per_joint')
     yield node
     node.stop()               # its own clean exit is test_mock_hardware's to check
 

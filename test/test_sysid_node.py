@@ -28,6 +28,7 @@ from arm_kinematics.nodes.sysid_node import (
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics.ros.messages import trajectory_message
+from arm_kinematics.ros.mock_truth import read_truth
 from arm_kinematics_interfaces.msg import DynamicsEstimates
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
 import numpy as np
@@ -59,16 +60,23 @@ PHASES = (['hold', ''] * 3 + ['velocity', ''] * 2 + ['torque_step', ''] * 2
           + ['excitation', ''])
 
 
+# The per-joint identification is checked on the plant it models exactly, the per-joint one;
+# on the rigid body only a joint moving alone is that model (test_the_derivations_protocol...).
+PLANT = {'dynamics.model': 'per_joint'}
+
+
 def start_mock(ros, **parameters):
-    """Start mock_hardware in simulated time at REAL_TIME_FACTOR."""
-    parameters = {'use_sim_time': True, 'real_time_factor': REAL_TIME_FACTOR, **parameters}
+    """Start mock_hardware in simulated time at REAL_TIME_FACTOR (the per-joint plant)."""
+    parameters = {'use_sim_time': True, 'real_time_factor': REAL_TIME_FACTOR, **PLANT,
+                  **parameters}
     return ros.add_node(MockHardware, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
 
 
 def mock_arguments(**parameters):
-    """--ros-args of the installed mock_hardware in simulated time at REAL_TIME_FACTOR."""
-    parameters = {'use_sim_time': 'true', 'real_time_factor': REAL_TIME_FACTOR, **parameters}
+    """--ros-args of the installed mock_hardware in sim time at REAL_TIME_FACTOR (per joint)."""
+    parameters = {'use_sim_time': 'true', 'real_time_factor': REAL_TIME_FACTOR, **PLANT,
+                  **parameters}
     return [a for name, value in parameters.items() for a in ('-p', f'{name}:={value}')]
 
 
@@ -160,6 +168,35 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     again = fit_log(recorded, 'experiments', gap_factor=PARAMETERS['gap_factor'][0])
     np.testing.assert_allclose([[again[n][p].value for p in PARAMETER_NAMES[:4]]
                                 for n in NAMES], experiments, rtol=1e-9, atol=1e-12)
+
+
+def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_shoulder(ros):
+    """
+    Run the derivation's experiments on the shoulder alone, the others held (effort_joints).
+
+    On the physical arm that gives |G| 0.882 N m, B 0.079994 N m s/rad and I = M_11 + armature
+    0.052051 kg m^2 (plus the method's own bias).
+    """
+    mock = Child.node('mock_hardware', *mock_arguments(**{'dynamics.model': 'rigid_body'}))
+    try:
+        start_sysid(ros)
+        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
+        response = ros.call(client, RunExperiments.Request(joints=['shoulder']),
+                            timeout=RUN_DEADLINE_S)
+        assert response.success, response.message
+        truth = read_truth(ros, ARM).per_joint(ARM)
+    finally:
+        mock.stop()
+    (shoulder,) = response.experiments.joints
+    index = NAMES.index('shoulder')
+    estimate = {name: getattr(shoulder, name) for name in PARAMETER_NAMES[:3]}
+    print(f'\nrigid body, the shoulder alone: {estimate}')
+    assert truth.gravity_cos[index] == pytest.approx(-0.882, rel=1e-8)
+    assert truth.inertia[index] == pytest.approx(0.052051, rel=1e-8)
+    assert estimate['gravity_cos'] == pytest.approx(truth.gravity_cos[index], abs=1e-3)
+    assert estimate['damping'] == pytest.approx(truth.damping[index], rel=1e-3)
+    bias = truth.damping[index] / truth.inertia[index] * INITIAL_WINDOW / 2.0
+    assert estimate['inertia'] / truth.inertia[index] - 1 == pytest.approx(bias, rel=BIAS_SPREAD)
 
 
 def test_estimates_of_the_live_window_follow_an_excitation(ros):

@@ -68,12 +68,13 @@ from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
-    steady_clock, WARN_THROTTLE_S)
+    SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
@@ -142,6 +143,11 @@ PARAMETERS = {
                              'after the latest joint state [s]', False),
     'experiment.initial_window': (INITIAL_WINDOW, 'torque step: I from a quadratic over this '
                                   'long after the step [s]', False),
+    'experiment.effort_joints_node': ('mock_hardware', "torque steps: set this node's "
+                                      'effort_joints to the stepped joints, so that the others '
+                                      "stay held (the mock's effort controller); empty: every "
+                                      'joint gets an effort command, the others their holding '
+                                      'torque (on a coupled arm they then move)', True),
 }
 
 
@@ -221,6 +227,10 @@ class SysIdNode(Node):
                                                       COMMAND_QOS)
         self.position_publisher = self.create_publisher(Float64MultiArray,
                                                         POSITION_COMMAND_TOPIC, COMMAND_QOS)
+        claimer = p['experiment.effort_joints_node']
+        self.effort_joints_client = (self.create_client(
+            SetParameters, f'{claimer}/set_parameters', qos_profile=SERVICE_CLIENT_QOS)
+            if claimer else None)
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joint_state,
                                  **overridable(JOINT_STATE_QOS))
         if p['effort_from_command']:
@@ -568,8 +578,10 @@ class SysIdNode(Node):
             holding = self.recorder.mean_effort(rest - settings.settle_time / 2.0)
             first = len(self.recorder)
         command = ex.step_torques(self.arm, holding, moving, settings, direction)
+        claimed = self.claim_effort_joints([n for n, m in zip(self.names, moving) if m])
         sent = self.latest()[0]
-        self.effort_publisher.publish(Float64MultiArray(data=command.tolist()))
+        self.effort_publisher.publish(Float64MultiArray(
+            data=(command[moving] if claimed else command).tolist()))
 
         def stepped(r: Recorder) -> bool:
             if r.latest_time > sent + STEP_RESPONSE_TIMEOUT_S and not any(
@@ -588,11 +600,39 @@ class SysIdNode(Node):
         self.announce(window.label)
         self.wait_until(lambda r: r.latest_time >= window.end, 'the torque step')
         self.command_positions(centre)
+        if claimed:
+            self.claim_effort_joints(['all'])
         self.announce(ex.PHASE_NONE)
         windows.append(window)
         back = window.end + settings.return_time
         self.wait_until(lambda r: r.latest_time >= back, 'braking after a torque step')
         return ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
+
+    def claim_effort_joints(self, joints: list[str]) -> bool:
+        """
+        Point the effort controller at ``joints`` (``experiment.effort_joints_node``).
+
+        Returns False when no node is set (every joint then takes effort commands). RunAborted
+        when the node does not answer within sample_timeout or refuses.
+        """
+        if self.effort_joints_client is None:
+            return False
+        client, timeout = self.effort_joints_client, self.values['sample_timeout']
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise RunAborted(f'{client.srv_name} is not available within {timeout:g} s: is the '
+                             'mock running? (for another arm, set experiment.effort_joints_node '
+                             'to an empty string)')
+        done = threading.Event()
+        future = client.call_async(SetParameters.Request(parameters=[
+            Parameter('effort_joints', value=joints).to_parameter_msg()]))
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout) or future.result() is None:
+            client.remove_pending_request(future)
+            raise RunAborted(f'no answer from {client.srv_name} within {timeout:g} s')
+        result = future.result().results[0]
+        if not result.successful:
+            raise RunAborted(f'{client.srv_name} refused effort_joints {joints}: {result.reason}')
+        return True
 
     def follow(self, plan: ex.TrajectoryPlan, windows: list[ex.PhaseWindow],
                what: str) -> None:
@@ -682,7 +722,8 @@ def experiment_settings(values: dict[str, Any]) -> ex.ExperimentSettings:
     """Build the experiment settings from the ``experiment.*`` parameters (ValueError)."""
     prefix = 'experiment.'
     fields = {name[len(prefix):]: value for name, value in values.items()
-              if name.startswith(prefix) and name != prefix + 'initial_window'}
+              if name.startswith(prefix)
+              and name not in (prefix + 'initial_window', prefix + 'effort_joints_node')}
     return ex.ExperimentSettings(**fields)
 
 

@@ -1,5 +1,6 @@
 # A rosbag2 (mcap) of the mock arm for `arm-kinematics sysid fit msg_examples/mock_log`: 13 s of
-# mock_hardware (config/mock_hardware.yaml: no noise, joint states at 100 Hz, sim time x 1)
+# mock_hardware on its per-joint plant (-p dynamics.model:=per_joint; otherwise
+# config/mock_hardware.yaml: no noise, joint states at 100 Hz, sim time x 1)
 # driven by one 10 s period of the Fourier excitation, recorded with
 #   arm-kinematics sysid record msg_examples/mock_log --excite --seconds 13
 # Topics: /joint_states, /joint_trajectory_controller/joint_trajectory (the excitation),
@@ -9,20 +10,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 13008411381
+    nanoseconds: 13000095834
   files:
   - duration:
-      nanoseconds: 13008411381
+      nanoseconds: 13000095834
     message_count: 1304
     path: mock_log.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797146477817472635
+      nanoseconds_since_epoch: 1797437620756346901
   message_count: 1304
   relative_file_paths:
   - mock_log.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797146477817472635
+    nanoseconds_since_epoch: 1797437620756346901
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 1301
