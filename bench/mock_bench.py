@@ -4,8 +4,9 @@ Mock arm benchmark: physics steps per second of the simulation core, and /joint_
 Figures, not asserts. Two parts:
 
 * Core (no ROS; rclpy is not even imported): :class:`ArmSimulation` on the packaged arm at
-  1 kHz, one scenario per row (holding still, a position move, an effort command, Hermite and
-  linear trajectories, Coulomb friction on). Each row times ``step(CORE_STEPS)`` CORE_REPEAT
+  1 kHz, both plants (rigid body, per joint), one scenario per row (holding still, a position
+  move, an effort command, the shoulder under effort with the rest held, Hermite and linear
+  trajectories, Coulomb friction on). Each row times ``step(CORE_STEPS)`` CORE_REPEAT
   times and reports the median as steps per second; ``x real time`` is that over the physics
   rate.
 * Node (real DDS): the installed ``mock_hardware`` runs as its own process (discovery on
@@ -32,12 +33,15 @@ from typing import Callable, NamedTuple, Optional
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
-from arm_kinematics.dynamics.simulation import ArmSimulation, PHYSICS_RATE_HZ
+from arm_kinematics.dynamics.rigid_body import load_true_inertials
+from arm_kinematics.dynamics.simulation import (
+    ArmSimulation, PHYSICS_RATE_HZ, PLANT_MODELS, RIGID_BODY)
 from arm_kinematics.ros.child import Child
 import numpy as np
 
 CORE_STEPS = 20_000          # physics steps per timed core run
 CORE_REPEAT = 5              # timed runs per core row (median)
+STEPS_GOAL = 50_000.0        # physics steps per second (50x real time at 1 kHz)
 DOMAIN_ID = 200 + os.getpid() % 30     # our processes' ROS_DOMAIN_ID: 200..229, never 42
 DISCOVERY_S = 20.0           # deadline for the node to start and its first message [s]
 NODE_WARMUP_S = 1.0          # arrivals ignored after the first message [s]
@@ -54,43 +58,52 @@ MS = 1e3
 # ---------------------------------------------------------------------------------------------
 
 def core_scenarios() -> list[tuple[str, Callable[[], ArmSimulation]]]:
-    """Return (name, make) per scenario; make() returns a simulation with its command set."""
-    arm, dynamics = default_config(), load_dynamics()
+    """Return (name, make) per plant and scenario; make() returns a simulation, commanded."""
+    arm, dynamics, inertials = default_config(), load_dynamics(), load_true_inertials()
     names = arm.joint_names
     free = arm.replace(lower=(-1e6,) * 5, upper=(1e6,) * 5)   # long runs stay off the limits
+    rows = []
+    for model in PLANT_MODELS:
+        def sim(config=arm, model=model, coulomb=0.0):
+            return ArmSimulation(
+                config, ArmDynamics(**{**vars(dynamics), 'coulomb': (coulomb,) * 5}),
+                model=model, inertials=inertials.replace(friction=(coulomb,) * 5))
 
-    def hold():
-        return ArmSimulation(arm, dynamics)
+        def hold(sim=sim):
+            return sim()
 
-    def move():
-        sim = ArmSimulation(free, dynamics)
-        sim.command_positions([1e5] * 5)       # the reference keeps moving for the whole run
-        return sim
+        def move(sim=sim):
+            made = sim(free)
+            made.command_positions([1e5] * 5)     # the reference keeps moving for the whole run
+            return made
 
-    def effort():
-        sim = ArmSimulation(free, dynamics)
-        sim.command_efforts([0.5, 2.0, 1.0, 0.2, 0.05])
-        return sim
+        def effort(sim=sim, coulomb=0.0):
+            made = sim(free, coulomb=coulomb)
+            made.command_efforts([0.5, 2.0, 1.0, 0.2, 0.05])
+            return made
 
-    def trajectory(velocities: bool):
-        def make():
-            sim = ArmSimulation(arm, dynamics)
-            times = np.linspace(0.1, CORE_STEPS / PHYSICS_RATE_HZ, 50)
-            positions = np.sin(times)[:, None] * np.ones(5)
-            slopes = np.cos(times)[:, None] * np.ones(5) if velocities else [[]] * len(times)
-            sim.command_trajectory(names, times, positions, slopes)
-            return sim
-        return make
+        def shoulder(sim=sim):
+            made = sim(free)
+            made.command_efforts([1.0], joints=['shoulder'])   # the others held
+            return made
 
-    def coulomb():
-        sticky = ArmDynamics(**{**vars(dynamics), 'coulomb': (0.02,) * 5})
-        sim = ArmSimulation(free, sticky)
-        sim.command_efforts([0.5, 2.0, 1.0, 0.2, 0.05])
-        return sim
+        def trajectory(velocities: bool, sim=sim):
+            def make():
+                made = sim()
+                times = np.linspace(0.1, CORE_STEPS / PHYSICS_RATE_HZ, 50)
+                positions = np.sin(times)[:, None] * np.ones(5)
+                slopes = np.cos(times)[:, None] * np.ones(5) if velocities else [[]] * len(times)
+                made.command_trajectory(names, times, positions, slopes)
+                return made
+            return make
 
-    return [('position, holding still', hold), ('position, moving', move),
-            ('effort', effort), ('trajectory, cubic Hermite', trajectory(True)),
-            ('trajectory, linear', trajectory(False)), ('effort, Coulomb friction', coulomb)]
+        rows += [(f'{model}: {name}', make) for name, make in (
+            ('position, holding still', hold), ('position, moving', move), ('effort', effort),
+            ('shoulder effort, rest held', shoulder),
+            ('trajectory, cubic Hermite', trajectory(True)),
+            ('trajectory, linear', trajectory(False)),
+            ('effort, Coulomb friction', lambda effort=effort: effort(coulomb=0.02)))]
+    return rows
 
 
 def core_rows() -> list[tuple[str, float]]:
@@ -187,10 +200,16 @@ def node_rows() -> list[NodeRow]:
 
 def core_table(rows: list[tuple[str, float]]) -> str:
     """Format the core rows."""
-    lines = [f'{"core scenario (1 kHz physics)":<34}{"steps/s":>10}{"us/step":>9}'
+    lines = [f'{"core scenario (1 kHz physics)":<46}{"steps/s":>10}{"us/step":>9}'
              f'{"x real time":>13}']
     for name, rate in rows:
-        lines.append(f'{name:<34}{rate:>10.0f}{1e6 / rate:>9.1f}{rate / PHYSICS_RATE_HZ:>13.1f}')
+        lines.append(f'{name:<46}{rate:>10.0f}{1e6 / rate:>9.1f}{rate / PHYSICS_RATE_HZ:>13.1f}')
+    controlled = [rate for name, rate in rows if name.startswith(RIGID_BODY) and any(
+        kind in name for kind in ('position', 'trajectory', 'rest held'))]
+    slowest = min(controlled)
+    verdict = 'met' if slowest >= STEPS_GOAL else 'NOT met'
+    lines.append(f'goal: >= {STEPS_GOAL:.0f} steps/s on the rigid body with the controllers '
+                 f'running; slowest {slowest:.0f}: {verdict}')
     return '\n'.join(lines)
 
 

@@ -357,6 +357,12 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
     ('initial_positions:=[9.0, 0.0, 0.0, 0.0, 0.0]', 'initial positions: base_yaw 9 outside'),
     ('publish_rate:=2000.0', 'publish_rate must be > 0 and <= physics_rate'),
     ('publish_rate:=50', "type 'INTEGER', expecting type 'DOUBLE'"),
+    ('dynamics.inertial.mass:=[0.3, -0.25, 0.1, 0.05, 0.03]', 'mass of shoulder_link must be > 0'),
+    ('dynamics.inertial.ixx:=[1.6e-4, 5e-3, 2e-5, 1e-5, 8e-6]', 'shoulder_link'),
+    ('dynamics.joint_dynamics.friction:=[0.0, 0.0, -0.1, 0.0, 0.0]',
+     'friction of elbow must be >= 0'),
+    ('dynamics.model:=springs', 'dynamics.model must be one of rigid_body, per_joint'),
+    ('effort_joints:=[nose]', 'effort_joints must be [all] or joints of'),
 ])
 def test_installed_mock_refuses_a_bad_configuration(setting, words):
     node = Child.node('mock_hardware', '-p', setting)
