@@ -279,7 +279,8 @@ def test_ik_parameters(nodes, name, value):
     before = ik.get_parameter(name).value
     (result,) = ik.set_parameters([Parameter(name, value=value)])
     ok = (name in ('click_pitch', 'click_roll') and isinstance(value, float)
-          and math.isfinite(value)) or (name == 'command_on_click' and isinstance(value, bool))
+          and abs(value) <= 2 * math.pi) or (
+              name == 'command_on_click' and isinstance(value, bool))
     assert result.successful == ok, (result.reason, value)
     if not ok:
         assert result.reason and ik.get_parameter(name).value == before

@@ -14,7 +14,7 @@ from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-
+from ros_harness import DEADLINE_S
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -236,7 +236,7 @@ def test_clicked_point_commands_the_arm_only_when_asked(ros):
     assert ros.spin_until(lambda: len(commands) == 2)
     np.testing.assert_allclose(fk_position(commands[1].data, ARM), [0.25, 0.05, 0.1], atol=1e-9)
     result = node.set_parameters([Parameter('click_pitch', value=math.nan)])[0]
-    assert not result.successful and 'finite' in result.reason
+    assert not result.successful and 'out of range' in result.reason
     result = node.set_parameters([Parameter('geometry.l1', value=0.5)])[0]
     assert not result.successful                # geometry is read-only
 
@@ -268,3 +268,23 @@ def test_installed_ik_node_answers_from_its_own_process(ros):
         err = node.stderr()
     assert code == 0, err
     assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('executable, setting', [
+    ('ik_node', 'click_pitch:=.nan'), ('ik_node', 'click_roll:=100.0'),
+    ('fk_node', 'stale_timeout:=-1.0'),
+])
+def test_start_up_refuses_what_run_time_refuses(executable, setting):
+    """A value the parameter callback or range refuses at run time ends the node at start-up."""
+    node = Child.node(executable, '-p', setting)
+    assert node.wait(3 * DEADLINE_S)
+    code, err = node.stop(), node.stderr()
+    assert code == 1 and f'{executable}: configuration error' in err and 'out of range' in err
+    assert 'Traceback' not in err
+
+
+def test_ranges_are_in_the_descriptors(ros):
+    node = ros.add_node(IKNode)
+    (pitch,) = node.describe_parameters(['click_pitch'])
+    assert (pitch.floating_point_range[0].from_value, pitch.floating_point_range[0].to_value) == (
+        -2 * math.pi, 2 * math.pi)

@@ -117,9 +117,9 @@ def test_true_dynamics_are_read_only_parameters_and_overridable_at_start(ros):
 
 
 @pytest.mark.parametrize('name, value, words', [
-    ('noise_position', -0.1, 'finite and >= 0'),
-    ('fault_latency', math.inf, 'finite and >= 0'),
-    ('fault_drop_fraction', 1.5, 'in 0..1'),
+    ('noise_position', -0.1, 'out of range'),      # the descriptor's range (rclpy)
+    ('fault_latency', math.inf, 'out of range'),
+    ('fault_drop_fraction', 1.5, 'out of range'),
     ('real_time_factor', math.nan, '>= 0'),
     ('use_sim_time', True, 'start-up'),
 ])

@@ -280,11 +280,12 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
 
 
 @pytest.mark.parametrize('name, value, words', [
-    ('publish_period', -1.0, 'publish_period must be finite and >= 0'),
-    ('sample_timeout', math.nan, 'sample_timeout must be finite and > 0'),
-    ('min_samples', 0, 'min_samples must be >= 1'),
+    ('publish_period', -1.0, 'publish_period out of range'),      # the descriptor's range
+    ('sample_timeout', math.nan, 'sample_timeout out of range'),
+    ('sample_timeout', 0.0, 'sample_timeout must be finite and > 0'),   # the callback's check
+    ('min_samples', 0, 'min_samples out of range'),
     ('experiment.step_time', 0.0, 'experiment.step_time must be finite and > 0'),
-    ('experiment.speed_fraction', 1.5, 'experiment.speed_fraction must be in (0, 1]'),
+    ('experiment.speed_fraction', 1.5, 'experiment.speed_fraction out of range'),
     ('experiment.hold_offsets', [math.inf], 'experiment.hold_offsets must be'),
     ('window_samples', 10, 'read-only'),
 ])
@@ -338,7 +339,8 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
 @pytest.mark.parametrize('setting, words', [
     ('log_path:=/no/such/log', 'log_path: /no/such/log: no such file or directory'),
     ("log_method:='fourier'", 'log_method must be one of ls, experiments'),
-    ('window_samples:=0', 'window_samples must be >= 1'),
+    ('window_samples:=0', 'window_samples out of range'),
+    ('sample_timeout:=.nan', 'sample_timeout out of range'),
 ])
 def test_installed_node_refuses_a_bad_start(setting, words):
     node = Child.node('sysid_node', '-p', setting)
@@ -347,7 +349,7 @@ def test_installed_node_refuses_a_bad_start(setting, words):
     finally:
         code = node.stop()
         err = node.stderr()
-    assert code == 1 and f'sysid_node: configuration error: {words}' in err, err
+    assert code == 1 and 'sysid_node: configuration error: ' in err and words in err, err
     assert 'Traceback' not in err
 
 

@@ -49,9 +49,11 @@ class FKNode(Node):
         self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
         stale_timeout = declare_parameter(
             self, 'stale_timeout', 0.5,
-            'seconds without a good joint state before /diagnostics warns', read_only=True)
+            'seconds without a good joint state before /diagnostics warns', read_only=True,
+            limits=(1e-3, 3600.0))
         period = declare_parameter(self, 'diagnostics_period', 1.0,
-                                   'seconds between /diagnostics reports', read_only=True)
+                                   'seconds between /diagnostics reports', read_only=True,
+                                   limits=(1e-3, 3600.0))
         self.input_monitor = StreamMonitor('joint_states', stale_timeout)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # A steady clock: reports go on when sim time stops or jumps backwards.

@@ -19,8 +19,8 @@ from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import BASE_FRAME, POSITION_COMMAND_TOPIC
 from arm_kinematics.ros.common import (
-    COMMAND_QOS, declare_arm_parameters, declare_parameter, finite_parameter_check,
-    JOINT_STATE_QOS, overridable, run_node, WARN_THROTTLE_S)
+    COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
+    run_node, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import pose_stamped
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import PointStamped
@@ -28,6 +28,9 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+# One turn [rad]: the click pitch and roll are limited to a turn either way.
+TURN = 2.0 * math.pi
 
 
 class SeedError(ValueError):
@@ -50,11 +53,13 @@ class IKNode(Node):
             self, 'base_frame', BASE_FRAME, 'frame of targets and answers', read_only=True)
         declare_parameter(self, 'command_on_click', False,
                           'publish the IK solution of each clicked point as a position command')
+        # Finite ranges: rclpy refuses NaN, inf and anything beyond a whole turn each way, at
+        # start-up (-p click_pitch:=.nan) as at run time.
         declare_parameter(self, 'click_pitch', kinematics.TOOL_DOWN_PITCH,
-                          'approach pitch for clicked points [rad] (pi/2: tool down)')
-        declare_parameter(self, 'click_roll', 0.0, 'wrist roll for clicked points [rad]')
-        self.add_on_set_parameters_callback(
-            finite_parameter_check(('click_pitch', 'click_roll')))
+                          'approach pitch for clicked points [rad] (pi/2: tool down)',
+                          limits=(-TURN, TURN))
+        declare_parameter(self, 'click_roll', 0.0, 'wrist roll for clicked points [rad]',
+                          limits=(-TURN, TURN))
         self.latest_joints: Optional[np.ndarray] = None
         self.command_publisher = self.create_publisher(
             Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)

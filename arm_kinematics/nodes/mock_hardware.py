@@ -93,6 +93,14 @@ PARAMETERS = {
                       'this order ([all]: every joint, joint order); the others keep their '
                       'command (held)', False),
 }
+# Finite ranges of the scalar parameters (descriptors: rclpy enforces them, `ros2 param
+# describe` shows them); check_parameters adds the rest (real_time_factor may be inf).
+LIMITS = {
+    'physics_rate': (1.0, 1e5), 'publish_rate': (1e-3, 1e5), 'seed': (0, 2 ** 31 - 1),
+    'noise_position': (0.0, 10.0), 'noise_velocity': (0.0, 100.0), 'noise_effort': (0.0, 100.0),
+    'fault_drop_fraction': (0.0, 1.0), 'fault_freeze_duration': (0.0, 3600.0),
+    'fault_latency': (0.0, 60.0),
+}
 NON_NEGATIVE = ('noise_position', 'noise_velocity', 'noise_effort', 'fault_freeze_duration',
                 'fault_latency')
 MODEL_PARAMETER = 'dynamics.model'
@@ -129,7 +137,7 @@ class MockHardware(Node):
         # Checked before declaring: start-up values (-p, --params-file) pass the same checks as
         # run-time ones (a refused one ends the node with exit 1, naming it).
         self.add_on_set_parameters_callback(self.check_parameters)
-        p = {name: declare_parameter(self, name, default, text, read_only)
+        p = {name: declare_parameter(self, name, default, text, read_only, LIMITS.get(name))
              for name, (default, text, read_only) in PARAMETERS.items()}
         self.sim = self.make_simulation(p)
         self.faults = PublishFaults(seed=p['seed'])

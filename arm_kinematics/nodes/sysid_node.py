@@ -150,6 +150,21 @@ PARAMETERS = {
                                       'torque (on a coupled arm they then move)', True),
 }
 
+# Finite ranges of the scalar parameters (in the descriptors: rclpy enforces them, and
+# `ros2 param describe` shows them); check_parameters adds what a range cannot say (> 0).
+HOUR_S = 3600.0
+LIMITS = {
+    'window_samples': (1, 100_000_000), 'min_samples': (1, 100_000_000),
+    'publish_period': (0.0, HOUR_S), 'gap_factor': (1.0, 1000.0),
+    'sample_timeout': (0.0, HOUR_S), 'experiment.hold_time': (0.0, HOUR_S),
+    'experiment.settle_time': (0.0, HOUR_S), 'experiment.speed_fraction': (0.0, 1.0),
+    'experiment.ramp_time': (0.0, HOUR_S), 'experiment.cruise_time': (0.0, HOUR_S),
+    'experiment.step_torque_fraction': (0.0, 1.0), 'experiment.step_time': (0.0, HOUR_S),
+    'experiment.return_time': (0.0, HOUR_S), 'experiment.excitation_seconds': (0.0, HOUR_S),
+    'experiment.excitation_seed': (0, 2 ** 31 - 1), 'experiment.lead_time': (0.0, HOUR_S),
+    'experiment.initial_window': (0.0, 1.0),
+}
+
 
 class RunAborted(Exception):
     """The experiments cannot go on; the message says why."""
@@ -202,7 +217,7 @@ class SysIdNode(Node):
         super().__init__(self.NODE_NAME, **node_options)
         self.arm = declare_arm_parameters(self)
         self.names = list(self.arm.joint_names)
-        p = {name: declare_parameter(self, name, default, text, read_only)
+        p = {name: declare_parameter(self, name, default, text, read_only, LIMITS.get(name))
              for name, (default, text, read_only) in PARAMETERS.items()}
         self.values = dict(p)
         self.check_startup(p)

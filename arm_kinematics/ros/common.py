@@ -8,18 +8,17 @@ The math lives in the pure modules; this module only turns ROS parameters into a
 from __future__ import annotations
 
 import copy
-import math
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor)
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import (
     HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -75,21 +74,26 @@ def declare_arm_parameters(node: Node) -> ArmConfig:
 
 
 def declare_parameter(node: Node, name: str, default: Any, description: str,
-                      read_only: bool = False) -> Any:
-    """Declare one parameter with a descriptor; returns its value."""
+                      read_only: bool = False,
+                      limits: Optional[tuple[float, float]] = None) -> Any:
+    """
+    Declare one parameter with a descriptor; returns its value.
+
+    ``limits`` (low, high), for a double or integer parameter, go into the descriptor as its
+    FloatingPointRange / IntegerRange: ``ros2 param describe`` shows them, and rclpy refuses a
+    value outside them (NaN included) at start-up and at run time alike.
+    """
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if limits is not None:
+        low, high = limits
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError(f'{name}: limits need a double or integer parameter')
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high))]
     return node.declare_parameter(name, default, descriptor).value
-
-
-def finite_parameter_check(names: Sequence[str]) -> Callable[[list[Parameter]], Any]:
-    """Make an on-set-parameters callback that refuses non-finite values for ``names``."""
-    def check(parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name in names and not math.isfinite(float(parameter.value)):
-                return SetParametersResult(successful=False,
-                                           reason=f'{parameter.name} must be finite')
-        return SetParametersResult(successful=True)
-    return check
 
 
 def overridable(profile: QoSProfile) -> dict:
