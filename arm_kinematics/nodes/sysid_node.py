@@ -95,6 +95,8 @@ ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
 SPIN_STEP_S = 0.1             # main(): the executor wakes this often to see Ctrl-C [s]
 STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
+REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
+REST_LIMIT_S = 10.0           # stream time allowed past settle_time to come to rest [s]
 STOP_TIMEOUT_S = 5.0          # destroy_node waits this long for a run to put the arm on hold
 
 EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
@@ -587,10 +589,9 @@ class SysIdNode(Node):
                     direction: float, centre: np.ndarray,
                     windows: list[ex.PhaseWindow]) -> ex.PhaseWindow:
         """From rest at the centre, step the torque, brake, come back; returns the stretch."""
-        rest = self.latest()[0] + settings.settle_time
-        self.wait_until(lambda r: r.latest_time >= rest, 'settling before a torque step')
+        rest = self.wait_at_rest(centre, settings, 'settling before a torque step')
         with self.condition:
-            holding = self.recorder.mean_effort(rest - settings.settle_time / 2.0)
+            holding = self.recorder.mean_effort(rest)
             first = len(self.recorder)
         command = ex.step_torques(self.arm, holding, moving, settings, direction)
         claimed = self.claim_effort_joints([n for n, m in zip(self.names, moving) if m])
@@ -622,6 +623,31 @@ class SysIdNode(Node):
         back = window.end + settings.return_time
         self.wait_until(lambda r: r.latest_time >= back, 'braking after a torque step')
         return ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
+
+    def wait_at_rest(self, centre: np.ndarray, settings: ex.ExperimentSettings,
+                     what: str) -> float:
+        """
+        Wait (in stream time) until the arm has stood at ``centre`` for half a settle_time.
+
+        At least settle_time from now; a torque step's holding torque is measured over that
+        last half. Returns the stamp [s] the still stretch starts at. RunAborted when the arm is
+        not at rest within REST_LIMIT_S more.
+        """
+        start = self.latest()[0]
+        still = settings.settle_time / 2.0
+        deadline = start + settings.settle_time + REST_LIMIT_S
+
+        def rested(r: Recorder) -> bool:
+            if r.latest_time > deadline:
+                raise RunAborted(f'the arm did not come to rest at its centre within '
+                                 f'{settings.settle_time + REST_LIMIT_S:g} s ({what})')
+            if r.latest_time < start + settings.settle_time:
+                return False
+            since = int(np.searchsorted(r.times, r.latest_time - still))
+            return float(np.max(np.abs(np.array(r.positions[since:]) - centre))) < REST_RAD
+
+        self.wait_until(rested, what)
+        return self.latest()[0] - still
 
     def claim_effort_joints(self, joints: list[str]) -> bool:
         """
