@@ -60,5 +60,6 @@ def test_examples_describe_one_reachable_configuration():
 
 def test_the_fit_example_names_the_packaged_log():
     request = load('fit_dynamics_request.yaml')
-    assert (EXAMPLES.parent / request.log_path).is_dir()
+    assert request.log_path == 'package://arm_kinematics/msg_examples/mock_log'
+    assert (EXAMPLES / 'mock_log').is_dir()
     assert request.method in ('ls', 'experiments')

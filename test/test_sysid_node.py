@@ -259,6 +259,9 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
     coulomb = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag'),
                                                    coulomb=True))
     assert all(abs(j.coulomb) < 1e-6 for j in coulomb.estimates.joints)
+    example = ros.call(client, FitDynamics.Request(
+        log_path='package://arm_kinematics/msg_examples/mock_log'))    # installed to share/
+    assert example.success and len(example.estimates.joints) == 5, example.message
     for request, words in [
             (FitDynamics.Request(log_path=str(tmp_path / 'absent')), 'no such file'),
             (FitDynamics.Request(log_path=str(tmp_path / 'bag'), topic='/other'),
@@ -267,6 +270,10 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
              "unknown method 'nope'"),
             (FitDynamics.Request(log_path=str(tmp_path / 'bag'), method='experiments'),
              'phase labels'),
+            (FitDynamics.Request(log_path='msg_examples/mock_log'),   # where would that be?
+             'give an absolute path or package://'),
+            (FitDynamics.Request(log_path='package://no_such_package/log'),
+             "package 'no_such_package' is not installed"),
             (FitDynamics.Request(), 'too few samples')]:      # no arm: an empty window
         response = ros.call(client, request)
         assert not response.success and words in response.message, response.message

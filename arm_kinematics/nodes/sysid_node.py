@@ -68,7 +68,7 @@ from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
-    SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
+    resolve_path, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
@@ -113,7 +113,8 @@ PARAMETERS = {
                    'differentiated across (a dropped message makes 2)', False),
     'coulomb': (False, 'also fit Coulomb friction (least squares)', False),
     'robust': (False, 'Huber weighting against outliers (least squares)', False),
-    'log_path': ('', 'rosbag2 (mcap, sqlite3) or CSV log to fit at start and publish', True),
+    'log_path': ('', 'rosbag2 (mcap, sqlite3) or CSV log to fit at start and publish: an '
+                 'absolute path or package://<package>/<path>', True),
     'log_method': ('ls', "method for log_path: 'ls' or 'experiments'", True),
     'log_topic': (DEFAULT_TOPIC, 'joint-state topic of log_path in a bag', True),
     'sample_timeout': (5.0, 'run_experiments gives up after this many wall seconds without a '
@@ -415,7 +416,7 @@ class SysIdNode(Node):
     def publish_log_fit(self, p: dict[str, Any]) -> None:
         """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""
         try:
-            log = read_log(p['log_path'], **self.log_options(p['log_topic']))
+            log = read_log(resolve_path(p['log_path']), **self.log_options(p['log_topic']))
             result = fit_log(log, p['log_method'], **self.fit_options(p['log_method']))
         except (LogError, ValueError) as error:
             raise ConfigError(f'log_path: {error}') from None
@@ -462,7 +463,8 @@ class SysIdNode(Node):
         method = request.method or 'ls'
         try:
             if request.log_path:
-                log = read_log(request.log_path, **self.log_options(request.topic))
+                log = read_log(resolve_path(request.log_path),
+                               **self.log_options(request.topic))
             else:
                 with self.condition:
                     log = self.window.log()

@@ -8,6 +8,7 @@ The math lives in the pure modules; this module only turns ROS parameters into a
 from __future__ import annotations
 
 import copy
+import pathlib
 import sys
 from typing import Any, Callable, Optional, Sequence
 
@@ -111,6 +112,31 @@ def overridable(profile: QoSProfile) -> dict:
 def steady_clock() -> Clock:
     """Return a monotonic clock, for timers that must run whatever ROS time does."""
     return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+PACKAGE_URL = 'package://'
+
+
+def resolve_path(path: str) -> pathlib.Path:
+    """
+    Return the file a node is given: an absolute path, or ``package://<package>/<path>``.
+
+    A node's working directory is wherever it was started (ros2 run, ros2 launch, a service
+    call from elsewhere), so a relative path would name different files: ValueError says so.
+    ValueError too for a package that is not installed.
+    """
+    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+
+    if path.startswith(PACKAGE_URL):
+        package, _, rest = path[len(PACKAGE_URL):].partition('/')
+        try:
+            return pathlib.Path(get_package_share_directory(package)) / rest
+        except PackageNotFoundError:
+            raise ValueError(f'{path}: package {package!r} is not installed') from None
+    if not pathlib.Path(path).is_absolute():
+        raise ValueError(f'{path}: give an absolute path or package://<package>/<path> (a '
+                         "relative path would be read from the node's working directory)")
+    return pathlib.Path(path)
 
 
 def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:
