@@ -4,7 +4,7 @@ import json
 import math
 
 from arm_kinematics.cli import main as cli
-from arm_kinematics.core.config import default_config
+from arm_kinematics.core.config import default_config, default_config_path
 from arm_kinematics.core.kinematics import fk_position
 import numpy as np
 import pytest
@@ -78,3 +78,24 @@ def test_urdf_and_a_bad_config(capsys, tmp_path):
     bad.write_text('/**:\n  ros__parameters:\n    joint_names: [a]\n')
     code, _, err = run(capsys, '--config', bad, 'fk', 0, 0, 0, 0, 0)
     assert code == 2 and 'missing parameter' in err
+
+
+@pytest.mark.parametrize('before', [True, False], ids=['before', 'after the command'])
+def test_config_goes_before_or_after_the_command(capsys, tmp_path, before):
+    """Every command takes --config FILE, before its name or after it."""
+    longer = tmp_path / 'arm.yaml'
+    longer.write_text(default_config_path().read_text().replace('l1: 0.20', 'l1: 0.30'))
+    config = ['--config', longer]
+    argv = [*config, 'fk', *[0.0] * 5, '--json'] if before else ['fk', *[0.0] * 5, '--json',
+                                                                  *config]
+    code, out, _ = run(capsys, *argv)
+    assert code == 0 and json.loads(out)['position']['x'] == pytest.approx(0.58)
+    code, _, err = run(capsys, 'sysid', 'fit', 'nothing.csv', '--config', tmp_path / 'absent')
+    assert code == 2 and 'cannot read parameter file' in err
+    code, out, _ = run(capsys, 'urdf', '--config', longer)
+    assert code == 0 and '<origin xyz="0.3 0.0 0.0"' in out
+
+
+def test_the_urdf_carries_the_inertials(capsys):
+    code, out, _ = run(capsys, 'urdf')
+    assert code == 0 and out.count('<inertial>') == 5 and out.count('<dynamics ') == 5
