@@ -86,8 +86,8 @@ def test_config_goes_before_or_after_the_command(capsys, tmp_path, before):
     longer = tmp_path / 'arm.yaml'
     longer.write_text(default_config_path().read_text().replace('l1: 0.20', 'l1: 0.30'))
     config = ['--config', longer]
-    argv = [*config, 'fk', *[0.0] * 5, '--json'] if before else ['fk', *[0.0] * 5, '--json',
-                                                                  *config]
+    command = ['fk', *[0.0] * 5, '--json']
+    argv = [*config, *command] if before else [*command, *config]
     code, out, _ = run(capsys, *argv)
     assert code == 0 and json.loads(out)['position']['x'] == pytest.approx(0.58)
     code, _, err = run(capsys, 'sysid', 'fit', 'nothing.csv', '--config', tmp_path / 'absent')
