@@ -41,6 +41,7 @@ import dataclasses
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -641,6 +642,79 @@ def ik_load(requests: int, clients: int = 4, depth: int = CLIENT_DEPTH) -> IKLoa
     return figures
 
 
+# --- stopping under load -----------------------------------------------------------------------
+
+# A node must be gone this long after SIGINT or SIGTERM, with exit 0 and no traceback [s].
+STOP_DEADLINE_S = 1.0
+# The load runs this long before the signal [s].
+LOAD_BEFORE_STOP_S = 0.5
+# Each node under its load: its ROS arguments and the children that load it.
+STOP_NODES = ('fk_node', 'ik_node', 'mock_hardware', 'sysid_node')
+
+
+def node_load(executable: str) -> tuple[list[str], list[Child]]:
+    """
+    Return (ROS arguments, load children) for a node under the load it must stop under.
+
+    fk_node: joint states at 1 kHz; ik_node: back-to-back /solve_ik calls; mock_hardware:
+    1 kHz physics publishing at 1 kHz; sysid_node: fitting the mock's stream every 50 ms.
+    """
+    if executable == 'fk_node':
+        return [], [script('publish', '--rate', '1000', '--seconds', '3600', '--reliability',
+                           'best_effort', '--depth', '100', '--no-barrier')]
+    if executable == 'ik_node':
+        client = script('ik-client', '--requests', '20000', '--index', '0', '--depth',
+                        str(CLIENT_DEPTH), stdin=True)
+        return [], [client]
+    if executable == 'mock_hardware':
+        return ['-p', 'publish_rate:=1000.0'], []
+    return ['-p', 'publish_period:=0.05', '-p', 'min_samples:=100'], [
+        Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
+
+
+def stop_trial(executable: str, signum: int,
+               deadline: float = STOP_DEADLINE_S) -> Optional[str]:
+    """Start a node under its load, send ``signum``; None if it stopped within ``deadline``."""
+    ros_args, load = node_load(executable)
+    node = Child.node(executable, *ros_args)
+    try:
+        with RosSession('stop_trial') as ros:
+            if not ros.spin_until(lambda: executable in ros.node.get_node_names(), DEADLINE_S):
+                return f'{executable} did not come up: {node.stderr()[-500:]}'
+        for child in load:                 # the IK client waits for its go
+            if child.process.stdin is not None:
+                child.process.stdin.write('go\n')
+                child.process.stdin.flush()
+        time.sleep(LOAD_BEFORE_STOP_S)
+        if not node.alive():
+            return f'{executable} died under load: {node.stderr()[-500:]}'
+        node.process.send_signal(signum)
+        stopped = node.wait(deadline)
+        code = node.stop(signal.SIGKILL) if not stopped else node.returncode
+        err = node.stderr()
+        if not stopped:
+            return f'{executable} still running {deadline:g} s after {signum.name}'
+        if code != 0 or 'Traceback' in err:
+            return f'{executable} exited {code} after {signum.name}: {err[-800:]}'
+        return None
+    finally:
+        node.close()
+        for child in load:
+            child.close()
+
+
+def stop_trials(tries: int, executables: Sequence[str] = STOP_NODES) -> list[str]:
+    """Run ``tries`` stop trials per node and signal; returns the problems found."""
+    problems = []
+    for executable in executables:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            failed = [p for p in (stop_trial(executable, signum) for _ in range(tries)) if p]
+            print(f'[stop] {executable} {signum.name}: {tries - len(failed)} of {tries} clean '
+                  f'(exit 0 within {STOP_DEADLINE_S:g} s, no traceback)', flush=True)
+            problems += failed
+    return problems
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float) -> bool:
     """Poll ``predicate`` every ``period`` s until it holds or ``timeout`` s pass."""
     deadline = time.monotonic() + timeout
@@ -660,6 +734,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--fk-rate', type=float, default=1000.0)
     parser.add_argument('--ik-requests', type=int, default=100_000)
     parser.add_argument('--clients', type=int, default=4)
+    parser.add_argument('--stop-tries', type=int, default=100,
+                        help='stop trials per node and signal (SIGINT, SIGTERM) under load')
     commands = parser.add_subparsers(dest='command')
     publish = commands.add_parser('publish')
     publish.add_argument('--rate', type=float, required=True)
@@ -683,7 +759,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f'soak: ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, fk_node {args.fk_seconds:g} s '
           f'at {args.fk_rate:g} Hz, ik_node {args.ik_requests} requests from {args.clients} '
           'clients', flush=True)
-    problems = []
+    problems = stop_trials(args.stop_tries)
     fk = fk_load(args.fk_seconds, args.fk_rate, warmup_s=min(10.0, args.fk_seconds / 3))
     print(fk.summary(), flush=True)
     problems += fk.problems()

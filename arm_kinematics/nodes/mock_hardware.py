@@ -284,15 +284,12 @@ class MockHardware(Node):
     def on_tick(self) -> None:
         """Step the physics to now (real time) or by the time factor (sim time), publishing."""
         wall = time.monotonic()
-        try:
-            if self.sim_time:
-                self.tick_sim_time(wall)
-            else:
-                self.tick_real_time()
-        except Exception:   # noqa: B902 (rclpy raises its RCLError, which has no public name)
-            if self.context.ok():
-                raise
-            # Shut down (Ctrl-C) in the middle of a tick: nothing left to publish to.
+        # run_node shuts the context down only after the executor stopped: a tick never
+        # publishes on a shut-down context.
+        if self.sim_time:
+            self.tick_sim_time(wall)
+        else:
+            self.tick_real_time()
         self.last_wall = wall
 
     def tick_period(self) -> float:

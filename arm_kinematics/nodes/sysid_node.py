@@ -49,7 +49,6 @@ from __future__ import annotations
 import concurrent.futures
 import math
 import pathlib
-import signal
 import sys
 import threading
 from typing import Any, Callable, Optional, Sequence
@@ -68,21 +67,17 @@ from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
-    resolve_path, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
+    resolve_path, run_node, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
 from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -93,7 +88,6 @@ ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
-SPIN_STEP_S = 0.1             # main(): the executor wakes this often to see Ctrl-C [s]
 STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
 REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
 REST_LIMIT_S = 10.0           # stream time allowed past settle_time to come to rest [s]
@@ -801,34 +795,11 @@ def main(args=None) -> int:
     """
     Entry point of ``sysid_node``: spin until Ctrl-C (SIGINT) or SIGTERM.
 
-    rclpy's own signal handlers would shut the context down at once; with Python's, the node
-    stops first, so a run in progress can still tell the arm to hold.
+    The one shutdown path of every node (:func:`~arm_kinematics.ros.common.run_node`): the
+    signal only asks the node to stop, and destroy_node stops a run in progress first, so the
+    arm is still told to hold.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    # The signals only set a flag: an exception raised at an arbitrary bytecode could land
-    # inside rclpy's message conversion (pybind then fails with a RuntimeError).
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    node = None
-    executor = SingleThreadedExecutor()
-    try:
-        node = SysIdNode()
-        executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_STEP_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, ParameterException) as error:
-        print(f'{SysIdNode.NODE_NAME}: configuration error: {error}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SysIdNode, args)
 
 
 if __name__ == '__main__':

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import pathlib
+import signal
 import sys
 from typing import Any, Callable, Optional, Sequence
 
@@ -18,11 +19,12 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions
 
 # Joint states: sensor data (best effort, volatile), with room for bursts at 1-3 kHz. A
 # best-effort subscription also receives from reliable publishers (ros2_control's broadcaster).
@@ -41,6 +43,9 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 SERVICE_CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                 reliability=ReliabilityPolicy.RELIABLE)
 
+# run_node(): the executor wakes at least this often to see a stop request [s].
+SPIN_STEP_S = 0.1
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # Seconds between repeats of the same warning about bad input.
 WARN_THROTTLE_S = 5.0
 
@@ -140,20 +145,46 @@ def resolve_path(path: str) -> pathlib.Path:
 
 
 def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Spin one node until Ctrl-C or shutdown; a configuration error exits 1 with its reason."""
-    rclpy.init(args=args)
+    """
+    Spin one node until SIGINT or SIGTERM, then tear it down; return the exit code.
+
+    0 after a signal or an external shutdown; 1, with the reason on stderr and no traceback,
+    when building the node raises ConfigError or ParameterException (e.g. a bad ``-p``).
+
+    rclpy's own signal handlers are not installed. On a signal they shut the context down from
+    a helper thread while the executor may be rebuilding its wait set (RCLError: the given
+    context is not valid) or already back in a wait nothing wakes, and the chained Python
+    handler raises KeyboardInterrupt wherever the main thread happens to be (inside message
+    conversion, in a ``__del__`` that swallows it). Here both signals only record a request,
+    the executor returns at least every SPIN_STEP_S to look at it, and this thread destroys
+    the node and shuts the context down, in that order. The handlers stay installed until the
+    process exits, so a repeated signal during the teardown is harmless.
+    """
+    stop_requests: list[int] = []
+
+    def request_stop(signum: int, _frame: object) -> None:
+        stop_requests.append(signum)   # nothing else: this runs between any two bytecodes
+
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, request_stop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor()
     node = None
     try:
         node = node_class()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        executor.add_node(node)
+        while not stop_requests and executor.context.ok():
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+    except ExternalShutdownException:
+        pass   # the context was shut down elsewhere: a clean stop as well
     except (ConfigError, ParameterException) as error:   # e.g. -p publish_rate:=50 (an int)
         print(f'{getattr(node_class, "NODE_NAME", "node")}: configuration error: {error}',
               file=sys.stderr)
         return 1
     finally:
         if node is not None:
+            executor.remove_node(node)
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     return 0
