@@ -20,6 +20,8 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 
 # fk_node and ik_node.
 EE_POSE_TOPIC = 'ee_pose'
+# fk_node's URDF of the arm (std_msgs/String, transient local), as robot_state_publisher's.
+ROBOT_DESCRIPTION_TOPIC = 'robot_description'
 COMPUTE_FK_SERVICE = 'compute_fk'
 SOLVE_IK_SERVICE = 'solve_ik'
 SOLVE_IK_POSE_SERVICE = 'solve_ik_pose'

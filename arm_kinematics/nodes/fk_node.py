@@ -8,6 +8,9 @@ with mismatched lengths or a non-finite value gives no pose and a throttled warn
 Publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``diagnostics_period`` s:
 WARN, naming the input, when no good joint state came for ``stale_timeout`` s (no pose is
 published for input that is not there); OK again as soon as joint states return.
+Publishes ``robot_description`` (std_msgs/String, the URDF of the configured arm) once at start,
+reliable and transient local with depth 1, as robot_state_publisher offers it: RViz's
+RobotModel display and late subscribers get it whenever they join.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import time
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.monitor import StreamMonitor, WARN
-from arm_kinematics.core.names import BASE_FRAME
+from arm_kinematics.core.names import BASE_FRAME, ROBOT_DESCRIPTION_TOPIC
+from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.common import (
     declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable, POSE_QOS, run_node,
     steady_clock, WARN_THROTTLE_S)
@@ -27,7 +31,14 @@ from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+# The URDF, latched: reliable, transient local, the last one kept (robot_state_publisher's QoS).
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class FKNode(Node):
@@ -59,6 +70,9 @@ class FKNode(Node):
         # A steady clock: reports go on when sim time stops or jumps backwards.
         self.create_timer(period, self.publish_diagnostics, clock=steady_clock())
         self.was_stale = False
+        self.description_publisher = self.create_publisher(
+            String, ROBOT_DESCRIPTION_TOPIC, DESCRIPTION_QOS)
+        self.description_publisher.publish(String(data=arm_urdf(self.arm)))
 
     def on_joint_state(self, message: JointState) -> None:
         """Publish the pose of one joint state, or warn (throttled) why not."""
