@@ -19,7 +19,7 @@ import math
 import sys
 from typing import Optional, Sequence
 
-from arm_kinematics.cli import sysid as cli_sysid, up as cli_up
+from arm_kinematics.cli import sysid as cli_sysid, up as cli_up, view as cli_view
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
@@ -115,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_sysid.add_commands(commands, parents=[common])
     cli_up.add_command(commands, parents=[common])
+    cli_view.add_command(commands, parents=[common])
 
     urdf = commands.add_parser(
         'urdf', parents=[common], help='print the URDF of the configured arm')
