@@ -53,11 +53,18 @@ CLI = str(INSTALL_LIB / 'arm-kinematics')
 SCREENSHOT = REPO / 'log' / 'test_view.png'
 PAGE_SIZE = (1200, 800)
 # Chromium renders WebGL in software and stays on loopback: no background requests, no
-# component updates, and every host name but 127.0.0.1 unresolvable.
+# component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
+# (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
+# IPv6 reachability probe, a UDP connect() that sends nothing.
 CHROMIUM_FLAGS = (
     '--headless=new', '--no-sandbox', '--disable-background-networking',
     '--disable-component-update', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
     '--no-first-run', '--no-default-browser-check', '--disable-sync', '--disable-extensions',
+    '--disable-default-apps', '--disable-domain-reliability', '--no-pings',
+    '--disable-client-side-phishing-detection',
+    '--disable-features=AutofillServerCommunication,OptimizationGuideModelDownloading,'
+    'OptimizationHintsFetching,OptimizationHints,NetworkTimeServiceQuerying,MediaRouter,'
+    'Translate',
     '--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1',
     f'--window-size={PAGE_SIZE[0]},{PAGE_SIZE[1]}')
 # What counts as drawn by the live arm: its orange, lit or shaded.
@@ -172,7 +179,8 @@ def test_the_estimates_table_writes_not_identified_as_n_a():
 def test_view_with_bad_arguments_exits_2_with_the_reason():
     for arguments, reason in ((['--port', '70000'], '--port must be 0..65535'),
                               (['--fps', '0'], '--fps must be 1..120'),
-                              (['--host', 'no.such.host.invalid'], '--host no.such.host')):
+                              # Not this machine's (TEST-NET-1: numeric, so no DNS query).
+                              (['--host', '192.0.2.77'], '--host 192.0.2.77: cannot bind')):
         child = Child([CLI, 'view', *arguments])
         try:
             assert child.wait(DEADLINE_S), 'view did not exit'

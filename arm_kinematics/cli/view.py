@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import io
 import logging
 import signal
@@ -62,7 +63,7 @@ def check_port_free(host: str, port: int) -> None:
             try:
                 probe.bind(address)
             except OSError as error:
-                if port == 0:
+                if error.errno != errno.EADDRINUSE:      # e.g. not one of this machine's
                     raise UsageError(f'--host {host}: cannot bind: {error.strerror}') from None
                 raise UsageError(f'port {port} on {host} is not free ({error.strerror}): '
                                  'give another with --port (0: any free port)') from None
