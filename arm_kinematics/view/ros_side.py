@@ -16,6 +16,7 @@ a second.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from typing import Optional, Sequence
@@ -232,7 +233,8 @@ class RosThread:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self.node = ViewNode(arm, context=self.context)
+            # One name per process: several views may run at once.
+            self.node = ViewNode(arm, f'arm_kinematics_view_{os.getpid()}', context=self.context)
             self.executor = SingleThreadedExecutor(context=self.context)
             self.executor.add_node(self.node)
         except BaseException:
