@@ -1,12 +1,16 @@
 """fk_node over real DDS: poses for joint states, bad messages refused, the FK service."""
 
+import io
 import math
+import xml.etree.ElementTree as ElementTree
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_base_to_tool, quaternion_to_matrix
+from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
+from arm_kinematics.view.ros_side import LATCHED_QOS
 from arm_kinematics_interfaces.srv import ComputeFK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -14,6 +18,7 @@ import numpy as np
 import pytest
 
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 # Real nodes over DDS (make test-fast skips them).
 pytestmark = pytest.mark.ros
@@ -148,3 +153,26 @@ def test_joint_state_qos_can_be_made_reliable_by_parameter(ros):
     (info,) = [i for i in ros.node.get_subscriptions_info_by_topic('/joint_states')
                if i.node_name == node.get_name()]
     assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+
+
+def test_robot_description_is_the_urdf_and_a_late_subscriber_gets_it(ros):
+    ros.add_node(FKNode)
+    ros.spin_for(1.0)     # up for a while: only a transient-local publisher still has it
+    received = []
+    ros.node.create_subscription(String, 'robot_description', received.append, LATCHED_QOS)
+    assert ros.spin_until(lambda: received), 'no robot_description for a late subscriber'
+    text = received[0].data
+    assert text == arm_urdf(ARM)
+    assert ElementTree.fromstring(text).tag == 'robot'
+    import yourdfpy                  # an independent reader: it parses as the arm's URDF
+
+    urdf = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False)
+    assert list(urdf.actuated_joint_names) == NAMES
+    assert {'base_link', 'tool0'} <= {link.name for link in urdf.robot.links}
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    infos = [i for i in ros.node.get_publishers_info_by_topic('/robot_description')
+             if i.node_name == 'fk_node']
+    assert len(infos) == 1
+    assert infos[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert infos[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE

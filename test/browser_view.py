@@ -1,0 +1,535 @@
+"""
+The browser view in a real browser (headless Chromium driven over its DevTools protocol).
+
+NOT collected by `make test` (the file name does not start with test_): with every flag and
+its resolver rules, Chromium still makes its IPv6 reachability probe (a UDP connect() to
+2001:4860:4860::8888), and the kernel then sends one IPv6 neighbour solicitation out of eth0
+(seen with tcpdump during these tests). Traffic off the machine is forbidden here, so these
+tests wait until Chromium runs in a network namespace of its own (loopback and a veth to the
+view's server, no route out). Run them by hand with `python -m pytest test/browser_view.py`
+where that one packet is acceptable.
+"""
+
+import base64
+import io
+import json
+import math
+import pathlib
+import re
+import shutil
+import signal
+import socket
+import tempfile
+import time
+import urllib.request
+
+from arm_kinematics.core.config import default_config
+from arm_kinematics.core.kinematics import fk_base_to_tool, fk_position, quaternion_to_matrix
+from arm_kinematics.core.urdf import arm_urdf
+from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.common import COMMAND_QOS
+from arm_kinematics.ros.session import RosSession
+from arm_kinematics.view.ros_side import LATEST_QOS
+from arm_kinematics.view.scene import (
+    ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, project, SceneError)
+from arm_kinematics.view.state import (
+    estimates_table, Freshness, Latest, OneInFlight, Ticker)
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
+from std_msgs.msg import Float64MultiArray
+
+# Real nodes over DDS, a browser: long-running (make test-fast skips them).
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+ARM = default_config()
+NAMES = list(ARM.joint_names)
+CLI = str(INSTALL_LIB / 'arm-kinematics')
+SCREENSHOT = REPO / 'log' / 'test_view.png'
+PAGE_SIZE = (1200, 800)
+# Chromium renders WebGL in software and stays on loopback: no background requests, no
+# component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
+# (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
+# IPv6 reachability probe, a UDP connect() that sends nothing.
+CHROMIUM_FLAGS = (
+    '--headless=new', '--no-sandbox', '--disable-background-networking',
+    '--disable-component-update', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
+    '--no-first-run', '--no-default-browser-check', '--disable-sync', '--disable-extensions',
+    '--disable-default-apps', '--disable-domain-reliability', '--no-pings',
+    '--disable-client-side-phishing-detection',
+    '--disable-features=AutofillServerCommunication,OptimizationGuideModelDownloading,'
+    'OptimizationHintsFetching,OptimizationHints,NetworkTimeServiceQuerying,MediaRouter,'
+    'Translate',
+    '--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1',
+    f'--window-size={PAGE_SIZE[0]},{PAGE_SIZE[1]}')
+# What counts as drawn by the live arm: its orange, lit or shaded.
+BACKGROUND = np.array((255, 255, 255))
+# Two poses far apart on the page (base yaw to either side, the arm stretched forward).
+POSE_A = (1.1, -0.3, 0.5, 0.3, 0.0)
+POSE_B = (-1.0, 0.2, 0.3, 0.6, 0.0)
+REACHABLE = (0.22, -0.12, 0.08)
+UNREACHABLE = (0.9, 0.0, 0.1)
+ARRIVED_M = 1e-3
+
+
+# --- the pure pieces ----------------------------------------------------------------------------
+
+def test_the_scene_of_the_urdf_puts_tool0_where_fk_does():
+    scene = ArmScene.from_urdf(arm_urdf(ARM))
+    assert scene.joint_names == tuple(NAMES)
+    assert scene.root == 'base_link' and 'tool0' in scene.links
+    assert {s.kind for s in scene.shapes} == {'box'} and not scene.skipped
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-math.pi, math.pi, (50, 5)):
+        np.testing.assert_allclose(scene.link_poses(q)['tool0'], fk_base_to_tool(q, ARM),
+                                   atol=1e-12)
+
+
+def test_a_bad_urdf_is_refused_with_the_reason():
+    with pytest.raises(SceneError, match='not a URDF'):
+        ArmScene.from_urdf('<robot name="x"><link name="a"></robot>')
+    with pytest.raises(SceneError, match='exactly one root link'):
+        ArmScene.from_urdf('<robot name="x"><link name="a"/><link name="b"/></robot>')
+    with pytest.raises(ValueError, match='4 joint values for 5 joints'):
+        ArmScene.from_urdf(arm_urdf(ARM)).link_poses([0.0] * 4)
+
+
+def test_matrix_to_wxyz_round_trips_through_the_core_quaternion():
+    rng = np.random.default_rng(4)
+    for quaternion in rng.normal(size=(200, 4)):
+        quaternion /= np.linalg.norm(quaternion)
+        w, x, y, z = matrix_to_wxyz(quaternion_to_matrix(quaternion))
+        back = quaternion_to_matrix((x, y, z, w))
+        np.testing.assert_allclose(back, quaternion_to_matrix(quaternion), atol=1e-12)
+
+
+def test_the_default_camera_frames_the_whole_workspace_left_of_the_panel():
+    rng = np.random.default_rng(5)
+    directions = rng.normal(size=(2000, 3))
+    reach = ARM.l1 + ARM.l2 + ARM.l3 + 2 * ARM.d1
+    points = (0.0, 0.0, ARM.l0) + reach * directions / np.linalg.norm(directions, axis=1)[:, None]
+    pixels, depth = project(DEFAULT_CAMERA, points, *PAGE_SIZE)
+    assert (depth > 0).all()
+    assert pixels[:, 0].min() > 0 and pixels[:, 0].max() < 860      # the panel starts at ~865
+    assert pixels[:, 1].min() > 0 and pixels[:, 1].max() < PAGE_SIZE[1]
+    centre, _ = project(DEFAULT_CAMERA, [DEFAULT_CAMERA.look_at], *PAGE_SIZE)
+    np.testing.assert_allclose(centre[0], (600, 400), atol=1e-9)
+
+
+def test_freshness_says_live_stale_or_never():
+    fresh = Freshness('joint_states', stale_after_s=0.5)
+    assert fresh.describe(0.0) == 'joint_states: none received yet' and fresh.is_stale(0.0)
+    for i in range(100):                # 100 in the second after the first look
+        fresh.seen(0.01 * i)
+        fresh.update_rate(0.01 * i)
+    assert fresh.describe(1.0) == 'joint_states: live, 100 Hz'
+    assert fresh.describe(2.3) == 'joint_states: STALE, none for 1.3 s (the last one is shown)'
+    with pytest.raises(ValueError):
+        Freshness('x', 0.0)
+
+
+def test_the_ticker_decimates_a_1khz_stream_to_the_display_rate():
+    ticker = Ticker(30.0)
+    due = 0
+    for i in range(3000):               # 3 s of 1 kHz arrivals
+        now = 1e-3 * i
+        if ticker.due(now):
+            due += 1
+            ticker.frame(now)
+    assert 89 <= due <= 91
+    assert ticker.fps == pytest.approx(30.0, abs=1.0)
+    assert not ticker.due(ticker.next_at - 1e-6) and ticker.due(ticker.next_at)
+    ticker.idle(10.0)                   # nothing new for a window, then another: 0 fps
+    ticker.idle(11.5)
+    assert ticker.fps == 0.0
+
+
+def test_one_in_flight_keeps_only_the_newest_waiting_request():
+    gate = OneInFlight()
+    assert gate.offer(1) == 1 and gate.busy
+    assert gate.offer(2) is None and gate.offer(3) is None   # 2 is dropped, 3 waits
+    assert gate.done() == 3 and gate.busy
+    assert gate.done() is None and not gate.busy
+    assert gate.offer(4) == 4
+
+
+def test_latest_drops_older_values():
+    latest = Latest()
+    assert latest.get() == (0, None) and latest.newer(0) == (0, None)
+    latest.put('a')
+    latest.put('b')
+    assert latest.newer(0) == (2, 'b') and latest.newer(2) == (2, None)
+    assert latest.take() == 'b' and latest.take() is None
+
+
+def test_the_estimates_table_writes_not_identified_as_n_a():
+    row = {'joint_name': 'shoulder', 'inertia': 0.052051, 'damping': float('nan'),
+           'gravity_cos': -0.882, 'gravity_sin': -0.0162, 'r2': 0.9991, 'samples': 1200}
+    table = estimates_table('ls', [row])
+    assert '| shoulder | 0.05205 | n/a | -0.882 | -0.0162 | 0.999 | 1200 |' in table
+
+
+# --- the command line ----------------------------------------------------------------------------
+
+def test_view_with_bad_arguments_exits_2_with_the_reason():
+    for arguments, reason in ((['--port', '70000'], '--port must be 0..65535'),
+                              (['--fps', '0'], '--fps must be 1..120'),
+                              # Not this machine's (TEST-NET-1: numeric, so no DNS query).
+                              (['--host', '192.0.2.77'], '--host 192.0.2.77: cannot bind')):
+        child = Child([CLI, 'view', *arguments])
+        try:
+            assert child.wait(DEADLINE_S), 'view did not exit'
+            assert child.returncode == 2, child.stderr()
+            assert reason in child.stderr() and 'Traceback' not in child.stderr()
+        finally:
+            child.close()
+
+
+def test_view_on_a_taken_port_exits_2_and_never_moves():
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        child = Child([CLI, 'view', '--port', str(port)])
+        try:
+            assert child.wait(DEADLINE_S), 'view did not exit'
+            assert child.returncode == 2, child.stderr()
+            assert f'port {port} on 127.0.0.1 is not free' in child.stderr()
+            assert 'serving' not in child.stdout()
+        finally:
+            child.close()
+
+
+def test_view_prints_its_url_and_ctrl_c_exits_0(capsys):
+    child = Child([CLI, 'view', '--port', '0'])
+    try:
+        url = wait_for_url(child)
+        assert url.startswith('http://127.0.0.1:')
+        with urllib.request.urlopen(url, timeout=DEADLINE_S) as page:     # the client's page
+            assert b'<html' in page.read(4096).lower()
+        started = time.monotonic()
+        code = child.stop(signal.SIGINT)
+        seconds = time.monotonic() - started
+        err = child.stderr()
+    finally:
+        child.close()
+    assert code == 0, err
+    assert 'Traceback' not in err
+    with capsys.disabled():
+        print(f'\n  view: Ctrl-C to exit {seconds:.2f} s')
+
+
+from test_view import wait_for_url  # noqa: E402 (shared with the CLI tests)
+
+
+# --- the running system -------------------------------------------------------------------------
+
+class DevTools:
+    """One page of a Chromium, driven through the DevTools protocol (a websocket)."""
+
+    def __init__(self, websocket_url: str) -> None:
+        from websockets.sync.client import connect
+
+        self.socket = connect(websocket_url, max_size=None, open_timeout=DEADLINE_S)
+        self.serial = 0
+
+    def call(self, method: str, **params):
+        self.serial += 1
+        self.socket.send(json.dumps({'id': self.serial, 'method': method, 'params': params}))
+        while True:                                  # events arrive in between: skipped
+            message = json.loads(self.socket.recv(timeout=3 * DEADLINE_S))
+            if message.get('id') == self.serial:
+                if 'error' in message:
+                    raise RuntimeError(f'{method}: {message["error"]}')
+                return message['result']
+
+    def evaluate(self, expression: str):
+        result = self.call('Runtime.evaluate', expression=expression, returnByValue=True)
+        if 'exceptionDetails' in result:
+            raise RuntimeError(f'{expression}: {result["exceptionDetails"]}')
+        return result['result'].get('value')
+
+    def text(self) -> str:
+        return self.evaluate('document.body ? document.body.innerText : ""')
+
+    def click(self, x: float, y: float) -> None:
+        for kind in ('mousePressed', 'mouseReleased'):
+            self.call('Input.dispatchMouseEvent', type=kind, x=x, y=y, button='left',
+                      clickCount=1)
+
+    def centre_of(self, script: str) -> tuple[float, float]:
+        """Centre [px] of the element ``script`` (an expression) evaluates to."""
+        rect = self.evaluate(f'(() => {{ const r = ({script}).getBoundingClientRect(); '
+                             'return [r.x, r.y, r.width, r.height]; })()')
+        return rect[0] + rect[2] / 2, rect[1] + rect[3] / 2
+
+    def type_into(self, label: str, text: str) -> None:
+        """Click the input labelled ``label``, select what it holds, type ``text``, Enter."""
+        element = (f'document.getElementById([...document.querySelectorAll("label")]'
+                   f'.find(l => l.textContent === {json.dumps(label)}).htmlFor)')
+        self.click(*self.centre_of(element))
+        self.call('Input.dispatchKeyEvent', type='keyDown', key='a', code='KeyA',
+                  modifiers=2, windowsVirtualKeyCode=65, commands=['selectAll'])
+        self.call('Input.dispatchKeyEvent', type='keyUp', key='a', code='KeyA', modifiers=2,
+                  windowsVirtualKeyCode=65)
+        self.call('Input.insertText', text=text)
+        for kind in ('keyDown', 'keyUp'):
+            self.call('Input.dispatchKeyEvent', type=kind, key='Enter', code='Enter',
+                      windowsVirtualKeyCode=13)
+        assert self.evaluate(f'{element}.value') == text
+
+    def button(self, label: str) -> str:
+        return (f'[...document.querySelectorAll("button")]'
+                f'.find(b => b.textContent === {json.dumps(label)})')
+
+    def screenshot(self) -> np.ndarray:
+        from PIL import Image
+
+        data = base64.b64decode(self.call('Page.captureScreenshot', format='png')['data'])
+        return np.asarray(Image.open(io.BytesIO(data)).convert('RGB'))
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+def chromium_executable() -> str:
+    path = shutil.which('chromium') or shutil.which('chromium-browser')
+    if path is None:
+        pytest.fail('the browser tests need Chromium: install Debian\'s package "chromium" '
+                    '(apt-get install chromium; .ci/run and tools/bootstrap.sh do when root)',
+                    pytrace=False)
+    return path
+
+
+class System:
+    """The nodes, the view, a browser on its page, and a probe session."""
+
+    def __init__(self, children: list, profile: pathlib.Path) -> None:
+        self.children = children
+        self.ros = RosSession('test_view_probe')
+        self.pose: list = []
+        self.commands: list = []
+        self.ros.node.create_subscription(PoseStamped, 'ee_pose', self._on_pose, LATEST_QOS)
+        self.ros.node.create_subscription(Float64MultiArray,
+                                          'forward_position_controller/commands',
+                                          self.commands.append, COMMAND_QOS)
+        self.publisher = self.ros.node.create_publisher(
+            Float64MultiArray, 'forward_position_controller/commands', COMMAND_QOS)
+        for executable in ('mock_hardware', 'fk_node', 'ik_node'):
+            children.append(Child.node(executable))
+        self.view = Child([CLI, 'view', '--port', '0'])
+        children.append(self.view)
+        self.url = wait_for_url(self.view)
+        self.browser = Child([chromium_executable(), *CHROMIUM_FLAGS, '--remote-debugging-port=0',
+                              f'--user-data-dir={profile}', 'about:blank'], label='chromium')
+        children.append(self.browser)
+        self.page = DevTools(self._page_websocket(profile))
+        self.page.call('Emulation.setDeviceMetricsOverride', width=PAGE_SIZE[0],
+                       height=PAGE_SIZE[1], deviceScaleFactor=1, mobile=False)
+        self.page.call('Page.navigate', url=self.url)
+        assert self.wait_for_text('joint_states: live', 6 * DEADLINE_S), self.page.text()
+        self._dismiss_notifications()
+
+    def _page_websocket(self, profile: pathlib.Path) -> str:
+        active = profile / 'DevToolsActivePort'
+        deadline = time.monotonic() + 3 * DEADLINE_S
+        while not active.exists() or not active.read_text().strip():
+            self.browser.check_alive()
+            assert time.monotonic() < deadline, 'Chromium wrote no DevToolsActivePort'
+            time.sleep(0.1)
+        port = active.read_text().split()[0]
+        with urllib.request.urlopen(f'http://127.0.0.1:{port}/json/list') as answer:
+            pages = [t for t in json.load(answer) if t['type'] == 'page']
+        return pages[0]['webSocketDebuggerUrl']
+
+    def _dismiss_notifications(self) -> None:
+        # Chromium without a GPU: viser says so in a notification over the scene; close it.
+        close = ('[...document.querySelectorAll(".mantine-Notification-root")]'
+                 '.map(n => n.querySelector("button")).filter(b => b)[0]')
+        if self.page.evaluate(f'!!({close})'):
+            self.page.click(*self.page.centre_of(close))
+
+    def _on_pose(self, message: PoseStamped) -> None:
+        self.pose[:] = [message]
+
+    def tool_position(self) -> np.ndarray:
+        p = self.pose[0].pose.position
+        return np.array((p.x, p.y, p.z))
+
+    def wait_for_text(self, text: str, timeout: float = DEADLINE_S) -> bool:
+        return self.ros.spin_until(lambda: text in self.page.text(), timeout)
+
+    def set_target(self, xyz) -> str:
+        """
+        Type x, y, z into the page's fields; returns the target as the page writes it.
+
+        Each value is typed once the page shows the one before in its IK line (the server
+        has it): viser's number fields send a value a moment after typing, and moving on at
+        once loses it.
+        """
+        for index, (axis, value) in enumerate(zip('xyz', xyz)):
+            self.page.type_into(f'{axis} [m]', f'{value:g}')
+            assert self.ros.spin_until(lambda: self.target_shown()[index] == round(value, 3)), \
+                f'the page did not take {axis} = {value}: {self.page.text()}'
+        return '(' + ', '.join(f'{v:.3f}' for v in xyz) + ') m'
+
+    def target_shown(self) -> tuple:
+        """Return the target (x, y, z) [m] in the page's IK line (Nones before it shows one)."""
+        found = re.search(r'(?:asking for|reachable) \((-?[0-9.]+), (-?[0-9.]+), (-?[0-9.]+)\) m',
+                          self.page.text())
+        return tuple(float(v) for v in found.groups()) if found else (None,) * 3
+
+    def command(self, q) -> None:
+        """Command the mock to ``q`` and wait until /ee_pose says it is there."""
+        self.ros.wait_for_subscribers(self.publisher)
+        self.publisher.publish(Float64MultiArray(data=[float(v) for v in q]))
+        target = fk_position(q, ARM)
+        assert self.ros.spin_until(lambda: self.pose and np.linalg.norm(
+            self.tool_position() - target) < 1e-4, 3 * DEADLINE_S), 'the mock did not arrive'
+
+    def canvas(self) -> tuple[float, float, float, float]:
+        return tuple(self.page.evaluate(
+            '(() => { const c = [...document.querySelectorAll("canvas")]'
+            '.sort((a, b) => b.width * b.height - a.width * a.height)[0]; '
+            'const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()'))
+
+    def arm_pixels(self, q) -> np.ndarray:
+        """Where the live arm's shapes project on the page [px], (N, 2)."""
+        x, y, width, height = self.canvas()
+        scene = ArmScene.from_urdf(arm_urdf(ARM))
+        pixels, _ = project(DEFAULT_CAMERA, scene.shape_centres(q), width, height)
+        return pixels + (x, y)
+
+    def close(self) -> None:
+        self.page.close()
+        self.ros.close()
+
+
+@pytest.fixture(scope='module')
+def system():
+    children: list = []
+    with tempfile.TemporaryDirectory(prefix='test_view_chromium_') as profile:
+        running = None
+        try:
+            running = System(children, pathlib.Path(profile))
+            yield running
+        finally:
+            if running is not None:
+                running.close()
+            for child in reversed(children):
+                child.stop()
+                child.close()
+
+
+def is_arm(image: np.ndarray, pixel, radius: int = 3) -> bool:
+    """Return True when the neighbourhood of ``pixel`` holds the live arm's orange."""
+    x, y = (int(round(v)) for v in pixel)
+    patch = image[max(0, y - radius):y + radius + 1, max(0, x - radius):x + radius + 1]
+    r, g, b = (patch[..., i].astype(float) for i in range(3))
+    # Orange, lit or in shade: green about half of red, little blue (the tool's and the
+    # gizmo's red axes have no green, the ghost's green over orange has as much as red).
+    return bool(((r > 150) & (g > 0.3 * r) & (g < 0.85 * r) & (b < 0.55 * r)).any())
+
+
+def assert_arm_at(image: np.ndarray, pixels: np.ndarray, what: str) -> None:
+    """Assert the live arm is drawn at every pixel; if not, keep the picture, marked, in log/."""
+    missing = [p for p in pixels if not is_arm(image, p)]
+    if missing:
+        from PIL import Image, ImageDraw
+
+        picture = Image.fromarray(image)
+        draw = ImageDraw.Draw(picture)
+        for x, y in pixels:
+            draw.rectangle((x - 4, y - 4, x + 4, y + 4), outline=(0, 0, 255))
+        path = REPO / 'log' / f'test_view_failed_{what}.png'
+        path.parent.mkdir(parents=True, exist_ok=True)
+        picture.save(path)
+        raise AssertionError(f'{what}: the arm is not drawn at {np.round(missing)} px '
+                             f'(picture: {path.relative_to(REPO)})')
+
+
+def changed_near(before: np.ndarray, after: np.ndarray, pixel, radius: int = 6) -> bool:
+    x, y = (int(round(v)) for v in pixel)
+    window = (slice(max(0, y - radius), y + radius + 1), slice(max(0, x - radius), x + radius + 1))
+    return bool((np.abs(before[window].astype(int) - after[window].astype(int)).sum(-1)
+                 > 60).any())
+
+
+def wait_for_picture(system: System, check, timeout: float = 2 * DEADLINE_S) -> np.ndarray:
+    """Screenshots until ``check(image)`` holds (the page draws a frame or two late)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        image = system.page.screenshot()
+        if check(image) or time.monotonic() > deadline:
+            return image
+        system.ros.spin_for(0.2)
+
+
+def test_the_arm_is_drawn_where_its_links_project(system):
+    system.command(POSE_A)
+    pixels = system.arm_pixels(POSE_A)
+    image = wait_for_picture(system, lambda im: all(is_arm(im, p) for p in pixels))
+    assert_arm_at(image, pixels, 'pose_a')
+    corner = image[PAGE_SIZE[1] - 40:PAGE_SIZE[1] - 10, 10:40].reshape(-1, 3)
+    assert (corner == BACKGROUND).all(), 'the background is not plain'
+
+
+def test_commanding_a_new_pose_changes_the_picture_where_the_arm_moved(system):
+    system.command(POSE_A)
+    before = wait_for_picture(system, lambda im: all(
+        is_arm(im, p) for p in system.arm_pixels(POSE_A)))
+    system.command(POSE_B)
+    now_at = system.arm_pixels(POSE_B)
+    after = wait_for_picture(system, lambda im: all(is_arm(im, p) for p in now_at))
+    left = system.arm_pixels(POSE_A)
+    assert_arm_at(after, now_at, 'pose_b')
+    assert all(changed_near(before, after, p) for p in now_at)
+    moved_away = [changed_near(before, after, p) for p in left]
+    assert sum(moved_away) >= len(left) - 1, 'the picture did not change where the arm was'
+
+
+def test_a_target_set_on_the_page_and_move_bring_the_mock_there(system, capsys):
+    system.command(POSE_A)
+    target = system.set_target(REACHABLE)
+    assert system.wait_for_text(f'reachable {target}'), system.page.text()
+    move = system.page.button('Move')
+    assert system.ros.spin_until(lambda: not system.page.evaluate(f'{move}.disabled'))
+    sent = len(system.commands)
+    system.page.click(*system.page.centre_of(move))
+    assert system.ros.spin_until(lambda: system.pose and np.linalg.norm(
+        system.tool_position() - REACHABLE) < ARRIVED_M, 3 * DEADLINE_S), \
+        f'the mock is at {system.tool_position()}, not at {REACHABLE}'
+    assert len(system.commands) == sent + 1
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    image = wait_for_picture(system, lambda im: True)
+    from PIL import Image
+
+    Image.fromarray(image).save(SCREENSHOT)
+    ik = re.search(r'IK: ([0-9.]+) ms per call', system.page.text())
+    with capsys.disabled():
+        print(f'\n  view: IK from the page {ik.group(1) if ik else "?"} ms per call (median); '
+              f'screenshot {SCREENSHOT.relative_to(REPO)}')
+
+
+def test_an_unreachable_target_shows_the_reason_and_commands_nothing(system):
+    target = system.set_target(UNREACHABLE)
+    assert system.wait_for_text(f'not reachable {target}: OUT_OF_REACH'), system.page.text()
+    move = system.page.button('Move')
+    assert system.page.evaluate(f'{move}.disabled')
+    sent, where = len(system.commands), system.tool_position()
+    system.page.click(*system.page.centre_of(move))
+    system.ros.spin_for(1.0)
+    assert len(system.commands) == sent, 'a command was sent for an unreachable target'
+    assert np.linalg.norm(system.tool_position() - where) < 1e-6
+
+
+def test_joint_states_that_stop_are_shown_as_stale(system):
+    # Last in this module: it stops the mock.
+    mock = system.children[0]
+    assert mock.label == 'mock_hardware'
+    assert mock.stop() == 0, mock.stderr()
+    assert system.wait_for_text('joint_states: STALE', 3 * DEADLINE_S), system.page.text()
+    image = system.page.screenshot()
+    pixels = system.arm_pixels(POSE_A)
+    assert not any(is_arm(image, p) for p in pixels), 'a stale arm is still drawn as live'
