@@ -672,15 +672,21 @@ def node_load(executable: str) -> tuple[list[str], list[Child]]:
         Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
 
 
-def stop_trial(executable: str, signum: int,
+def stop_trial(ros: RosSession, executable: str, signum: int,
                deadline: float = STOP_DEADLINE_S) -> Optional[str]:
-    """Start a node under its load, send ``signum``; None if it stopped within ``deadline``."""
+    """
+    Start a node under its load, send ``signum``; None if it stopped within ``deadline``.
+
+    ``ros`` sees the node come up. One session serves every trial: Fast DDS 2.14 in these
+    wheels can busy-wait forever destroying a participant while a discovery callback runs
+    (eProsima/Fast-DDS#6513), and a session per trial destroyed one a trial.
+    """
     ros_args, load = node_load(executable)
     node = Child.node(executable, *ros_args)
     try:
-        with RosSession('stop_trial') as ros:
-            if not ros.spin_until(lambda: executable in ros.node.get_node_names(), DEADLINE_S):
-                return f'{executable} did not come up: {node.stderr()[-500:]}'
+        up = ros.spin_until(lambda: executable in ros.node.get_node_names(), DEADLINE_S)
+        if not up:
+            return f'{executable} did not come up: {node.stderr()[-500:]}'
         for child in load:                 # the IK client waits for its go
             if child.process.stdin is not None:
                 child.process.stdin.write('go\n')
@@ -706,13 +712,18 @@ def stop_trial(executable: str, signum: int,
 def stop_trials(tries: int, executables: Sequence[str] = STOP_NODES) -> list[str]:
     """Run ``tries`` stop trials per node and signal; returns the problems found."""
     problems = []
-    for executable in executables:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            failed = [p for p in (stop_trial(executable, signum) for _ in range(tries)) if p]
-            print(f'[stop] {executable} {signum.name}: {tries - len(failed)} of {tries} clean '
-                  f'(exit 0 within {STOP_DEADLINE_S:g} s, no traceback)', flush=True)
-            problems += failed
+    with RosSession('stop_trials') as ros:
+        for executable in executables:
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                problems += _stop_block(ros, executable, signum, tries)
     return problems
+
+
+def _stop_block(ros: RosSession, executable: str, signum: int, tries: int) -> list[str]:
+    failed = [p for p in (stop_trial(ros, executable, signum) for _ in range(tries)) if p]
+    print(f'[stop] {executable} {signum.name}: {tries - len(failed)} of {tries} clean '
+          f'(exit 0 within {STOP_DEADLINE_S:g} s, no traceback)', flush=True)
+    return failed
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float) -> bool:

@@ -20,7 +20,7 @@ DEADLINE_S = 3.0
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 @pytest.mark.parametrize('executable', soak_load.STOP_NODES)
-def test_a_node_under_load_stops_cleanly(executable, signum):
-    trials = (soak_load.stop_trial(executable, signum, DEADLINE_S) for _ in range(TRIES))
+def test_a_node_under_load_stops_cleanly(ros, executable, signum):
+    trials = (soak_load.stop_trial(ros, executable, signum, DEADLINE_S) for _ in range(TRIES))
     problems = [p for p in trials if p]
     assert not problems, problems
