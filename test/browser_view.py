@@ -20,7 +20,6 @@ import tempfile
 import time
 import urllib.request
 
-from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.child import Child
@@ -31,17 +30,14 @@ from arm_kinematics.view.scene import ArmScene, DEFAULT_CAMERA, project
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
+from ros_harness import DEADLINE_S, REPO
 from std_msgs.msg import Float64MultiArray
+from test_view import ARM, CLI, PAGE_SIZE, wait_for_url
 
 # Real nodes over DDS, a browser: long-running (make test-fast skips them).
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-ARM = default_config()
-NAMES = list(ARM.joint_names)
-CLI = str(INSTALL_LIB / 'arm-kinematics')
 SCREENSHOT = REPO / 'log' / 'test_view.png'
-PAGE_SIZE = (1200, 800)
 # Chromium renders WebGL in software and stays on loopback: no background requests, no
 # component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
 # (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
@@ -65,9 +61,6 @@ POSE_B = (-1.0, 0.2, 0.3, 0.6, 0.0)
 REACHABLE = (0.22, -0.12, 0.08)
 UNREACHABLE = (0.9, 0.0, 0.1)
 ARRIVED_M = 1e-3
-
-
-from test_view import wait_for_url  # noqa: E402 (shared with test_view)
 
 
 # --- the running system -------------------------------------------------------------------------

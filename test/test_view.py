@@ -23,7 +23,7 @@ from arm_kinematics.view.state import (
     estimates_table, Freshness, Latest, OneInFlight, Ticker)
 import numpy as np
 import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
+from ros_harness import DEADLINE_S, INSTALL_LIB
 
 # The view's process talks DDS (make test-fast skips these).
 pytestmark = pytest.mark.ros
@@ -31,31 +31,7 @@ pytestmark = pytest.mark.ros
 ARM = default_config()
 NAMES = list(ARM.joint_names)
 CLI = str(INSTALL_LIB / 'arm-kinematics')
-SCREENSHOT = REPO / 'log' / 'test_view.png'
-PAGE_SIZE = (1200, 800)
-# Chromium renders WebGL in software and stays on loopback: no background requests, no
-# component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
-# (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
-# IPv6 reachability probe, a UDP connect() that sends nothing.
-CHROMIUM_FLAGS = (
-    '--headless=new', '--no-sandbox', '--disable-background-networking',
-    '--disable-component-update', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',
-    '--no-first-run', '--no-default-browser-check', '--disable-sync', '--disable-extensions',
-    '--disable-default-apps', '--disable-domain-reliability', '--no-pings',
-    '--disable-client-side-phishing-detection',
-    '--disable-features=AutofillServerCommunication,OptimizationGuideModelDownloading,'
-    'OptimizationHintsFetching,OptimizationHints,NetworkTimeServiceQuerying,MediaRouter,'
-    'Translate',
-    '--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1',
-    f'--window-size={PAGE_SIZE[0]},{PAGE_SIZE[1]}')
-# What counts as drawn by the live arm: its orange, lit or shaded.
-BACKGROUND = np.array((255, 255, 255))
-# Two poses far apart on the page (base yaw to either side, the arm stretched forward).
-POSE_A = (1.1, -0.3, 0.5, 0.3, 0.0)
-POSE_B = (-1.0, 0.2, 0.3, 0.6, 0.0)
-REACHABLE = (0.22, -0.12, 0.08)
-UNREACHABLE = (0.9, 0.0, 0.1)
-ARRIVED_M = 1e-3
+PAGE_SIZE = (1200, 800)      # the browser window [px], for the camera's framing
 
 
 # --- the pure pieces ----------------------------------------------------------------------------
