@@ -103,6 +103,8 @@ FAULT_STREAM = 1
 RIGID_BODY = 'rigid_body'
 PER_JOINT = 'per_joint'
 PLANT_MODELS = (RIGID_BODY, PER_JOINT)
+# The mock's parameter that picks the plant.
+MODEL_PARAMETER = 'dynamics.model'
 DEFAULT_PLANT_MODEL = RIGID_BODY
 # Implicit Coulomb friction: Gauss-Seidel sweeps at most, and the velocity change [rad/s] below
 # which a sweep counts as converged.
@@ -181,7 +183,7 @@ def load_plant_model(path: str | pathlib.Path | None = None,
                      node_key: str = 'mock_hardware') -> str:
     """Return ``dynamics.model`` of a mock parameter file (default: the packaged one)."""
     params = load_parameter_file(path or default_dynamics_path(), node_key=node_key)
-    model = params.get('dynamics.model', DEFAULT_PLANT_MODEL)
+    model = params.get(MODEL_PARAMETER, DEFAULT_PLANT_MODEL)
     if model not in PLANT_MODELS:
         raise ConfigError(f'dynamics.model must be one of {", ".join(PLANT_MODELS)}, '
                           f'got {model!r}')

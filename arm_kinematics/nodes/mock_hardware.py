@@ -47,8 +47,8 @@ from arm_kinematics.dynamics.rigid_body import (
     ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX, load_true_inertials,
     TRUTH_PREFIX)
 from arm_kinematics.dynamics.simulation import (
-    ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, PLANT_MODELS,
-    PublishFaults, Sample)
+    ArmSimulation, CommandError, load_plant_model, MODEL_PARAMETER, Noise, PHYSICS_RATE_HZ,
+    PLANT_MODELS, PublishFaults, Sample)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
@@ -103,7 +103,6 @@ LIMITS = {
 }
 NON_NEGATIVE = ('noise_position', 'noise_velocity', 'noise_effort', 'fault_freeze_duration',
                 'fault_latency')
-MODEL_PARAMETER = 'dynamics.model'
 MODEL_DESCRIPTION = 'the plant: ' + ' or '.join(PLANT_MODELS)
 INERTIAL_DESCRIPTIONS = {
     **{TRUTH_PREFIX + LINK_PREFIX + key: f'rigid_body: true {key} per moving link '

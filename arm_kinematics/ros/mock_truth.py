@@ -8,14 +8,13 @@ from arm_kinematics.core.config import ArmConfig, ConfigError
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.rigid_body import (
     ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX, RigidBodyArm, TRUTH_PREFIX)
-from arm_kinematics.dynamics.simulation import PLANT_MODELS, RIGID_BODY
+from arm_kinematics.dynamics.simulation import MODEL_PARAMETER, PLANT_MODELS, RIGID_BODY
 from arm_kinematics.ros.session import ClientTimeout, RosSession
 
 # The mock's node name, as mock_hardware creates it.
 MOCK_NODE = '/mock_hardware'
 # Wait for the mock's answer at most this long [s].
 TRUTH_TIMEOUT_S = 5.0
-MODEL_PARAMETER = 'dynamics.model'
 PER_JOINT_NAMES = tuple('dynamics.' + name for name in PARAMETER_NAMES)
 INERTIAL_NAMES = (*(TRUTH_PREFIX + LINK_PREFIX + key for key in LINK_KEYS),
                   *(TRUTH_PREFIX + JOINT_PREFIX + key for key in JOINT_KEYS))
