@@ -397,6 +397,33 @@ def test_experiments_beside_least_squares_on_the_same_noisy_log(excitation):
         assert abs(e[0]) > abs(errors['ls'][j, 0])
 
 
+def test_the_torque_steps_stderr_is_calibrated_at_100_hz():
+    """
+    Over seeds, I by the torque step scatters about its noiseless value as its stderr says.
+
+    At 100 Hz the initial-acceleration window holds six samples, too few to measure their own
+    noise: the stderr takes the noise of the hold (hundreds of samples). The noiseless log of
+    the same design gives the method's deterministic bias, so z measures the noise alone. Where
+    the quadratic misfits the decaying acceleration (B / I * window > 0.1: wrist roll) the
+    residual is above the noise and the stderr errs large, never small.
+    """
+    rate, seeds = 100.0, 200
+    reference = idf.fit_experiments(experiment_log(rate=rate))
+    z = []
+    for seed in range(seeds):
+        result = idf.fit_experiments(experiment_log(
+            rate=rate, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE, seed=seed))
+        z.append([(fit['inertia'].value - reference[fit.joint]['inertia'].value)
+                  / fit['inertia'].stderr for fit in result.joints])
+    z = np.array(z)
+    print(f'\ntorque-step I at 100 Hz over {seeds} seeds: std of z per joint '
+          + ' '.join(f'{v:.2f}' for v in z.std(axis=0))
+          + f', beyond 3.29 stderr: {np.mean(np.abs(z) > Z999):.1%}')
+    fits = TRUE[:, 1] / TRUE[:, 0] * idf.INITIAL_WINDOW <= 0.1
+    assert np.all(z.std(axis=0) < 1.3) and np.all(z.std(axis=0)[fits] > 0.7)
+    assert np.mean(np.abs(z) > Z999) < 0.01
+
+
 def test_experiments_need_their_phases(excitation):
     log = noisy_log(excitation)
     with pytest.raises(LogError, match='phase labels'):

@@ -85,6 +85,7 @@ PHASE_HOLD, PHASE_VELOCITY, PHASE_TORQUE_STEP = 'hold', 'velocity', 'torque_step
 INITIAL_WINDOW = 0.05         # quadratic fit of q after the torque step [s]
 STEADY_FRACTION = 0.5         # the last half of each constant-velocity run is steady state
 MIN_STEP_SAMPLES = 5          # fewest samples in the initial-acceleration window
+WINDOW_ROUNDING = 1e-9        # relative slack on initial_window for float stamps
 # --- Excitation -------------------------------------------------------------------------------
 EXCITATION_HARMONICS = 5
 EXCITATION_BASE_FREQUENCY = 0.1   # [Hz]: period 10 s, harmonics up to 0.5 Hz
@@ -759,8 +760,8 @@ def _experiments_joint(joint: str, log: JointLog, data: Prepared, j: int,
         warnings.append(f'damping: not identifiable, no steady motion in the velocity phase '
                         f'(rms velocity needs > {floor:.3g} rad/s)')
     # Torque step from rest: I = T_I / qdd(0), qdd(0) from a quadratic over initial_window.
-    inertia, inertia_se, used = _step_inertia(log, j, gravity, damping, initial_window,
-                                              warnings)
+    inertia, inertia_se, used = _step_inertia(
+        log, j, gravity, damping, initial_window, (_noise(q[hold]), _noise(tau[hold])), warnings)
     parameters = {
         'inertia': ParameterEstimate(inertia, inertia_se, math.isfinite(inertia)),
         'damping': ParameterEstimate(damping, damping_se, math.isfinite(damping)),
@@ -779,11 +780,21 @@ def _experiments_joint(joint: str, log: JointLog, data: Prepared, j: int,
 
 
 def _step_inertia(log: JointLog, j: int, gravity: Callable, damping: float,
-                  initial_window: float, warnings: list) -> tuple[float, float, int]:
-    estimates, variances, used = [], [], 0
+                  initial_window: float, hold_noise: tuple[float, float],
+                  warnings: list) -> tuple[float, float, int]:
+    """
+    I = T_I / qdd(0) of each torque step, inverse-variance weighted: (I, its stderr, samples).
+
+    qdd(0) is twice the s^2 coefficient of a quadratic in q over initial_window [s] from the
+    step's first sample. The noise behind the stderr is the hold's (position, torque: many
+    samples), or the steps' pooled residual when that is larger (a misfit of the quadratic): a
+    window has only a few samples, too few to measure its own noise.
+    """
+    steps = []
     for start, stop in _runs(log.phase == PHASE_TORQUE_STEP):
         elapsed = log.times[start:stop] - log.times[start]
-        rows = np.arange(start, stop)[elapsed <= initial_window]
+        # Stamps are float sums: a sample at exactly initial_window stays in the window.
+        rows = np.arange(start, stop)[elapsed <= initial_window * (1.0 + WINDOW_ROUNDING)]
         if len(rows) < MIN_STEP_SAMPLES:
             warnings.append(f'inertia: a torque step at t = {log.times[start]:.3f} s has '
                             f'{len(rows)} samples in {initial_window} s, fewer than '
@@ -792,20 +803,30 @@ def _step_inertia(log: JointLog, j: int, gravity: Callable, damping: float,
         s = elapsed[:len(rows)]
         basis = np.column_stack((np.ones_like(s), s, s ** 2))
         coefficients, *_ = np.linalg.lstsq(basis, log.position[rows, j], rcond=None)
-        fitted = basis @ coefficients
-        noise = np.sum((log.position[rows, j] - fitted) ** 2) / max(len(rows) - 3, 1)
-        accel_var = 4.0 * noise * np.linalg.inv(basis.T @ basis)[2, 2]
+        residual = log.position[rows, j] - basis @ coefficients
         beyond = log.effort[rows, j] - gravity(log.position[rows, j])
+        steps.append((log.times[start], rows, basis, coefficients, residual, beyond))
+    if not steps:
+        warnings.append('inertia: not identifiable, no usable torque step')
+        return math.nan, math.nan, 0
+    q_noise, tau_noise = hold_noise
+    q_var = max(q_noise ** 2, sum(r @ r for *_, r, _ in steps)
+                / max(sum(len(r) - 3 for *_, r, _ in steps), 1))
+    tau_var = max(tau_noise ** 2, sum(np.sum((b - b.mean()) ** 2) for *_, b in steps)
+                  / max(sum(len(b) - 1 for *_, b in steps), 1))
+    estimates, variances, used = [], [], 0
+    for begin, rows, basis, coefficients, _, beyond in steps:
+        accel = 2.0 * coefficients[2]
+        accel_var = 4.0 * q_var * np.linalg.inv(basis.T @ basis)[2, 2]
         torque = float(np.mean(beyond) - (damping if math.isfinite(damping) else 0.0)
                        * coefficients[1])
-        torque_var = float(np.var(beyond, ddof=1) / len(rows))
-        accel = 2.0 * coefficients[2]
         if abs(accel) <= Z95 * math.sqrt(accel_var) or accel_var == 0.0 and accel == 0.0:
-            warnings.append(f'inertia: the torque step at t = {log.times[start]:.3f} s does '
+            warnings.append(f'inertia: the torque step at t = {begin:.3f} s does '
                             'not accelerate the joint measurably; skipped')
             continue
         estimates.append(torque / accel)
-        variances.append(estimates[-1] ** 2 * (torque_var / torque ** 2 + accel_var / accel ** 2))
+        variances.append(estimates[-1] ** 2 * (tau_var / len(rows) / torque ** 2
+                                               + accel_var / accel ** 2))
         used += len(rows)
     if not estimates:
         warnings.append('inertia: not identifiable, no usable torque step')
