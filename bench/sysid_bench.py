@@ -26,6 +26,7 @@ from typing import Callable
 
 from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.identification import per_joint as idf
+from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
 from arm_kinematics.logs.joint_log import read_bag, write_bag
 
 FIT_SAMPLES = 1_000_000
@@ -52,12 +53,12 @@ def best_of(function: Callable[[], object], runs: int) -> tuple[float, float, ob
 def fit_rows() -> list[tuple[str, float, float, str]]:
     """(case, wall s, cpu s, note) of each fit at FIT_SAMPLES samples."""
     dynamics = load_dynamics()
-    excitation = idf.fourier_excitation(dynamics=dynamics, seed=EXCITATION_SEED)
+    excitation = fourier_excitation(dynamics=dynamics, seed=EXCITATION_SEED)
     seconds = FIT_SAMPLES / FIT_RATE
     rows = []
     for velocity in (True, False):
-        log = idf.excitation_log(excitation, dynamics, rate=FIT_RATE, seconds=seconds,
-                                 position_noise=1e-4, effort_noise=1e-3, velocity=velocity)
+        log = excitation_log(excitation, dynamics, rate=FIT_RATE, seconds=seconds,
+                             position_noise=1e-4, effort_noise=1e-3, velocity=velocity)
         source = 'velocity logged' if velocity else 'velocity differentiated'
         for label, options, runs in (('ls', {}, FIT_RUNS), ('ls coulomb', {'coulomb': True}, 1),
                                      ('ls robust', {'robust': True}, 1)):
@@ -74,9 +75,9 @@ def fit_rows() -> list[tuple[str, float, float, str]]:
 def bag_rows() -> list[tuple[str, float, float]]:
     """(storage, write samples/s, read samples/s) of BAG_SAMPLES JointState messages."""
     dynamics = load_dynamics()
-    excitation = idf.fourier_excitation(dynamics=dynamics, seed=EXCITATION_SEED)
-    log = idf.excitation_log(excitation, dynamics, rate=FIT_RATE,
-                             seconds=BAG_SAMPLES / FIT_RATE)
+    excitation = fourier_excitation(dynamics=dynamics, seed=EXCITATION_SEED)
+    log = excitation_log(excitation, dynamics, rate=FIT_RATE,
+                         seconds=BAG_SAMPLES / FIT_RATE)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         for storage in ('mcap', 'sqlite3'):

@@ -4,7 +4,7 @@ import json
 
 from arm_kinematics.cli import main as cli
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification.per_joint import excitation_log, fourier_excitation
+from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
 from arm_kinematics.logs.joint_log import write_bag, write_csv
 import pytest
 

@@ -3,8 +3,8 @@
 import math
 
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification.per_joint import (
-    excitation_log, fit_log, fit_window, fourier_excitation, SampleWindow)
+from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.per_joint import fit_log, fit_window, SampleWindow
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
 from arm_kinematics.ros.common import JOINT_STATE_QOS

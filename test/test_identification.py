@@ -12,7 +12,9 @@ import math
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification import per_joint as idf
+from arm_kinematics.identification import filters, per_joint as idf
+from arm_kinematics.identification.excitation import (
+    EXCITATION_ACCELERATION_LIMIT, excitation_log, EXCITATION_MARGIN, fourier_excitation)
 from arm_kinematics.logs.joint_log import JointLog, LogError, read_bag, write_bag
 import numpy as np
 import pytest
@@ -36,13 +38,13 @@ Z999 = 3.2905267314919255             # two-sided 99.9 % quantile of the normal 
 
 @pytest.fixture(scope='module')
 def excitation():
-    return idf.fourier_excitation(ARM, DYNAMICS, seed=1)
+    return fourier_excitation(ARM, DYNAMICS, seed=1)
 
 
 def noisy_log(excitation, seed=0, velocity=False, dynamics=DYNAMICS):
-    return idf.excitation_log(excitation, dynamics, rate=RATE, seconds=SECONDS,
-                              position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
-                              velocity=velocity, seed=seed)
+    return excitation_log(excitation, dynamics, rate=RATE, seconds=SECONDS,
+                          position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                          velocity=velocity, seed=seed)
 
 
 def relative_errors(result, true=TRUE, names=PARAMETER_NAMES[:4]):
@@ -124,14 +126,14 @@ def test_savgol_kernel_is_exact_on_its_polynomials():
     for order in (2, 4):
         coefficients = np.arange(1.0, order + 2)
         q = sum(c * t ** k for k, c in enumerate(coefficients))
-        assert idf.savgol_kernel(half, order, 1, dt) @ q == pytest.approx(coefficients[1])
-        assert idf.savgol_kernel(half, order, 2, dt) @ q == pytest.approx(2 * coefficients[2])
+        assert filters.savgol_kernel(half, order, 1, dt) @ q == pytest.approx(coefficients[1])
+        assert filters.savgol_kernel(half, order, 2, dt) @ q == pytest.approx(2 * coefficients[2])
 
 
 def test_implied_smoother_turns_the_central_difference_into_the_savgol_derivative():
     dt, half = 2e-3, 30
-    second = idf.savgol_kernel(half, idf.SG_ORDER, 2, dt)
-    smoother = idf.implied_smoother(second, dt)
+    second = filters.savgol_kernel(half, filters.SG_ORDER, 2, dt)
+    smoother = filters.implied_smoother(second, dt)
     q = np.random.default_rng(4).standard_normal(2 * half + 1)
     central = (q[2:] - 2 * q[1:-1] + q[:-2]) / dt ** 2
     assert smoother @ central == pytest.approx(second @ q, rel=1e-9)
@@ -145,15 +147,15 @@ def test_filter_decimate_and_filter_full_match_numpy(length, size, step):
     rng = np.random.default_rng(length)
     x, weights = rng.standard_normal(length), rng.standard_normal(size)
     reference = np.correlate(x, weights, 'valid') if length >= size else np.zeros(0)
-    np.testing.assert_allclose(idf.filter_decimate(x, weights, step), reference[::step],
+    np.testing.assert_allclose(filters.filter_decimate(x, weights, step), reference[::step],
                                atol=1e-12)
-    np.testing.assert_allclose(idf.filter_full(x, weights), reference, atol=1e-9)
+    np.testing.assert_allclose(filters.filter_full(x, weights), reference, atol=1e-9)
 
 
 def test_gaps_split_the_stream():
     times = np.concatenate((np.arange(100) * 0.01, 5.0 + np.arange(50) * 0.01))
-    assert idf.split_segments(times) == [slice(0, 100), slice(100, 150)]
-    assert idf.split_segments(times, gap_factor=1e9) == [slice(0, 150)]
+    assert filters.split_segments(times) == [slice(0, 100), slice(100, 150)]
+    assert filters.split_segments(times, gap_factor=1e9) == [slice(0, 150)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -162,8 +164,8 @@ def test_gaps_split_the_stream():
 
 @pytest.mark.parametrize('velocity', [True, False], ids=['velocity logged', 'differentiated'])
 def test_noiseless_log_recovers_every_parameter_within_0_1_percent(excitation, velocity):
-    log = idf.excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS,
-                             velocity=velocity)
+    log = excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS,
+                         velocity=velocity)
     result = idf.fit_log(log)
     assert_recovered(result, NOISELESS_TOLERANCE)
     for fit in result.joints:
@@ -221,7 +223,7 @@ def test_coulomb_friction_is_fitted_when_asked(excitation):
     coulomb = (0.02, 0.05, 0.03, 0.01, 0.005)
     dynamics = dataclasses.replace(DYNAMICS, coulomb=coulomb)
     true = dynamics.as_array()
-    noiseless = idf.excitation_log(excitation, dynamics, rate=RATE, seconds=SECONDS)
+    noiseless = excitation_log(excitation, dynamics, rate=RATE, seconds=SECONDS)
     assert_recovered(idf.fit_log(noiseless, coulomb=True), NOISELESS_TOLERANCE, true,
                      PARAMETER_NAMES)
     result = idf.fit_log(noisy_log(excitation, seed=3, dynamics=dynamics), coulomb=True)
@@ -248,12 +250,12 @@ def test_robust_fit_ignores_torque_spikes(excitation):
 
 
 def test_weights_of_zero_ignore_a_corrupted_stretch(excitation):
-    log = idf.excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS)
+    log = excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS)
     effort = log.effort.copy()
     bad = (log.times > 20.0) & (log.times < 25.0)
     effort[bad] += 0.3
     corrupted = dataclasses.replace(log, effort=effort)
-    margin = idf.SG_WINDOW / 2
+    margin = filters.SG_WINDOW / 2
     weights = (~((log.times > 20.0 - margin) & (log.times < 25.0 + margin))).astype(float)
     assert_recovered(idf.fit_log(corrupted, weights=weights), NOISELESS_TOLERANCE)
     assert np.abs(relative_errors(idf.fit_log(corrupted))).max() > NOISELESS_TOLERANCE
@@ -262,8 +264,8 @@ def test_weights_of_zero_ignore_a_corrupted_stretch(excitation):
 
 
 def test_a_gap_is_not_differentiated_across(excitation):
-    log = idf.excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS,
-                             velocity=False)
+    log = excitation_log(excitation, DYNAMICS, rate=RATE, seconds=SECONDS,
+                         velocity=False)
     keep = (log.times < 30.0) | (log.times >= 30.5)          # 500 dropped messages
     gappy = log.rows(keep)
     result = idf.fit_log(gappy)
@@ -280,9 +282,9 @@ def test_a_joint_that_never_moves_is_reported_unidentifiable(excitation):
                                 b=excitation.b * [[1], [1], [1], [0], [1]])
     q_hold = still.offset[3]
     for noise in (0.0, 1.0):
-        log = idf.excitation_log(still, DYNAMICS, rate=RATE, seconds=SECONDS, velocity=False,
-                                 position_noise=noise * POSITION_NOISE,
-                                 effort_noise=noise * EFFORT_NOISE)
+        log = excitation_log(still, DYNAMICS, rate=RATE, seconds=SECONDS, velocity=False,
+                             position_noise=noise * POSITION_NOISE,
+                             effort_noise=noise * EFFORT_NOISE)
         fit = idf.fit_log(log)['wrist_pitch']
         for name in PARAMETER_NAMES[:4]:
             assert not fit[name].identifiable and math.isnan(fit[name].value), name
@@ -461,13 +463,13 @@ def test_too_few_samples_to_differentiate():
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_fit_of_a_recorded_bag(excitation, storage, tmp_path):
-    log = idf.excitation_log(excitation, DYNAMICS, rate=500.0, seconds=20.0, velocity=False)
+    log = excitation_log(excitation, DYNAMICS, rate=500.0, seconds=20.0, velocity=False)
     write_bag(log, tmp_path / 'run', storage=storage)
     assert_recovered(idf.fit_log(read_bag(tmp_path / 'run')), NOISELESS_TOLERANCE)
 
 
 def test_sample_window_keeps_the_latest_samples_and_fits_them(excitation):
-    log = idf.excitation_log(excitation, DYNAMICS, rate=RATE, seconds=30.0)
+    log = excitation_log(excitation, DYNAMICS, rate=RATE, seconds=30.0)
     window = idf.SampleWindow(JOINTS, max_samples=20_000)
     for i in range(len(log)):
         assert window.append(log.times[i], log.position[i], log.effort[i], log.velocity[i])
@@ -488,9 +490,9 @@ def test_sample_window_keeps_the_latest_samples_and_fits_them(excitation):
 
 
 def test_excitation_is_deterministic_at_rest_at_t0_and_within_limits(excitation):
-    again = idf.fourier_excitation(ARM, DYNAMICS, seed=1)
+    again = fourier_excitation(ARM, DYNAMICS, seed=1)
     np.testing.assert_array_equal(again.a, excitation.a)
-    assert not np.array_equal(idf.fourier_excitation(ARM, DYNAMICS, seed=2).a, excitation.a)
+    assert not np.array_equal(fourier_excitation(ARM, DYNAMICS, seed=2).a, excitation.a)
     t = np.linspace(0.0, excitation.period, 20001)
     q, qd, qdd = excitation.evaluate(t)
     np.testing.assert_allclose(q[0], (np.array(ARM.lower) + ARM.upper) / 2, atol=1e-12)
@@ -500,34 +502,34 @@ def test_excitation_is_deterministic_at_rest_at_t0_and_within_limits(excitation)
     dt = t[1] - t[0]
     np.testing.assert_allclose(np.gradient(q, dt, axis=0)[1:-1], qd[1:-1], atol=1e-5)
     np.testing.assert_allclose(np.gradient(qd, dt, axis=0)[1:-1], qdd[1:-1], atol=1e-4)
-    margin = idf.EXCITATION_MARGIN * (1 + 1e-6)
+    margin = EXCITATION_MARGIN * (1 + 1e-6)
     span = (np.array(ARM.upper) - ARM.lower) / 2
     centre = (np.array(ARM.upper) + ARM.lower) / 2
     assert np.all(np.abs(q - centre) <= margin * span)
     assert np.all(np.abs(qd) <= margin * np.array(ARM.velocity))
-    assert np.all(np.abs(qdd) <= idf.EXCITATION_ACCELERATION_LIMIT * (1 + 1e-6))
+    assert np.all(np.abs(qdd) <= EXCITATION_ACCELERATION_LIMIT * (1 + 1e-6))
     assert np.all(np.abs(DYNAMICS.torque(q, qd, qdd)) <= margin * np.array(ARM.effort))
     assert np.all(np.abs(excitation.a).max(axis=1) > 0.1)                   # every joint moves
 
 
 def test_excitation_refuses_an_impossible_start():
     with pytest.raises(ValueError, match='position range'):
-        idf.fourier_excitation(ARM, DYNAMICS, start=np.array(ARM.upper))
+        fourier_excitation(ARM, DYNAMICS, start=np.array(ARM.upper))
     weak = ARM.replace(effort=(10.0, 0.1, 6.0, 3.0, 1.0))                  # shoulder: 0.882
     with pytest.raises(ValueError, match='torque'):
-        idf.fourier_excitation(weak, DYNAMICS)
+        fourier_excitation(weak, DYNAMICS)
 
 
 def test_dropped_samples_are_filled_exactly_enough():
     """Runs of up to MAX_FILLED_SAMPLES dropped samples come back within O(h^4) of the truth."""
-    truth_log = idf.excitation_log(idf.fourier_excitation(seed=7), load_dynamics(),
-                                   seconds=5.0, rate=1000.0, velocity=False)
+    truth_log = excitation_log(fourier_excitation(seed=7), load_dynamics(),
+                               seconds=5.0, rate=1000.0, velocity=False)
     drop = np.zeros(len(truth_log), dtype=bool)
-    longest = idf.MAX_FILLED_SAMPLES
+    longest = filters.MAX_FILLED_SAMPLES
     drop[100:100 + longest] = True                     # the longest run that is filled
     drop[300:302] = True
     drop[1000:1000 + longest + 1] = True               # one longer: a gap, left as it is
-    filled = idf.fill_dropped_samples(truth_log.rows(np.flatnonzero(~drop)))
+    filled = filters.fill_dropped_samples(truth_log.rows(np.flatnonzero(~drop)))
     assert len(filled) == len(truth_log) - longest - 1
     assert 'dropped samples filled' in filled.notes[-1]
     kept = np.isin(truth_log.times, filled.times)

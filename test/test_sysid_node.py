@@ -19,8 +19,8 @@ from arm_kinematics.core.names import (
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.simulation import ControlMode
 from arm_kinematics.identification import experiments as ex
-from arm_kinematics.identification.per_joint import (
-    excitation_log, fit_log, fourier_excitation, INITIAL_WINDOW)
+from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.per_joint import fit_log, INITIAL_WINDOW
 from arm_kinematics.logs.joint_log import read_log, write_bag
 from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware
 from arm_kinematics.nodes.sysid_node import (

@@ -364,7 +364,7 @@ def follow_stream(ros, recorder: BagRecorder, args: argparse.Namespace,
 def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     """Send the Fourier excitation from the arm's pose; returns its plan."""
     from arm_kinematics.identification import experiments
-    from arm_kinematics.identification.per_joint import fourier_excitation
+    from arm_kinematics.identification.excitation import fourier_excitation
     from arm_kinematics.ros.common import COMMAND_QOS
     from arm_kinematics.ros.messages import trajectory_message
     from trajectory_msgs.msg import JointTrajectory

@@ -31,9 +31,9 @@ from typing import Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
+from arm_kinematics.identification.excitation import fourier_excitation, FourierExcitation
 from arm_kinematics.identification.per_joint import (
-    FitResult, fourier_excitation, FourierExcitation, PHASE_HOLD, PHASE_TORQUE_STEP,
-    PHASE_VELOCITY)
+    FitResult, PHASE_HOLD, PHASE_TORQUE_STEP, PHASE_VELOCITY)
 import numpy as np
 
 PHASE_EXCITATION = 'excitation'
@@ -268,8 +268,9 @@ def design_excitation(arm: ArmConfig, dynamics: ArmDynamics, centre: Sequence[fl
     """
     Design the Fourier excitation from rest at ``centre``; joints not moving keep still there.
 
-    :func:`~arm_kinematics.identification.fourier_excitation` within the limits (ValueError
-    when the centre is too near a limit), its coefficients zeroed for the other joints.
+    :func:`~arm_kinematics.identification.excitation.fourier_excitation` within the limits
+    (ValueError when the centre is too near a limit), its coefficients zeroed for the other
+    joints.
     """
     centre, moving = _vector(centre, arm), _mask(moving, arm)
     design = fourier_excitation(arm, dynamics, seed=settings.excitation_seed, start=centre)

@@ -12,7 +12,8 @@ of ``arm-kinematics sysid fit --json``):
   longer than ``gap_factor`` times the median step); each segment is fitted apart and nothing
   is differentiated across a gap. qdd is the zero-phase Savitzky-Golay second derivative of q
   (order SG_ORDER, window SG_WINDOW seconds, centred). That differentiator equals a low-pass g
-  applied to the central second difference of q (:func:`implied_smoother`), so the whole
+  applied to the central second difference of q
+  (:func:`~arm_kinematics.identification.filters.implied_smoother`), so the whole
   equation tau = Y theta, Y = :func:`~arm_kinematics.dynamics.regressor`, is filtered by g:
   tau, the velocity (the log's, or the central difference of q), cos q, sin q and sign qd
   alike. The filtered equation holds exactly (the differentiator's attenuation cancels, torque
@@ -37,9 +38,13 @@ of ``arm-kinematics sysid fit --json``):
   method's own bias.
 
 :func:`fit_log` is the single entry point of the sysid node and the CLI; :class:`SampleWindow`
-keeps live samples for :func:`fit_window`; :func:`fourier_excitation` designs a Swevers-style
-finite Fourier series excitation within the arm's limits and :func:`excitation_log` gives the
-model's exact response to it. Units: rad, rad/s, rad/s^2, N m, s.
+keeps live samples for :func:`fit_window`. Units: rad, rad/s, rad/s^2, N m, s.
+
+Elsewhere: the differentiator, the segments, the noise level and the filling of dropped samples
+(SG_*, GAP_FACTOR, ...) are in :mod:`arm_kinematics.identification.filters`; the Fourier
+excitation (:func:`~arm_kinematics.identification.excitation.fourier_excitation`,
+:func:`~arm_kinematics.identification.excitation.excitation_log`) in
+:mod:`arm_kinematics.identification.excitation`.
 """
 
 from __future__ import annotations
@@ -48,25 +53,17 @@ import dataclasses
 import math
 from typing import Callable, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig, default_config
-from arm_kinematics.dynamics.per_joint import (
-    ArmDynamics, load_dynamics, PARAMETER_NAMES, regressor)
+from arm_kinematics.dynamics.per_joint import PARAMETER_NAMES, regressor
+from arm_kinematics.identification.filters import (
+    fill_dropped_samples, filter_full, GAP_FACTOR, JITTER_TOLERANCE, MAD_SCALE, make_segment,
+    MIN_DEGREES_OF_FREEDOM, noise_level, NOISE_SAMPLES, SG_ORDER, SG_WINDOW, split_segments)
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 
-# --- Differentiation and segments -------------------------------------------------------------
-SG_ORDER = 4                  # Savitzky-Golay polynomial order (qdd exact up to degree 5)
-SG_WINDOW = 0.2               # Savitzky-Golay window [s]: at 1 kHz 201 samples; it attenuates
-#                               qdd by 1.3e-5 at 0.5 Hz, 2e-4 at 1 Hz (keep the excitation lower)
-SG_MIN_SAMPLES = 7            # fewest samples in a window, whatever the rate
-SG_OUTPUTS_PER_WINDOW = 16     # the filtered equation is kept every window / 16 samples
-GAP_FACTOR = 3.0              # a time step over this many median steps is a gap
-JITTER_TOLERANCE = 0.01       # warn above this rms deviation of the steps from the median step
 # --- Least squares ----------------------------------------------------------------------------
 Z95 = 1.959963984540054       # two-sided 95 % quantile of the normal distribution
 COVARIANCE_BLOCK_WINDOWS = 4  # block length of the correlated-residual covariance [windows]
 MIN_COVARIANCE_BLOCKS = 10    # fewer blocks than this: the white-noise covariance only
-MIN_DEGREES_OF_FREEDOM = 10   # samples beyond the parameter count needed to fit
 EXCITATION_SNR = 10.0         # a regressor column counts as excited above this x its noise floor
 MIN_ACCELERATION_RMS = 1e-3   # ... and above this rms acceleration [rad/s^2]
 MIN_VELOCITY_RMS = 1e-4       # ... rms velocity [rad/s]
@@ -75,28 +72,14 @@ MIN_COULOMB_SHARE = 0.05      # Coulomb needs this share of samples moving each 
 COLLINEARITY_LIMIT = 1e6      # condition number of the unit-scaled regressor beyond which a
 #                               parameter is dropped as inseparable from the others
 HUBER_K = 1.345               # Huber threshold [robust residual scales]
-MAD_SCALE = 1.482602218505602  # median absolute deviation -> standard deviation (normal)
 HUBER_MAX_ITERATIONS = 50
 HUBER_TOLERANCE = 1e-2        # IRLS stops when no parameter moves more than this x stderr
-NOISE_DIFFERENCE_ORDER = 3    # noise of q, qd estimated from third differences (MAD)
-NOISE_SAMPLES = 100_000       # ... of at most this many samples
 # --- Experiments ------------------------------------------------------------------------------
 PHASE_HOLD, PHASE_VELOCITY, PHASE_TORQUE_STEP = 'hold', 'velocity', 'torque_step'
 INITIAL_WINDOW = 0.05         # quadratic fit of q after the torque step [s]
 STEADY_FRACTION = 0.5         # the last half of each constant-velocity run is steady state
 MIN_STEP_SAMPLES = 5          # fewest samples in the initial-acceleration window
 WINDOW_ROUNDING = 1e-9        # relative slack on initial_window for float stamps
-# --- Excitation -------------------------------------------------------------------------------
-EXCITATION_HARMONICS = 5
-EXCITATION_BASE_FREQUENCY = 0.1   # [Hz]: period 10 s, harmonics up to 0.5 Hz
-EXCITATION_MARGIN = 0.8           # use this share of each velocity, acceleration, torque limit
-#                                   and of the position range (centred)
-EXCITATION_ACCELERATION_LIMIT = 10.0   # [rad/s^2], the arm config has none
-EXCITATION_CANDIDATES = 16        # random designs per joint; the best conditioned one is kept
-EXCITATION_CHECK_SAMPLES = 4000   # samples of one period on which the limits are checked
-EXCITATION_CHECK_MARGIN = 1e-4    # ... and the scale kept this much lower: a sampled maximum
-#                                   misses the true one by up to (pi harmonics / samples)^2 / 2
-TORQUE_BISECTIONS = 40
 
 METHODS = ('ls', 'experiments')
 DEFAULT_WINDOW_SAMPLES = 120_000  # SampleWindow: 2 min at 1 kHz
@@ -192,107 +175,8 @@ def _json(value: float) -> Optional[float]:
 
 
 # ---------------------------------------------------------------------------------------------
-# Segments, the Savitzky-Golay differentiator and the filtered equation
+# The filtered equation (its differentiator and segments: filters.py)
 # ---------------------------------------------------------------------------------------------
-
-def savgol_kernel(half_width: int, order: int, derivative: int, dt: float) -> np.ndarray:
-    """
-    Savitzky-Golay weights (2 half_width + 1,) of the derivative at the window centre.
-
-    Applied as ``sum(weights * x[i - half_width : i + half_width + 1])`` on samples dt [s]
-    apart: the derivative-th derivative at sample i of the least-squares polynomial of order
-    ``order`` through the window.
-    """
-    offsets = np.arange(-half_width, half_width + 1, dtype=float)
-    vander = np.vander(offsets, order + 1, increasing=True)
-    return math.factorial(derivative) * np.linalg.pinv(vander)[derivative] / dt ** derivative
-
-
-def implied_smoother(second_derivative: np.ndarray, dt: float) -> np.ndarray:
-    """
-    Return the low-pass g (K - 2,) that the second-derivative weights c (K,) apply to qdd.
-
-    ``c . q[i-m : i+m+1] == g . ddq[i-m+1 : i+m]`` exactly, ddq the central second difference
-    (q[k+1] - 2 q[k] + q[k-1]) / dt^2: c is g's second difference, so g is c summed twice
-    (c annihilates constants and lines). sum(g) = 1.
-    """
-    g = np.cumsum(np.cumsum(second_derivative)) * dt ** 2
-    g = g[:-2]
-    return (g + g[::-1]) / 2.0
-
-
-def filter_decimate(x: np.ndarray, weights: np.ndarray, step: int) -> np.ndarray:
-    """
-    Correlate x (L,) with weights (K,), keeping every step-th output of the valid part.
-
-    Returns y (n,), y[i] = sum_k weights[k] x[i step + k], n = (L - K) // step + 1.
-    Polyphase: ceil(K / step) matrix-vector products on views of x.
-    """
-    size = len(weights)
-    count = (len(x) - size) // step + 1
-    if count <= 0:
-        return np.zeros(0)
-    taps = -(-size // step)
-    padded = np.zeros(taps * step)
-    padded[:size] = weights
-    blocks = count + taps - 1
-    if len(x) < blocks * step:
-        x = np.concatenate((x, np.zeros(blocks * step - len(x))))
-    data = x[:blocks * step].reshape(blocks, step)
-    out = data[:count] @ padded[:step]
-    for tap in range(1, taps):
-        out += data[tap:tap + count] @ padded[tap * step:(tap + 1) * step]
-    return out
-
-
-def filter_full(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Correlate x (L,) with weights (K,) at every sample of the valid part (L-K+1,), by FFT."""
-    size, length = len(weights), len(x)
-    if length < size:
-        return np.zeros(0)
-    fft_size = 1 << (length + size - 2).bit_length()
-    offset = float(np.mean(x))
-    spectrum = np.fft.rfft(x - offset, fft_size) * np.fft.rfft(weights[::-1], fft_size)
-    return np.fft.irfft(spectrum, fft_size)[size - 1:length] + offset * weights.sum()
-
-
-def split_segments(times: np.ndarray, gap_factor: float = GAP_FACTOR) -> list[slice]:
-    """Cut (N,) increasing times [s] where a step exceeds gap_factor x the median step."""
-    steps = np.diff(times)
-    if len(steps) == 0:
-        return [slice(0, len(times))]
-    cuts = np.flatnonzero(steps > gap_factor * np.median(steps)) + 1
-    bounds = np.concatenate(([0], cuts, [len(times)]))
-    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
-
-
-@dataclasses.dataclass
-class Segment:
-    """One stretch between gaps: log rows, step dt [s], the differentiator's kernels."""
-
-    rows: slice
-    dt: float
-    half: int                 # the window is 2 half + 1 samples
-    step: int                 # the filtered equation is kept every step samples
-    first: np.ndarray         # SG first-derivative weights (2 half + 1,)
-    second: np.ndarray        # SG second-derivative weights (2 half + 1,)
-    smoother: np.ndarray      # g, implied by `second` (2 half - 1,)
-
-    @property
-    def interior(self) -> slice:
-        """Log rows with a central difference: all but the first and the last."""
-        return slice(self.rows.start + 1, self.rows.stop - 1)
-
-    @property
-    def centres(self) -> np.ndarray:
-        """Log rows of the window centres at which the filtered equation is kept."""
-        count = (self.rows.stop - self.rows.start - 2 * self.half - 1) // self.step + 1
-        return self.rows.start + self.half + self.step * np.arange(count)
-
-    def filtered(self, interior_values: np.ndarray) -> np.ndarray:
-        """Apply g to values on the interior rows, at the centres."""
-        return filter_decimate(interior_values, self.smoother, self.step)
-
 
 @dataclasses.dataclass
 class Prepared:
@@ -357,7 +241,7 @@ def prepare(log: JointLog, joints: Optional[Sequence[str]] = None, *, window: fl
     index = [log.column(joint) for joint in joints]
     segments, warnings, dropped = [], [], 0
     for rows in split_segments(log.times, gap_factor):
-        segment = _segment(log.times[rows], rows, window, order)
+        segment = make_segment(log.times[rows], rows, window, order)
         if segment is None:
             dropped += rows.stop - rows.start
             continue
@@ -393,17 +277,6 @@ def prepare(log: JointLog, joints: Optional[Sequence[str]] = None, *, window: fl
     return data
 
 
-def _segment(times: np.ndarray, rows: slice, window: float, order: int) -> Optional[Segment]:
-    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
-    half = max(int(round(window / dt / 2)) if dt else 0, (SG_MIN_SAMPLES - 1) // 2,
-               order // 2 + 1)
-    if len(times) < 2 * half + 1 + MIN_DEGREES_OF_FREEDOM:
-        return None
-    second = savgol_kernel(half, order, 2, dt)
-    return Segment(rows, dt, half, max(1, (2 * half + 1) // SG_OUTPUTS_PER_WINDOW),
-                   savgol_kernel(half, order, 1, dt), second, implied_smoother(second, dt))
-
-
 def _joint_columns(data: Prepared, j: int, coulomb: bool) -> None:
     """Fill joint j's filtered columns, their noise levels and (Coulomb) motion shares."""
     log, column = data.log, data.index[j]
@@ -414,7 +287,7 @@ def _joint_columns(data: Prepared, j: int, coulomb: bool) -> None:
     for seg in data.segments:
         q = position[seg.rows]
         qdd = (q[2:] - 2.0 * q[1:-1] + q[:-2]) / seg.dt ** 2
-        q_noise = _noise(q)
+        q_noise = noise_level(q)
         edge = np.concatenate(([0.0], seg.smoother, [0.0]))
         from_q = (edge[:-2] - edge[2:]) / (2.0 * seg.dt)    # g on the central difference
         if logged is None:
@@ -422,7 +295,7 @@ def _joint_columns(data: Prepared, j: int, coulomb: bool) -> None:
             qd_noise = q_noise * np.linalg.norm(from_q)
         else:
             qd = logged[seg.interior]
-            qd_noise = _noise(logged[seg.rows]) * np.linalg.norm(seg.smoother)
+            qd_noise = noise_level(logged[seg.rows]) * np.linalg.norm(seg.smoother)
         raw = regressor(q[1:-1] - data.q_mean[j], qd, qdd, coulomb).T.copy()
         if coulomb:     # the sign of the smooth velocity, where it is known
             smooth = velocity[seg.interior]
@@ -435,19 +308,8 @@ def _joint_columns(data: Prepared, j: int, coulomb: bool) -> None:
     data.noise[j] = np.sqrt(np.average(np.array(noise) ** 2, axis=0, weights=weight))
     if coulomb:
         known = np.isfinite(velocity)
-        floor = max(MIN_VELOCITY_RMS, EXCITATION_SNR * _noise(velocity[known]))
+        floor = max(MIN_VELOCITY_RMS, EXCITATION_SNR * noise_level(velocity[known]))
         data.moving[j] = (np.mean(velocity[known] > floor), np.mean(velocity[known] < -floor))
-
-
-def _noise(x: np.ndarray) -> float:
-    """White-noise level of a smooth signal (L,), from third differences (MAD) of a subset."""
-    stride = max(1, len(x) // NOISE_SAMPLES)
-    start = np.arange(0, len(x) - NOISE_DIFFERENCE_ORDER, stride)
-    weights = [(-1) ** (NOISE_DIFFERENCE_ORDER - k) * math.comb(NOISE_DIFFERENCE_ORDER, k)
-               for k in range(NOISE_DIFFERENCE_ORDER + 1)]
-    differences = sum(w * x[start + k] for k, w in enumerate(weights))
-    gain = math.sqrt(math.comb(2 * NOISE_DIFFERENCE_ORDER, NOISE_DIFFERENCE_ORDER))
-    return float(MAD_SCALE * np.median(np.abs(differences)) / gain) if len(start) else 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -738,7 +600,7 @@ def _experiments_joint(joint: str, log: JointLog, data: Prepared, j: int,
     q, tau = log.position[:, j], log.effort[:, j]
     hold = log.phase == PHASE_HOLD
     q_hold, g_hold, g_stderr, g, g_se = _hold_gravity(
-        q[hold], tau[hold], _noise(q[hold]), warnings)
+        q[hold], tau[hold], noise_level(q[hold]), warnings)
 
     def gravity(angle: np.ndarray) -> np.ndarray:
         return g[0] * np.cos(angle) + g[1] * np.sin(angle)
@@ -750,7 +612,7 @@ def _experiments_joint(joint: str, log: JointLog, data: Prepared, j: int,
     rows = rows[np.isfinite(velocity[rows])]
     qd = velocity[rows]
     excess = tau[rows] - gravity(q[rows])
-    floor = max(MIN_VELOCITY_RMS, EXCITATION_SNR * _noise(velocity[np.isfinite(velocity)]))
+    floor = max(MIN_VELOCITY_RMS, EXCITATION_SNR * noise_level(velocity[np.isfinite(velocity)]))
     damping, damping_se = math.nan, math.nan
     if len(rows) > 1 and np.sqrt(np.mean(qd ** 2)) > floor:
         damping = float(qd @ excess / (qd @ qd))
@@ -761,7 +623,8 @@ def _experiments_joint(joint: str, log: JointLog, data: Prepared, j: int,
                         f'(rms velocity needs > {floor:.3g} rad/s)')
     # Torque step from rest: I = T_I / qdd(0), qdd(0) from a quadratic over initial_window.
     inertia, inertia_se, used = _step_inertia(
-        log, j, gravity, damping, initial_window, (_noise(q[hold]), _noise(tau[hold])), warnings)
+        log, j, gravity, damping, initial_window,
+        (noise_level(q[hold]), noise_level(tau[hold])), warnings)
     parameters = {
         'inertia': ParameterEstimate(inertia, inertia_se, math.isfinite(inertia)),
         'damping': ParameterEstimate(damping, damping_se, math.isfinite(damping)),
@@ -877,8 +740,8 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
     Fit a log by ``method`` 'ls' (:func:`fit_least_squares`) or 'experiments'.
 
     Dropped samples (runs of up to MAX_FILLED_SAMPLES) are filled first by
-    :func:`fill_dropped_samples`; longer gaps split the log. Raises LogError when the log cannot
-    support a fit, ValueError on bad options.
+    :func:`~arm_kinematics.identification.filters.fill_dropped_samples`; longer gaps split the
+    log. Raises LogError when the log cannot support a fit, ValueError on bad options.
     """
     log = fill_dropped_samples(log)
     if method == 'ls':
@@ -891,61 +754,6 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
         return fit_experiments(log, joints, initial_window=initial_window, window=window,
                                order=order, gap_factor=gap_factor, progress=progress)
     raise ValueError(f'unknown method {method!r} (use one of {", ".join(METHODS)})')
-
-
-# Runs of at most this many dropped samples are filled by interpolation before fitting; a
-# longer run is a gap (the log is cut there).
-MAX_FILLED_SAMPLES = 4
-
-
-def fill_dropped_samples(log: JointLog, max_missing: int = MAX_FILLED_SAMPLES) -> JointLog:
-    """
-    Fill short runs of dropped samples so the differentiator sees an even grid.
-
-    Where consecutive stamps are a whole number k (2 <= k <= max_missing + 1) of median steps
-    apart, the k - 1 missing samples are put back: position, velocity and effort by cubic
-    Lagrange interpolation through the two samples on each side (O(h^4) error for smooth
-    motion; linear at the log's ends), the phase label of the sample before. The log's
-    notes say how many were filled. A log without such runs comes back unchanged.
-    """
-    if len(log) < 4:
-        return log
-    dt = float(np.median(np.diff(log.times)))
-    ratio = np.diff(log.times) / dt
-    whole = np.round(ratio)
-    runs = np.flatnonzero((whole >= 2) & (whole <= max_missing + 1)
-                          & (np.abs(ratio - whole) < 0.25))
-    if len(runs) == 0:
-        return log
-    counts = (whole[runs] - 1).astype(int)
-    before = np.repeat(runs, counts)                      # sample i: the gap is (i, i + 1)
-    offset = np.concatenate([np.arange(1, c + 1) for c in counts])
-    times = log.times[before] + offset * (log.times[before + 1] - log.times[before]) / (
-        counts.repeat(counts) + 1)
-    nodes = np.clip(before[:, None] + np.arange(-1, 3), 0, len(log) - 1)   # i-1, i, i+1, i+2
-    x = log.times[nodes]
-    weights = np.ones((len(times), 4))
-    for a in range(4):
-        for b in range(4):
-            if a != b:
-                with np.errstate(divide='ignore', invalid='ignore'):
-                    factor = (times - x[:, b]) / (x[:, a] - x[:, b])
-                # Repeated nodes (clipped at the ends) drop out: linear there.
-                weights[:, a] *= np.where(x[:, a] == x[:, b], 1.0, factor)
-    weights[np.isnan(weights)] = 0.0
-    weights /= weights.sum(axis=1, keepdims=True)
-
-    def filled(values: Optional[np.ndarray]) -> Optional[np.ndarray]:
-        if values is None:
-            return None
-        new = np.einsum('nk,nkj->nj', weights, values[nodes])
-        return np.insert(values, before + 1, new, axis=0)
-
-    phase = None if log.phase is None else np.insert(log.phase, before + 1, log.phase[before])
-    return dataclasses.replace(
-        log, times=np.insert(log.times, before + 1, times), position=filled(log.position),
-        velocity=filled(log.velocity), effort=filled(log.effort), phase=phase,
-        notes=tuple(log.notes) + (f'{len(times)} dropped samples filled by interpolation',))
 
 
 class SampleWindow:
@@ -1010,149 +818,3 @@ class SampleWindow:
 def fit_window(window: SampleWindow, method: str = 'ls', **options) -> FitResult:
     """Fit the samples in a SampleWindow now (options of :func:`fit_log`)."""
     return fit_log(window.log(), method, **options)
-
-
-# ---------------------------------------------------------------------------------------------
-# Excitation
-# ---------------------------------------------------------------------------------------------
-
-@dataclasses.dataclass(frozen=True)
-class FourierExcitation:
-    """
-    A finite Fourier series per joint (Swevers et al.), periodic, from rest to rest.
-
-    q_j(t) = q0_j + sum_l (a_jl sin(l w t) - b_jl cos(l w t)) / (l w), w = 2 pi base_frequency,
-    so qd_j = sum_l a_jl cos(l w t) + b_jl sin(l w t). offset q0 [rad] (J,); a, b [rad/s]
-    (J, harmonics). With sum_l a_jl = 0 and sum_l l b_jl = 0 the joint is at rest at t = 0.
-    """
-
-    base_frequency: float
-    offset: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-
-    @property
-    def period(self) -> float:
-        """Return the period [s]."""
-        return 1.0 / self.base_frequency
-
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return q [rad], qd [rad/s], qdd [rad/s^2], each (N, J), at times t [s] (N,)."""
-        omega = 2.0 * math.pi * self.base_frequency * np.arange(1, self.a.shape[1] + 1)
-        phase = np.asarray(t, dtype=float)[:, None] * omega
-        sin, cos = np.sin(phase), np.cos(phase)
-        q = self.offset + sin @ (self.a / omega).T - cos @ (self.b / omega).T
-        qd = cos @ self.a.T + sin @ self.b.T
-        qdd = cos @ (self.b * omega).T - sin @ (self.a * omega).T
-        return q, qd, qdd
-
-
-def fourier_excitation(arm: Optional[ArmConfig] = None, dynamics: Optional[ArmDynamics] = None,
-                       *, seed: int = 0, harmonics: int = EXCITATION_HARMONICS,
-                       base_frequency: float = EXCITATION_BASE_FREQUENCY,
-                       start: Optional[Sequence[float]] = None,
-                       acceleration_limit: float | Sequence[float] =
-                       EXCITATION_ACCELERATION_LIMIT,
-                       margin: float = EXCITATION_MARGIN,
-                       candidates: int = EXCITATION_CANDIDATES) -> FourierExcitation:
-    """
-    Design an excitation from rest at ``start`` [rad] (default: mid-range), deterministic.
-
-    Per joint, EXCITATION_CANDIDATES random coefficient sets are each scaled to stay within
-    ``margin`` of the position range (centred), the velocity limit, ``acceleration_limit``
-    [rad/s^2] and the torque limit (torque by ArmDynamics.torque), and the one whose
-    unit-scaled regressor is best conditioned is kept. ValueError when the start pose is not
-    within the shrunk range or needs more than the torque limit to hold.
-    """
-    arm = arm or default_config()
-    dynamics = dynamics or load_dynamics()
-    lower, upper = np.array(arm.lower), np.array(arm.upper)
-    shrink = (1.0 - margin) / 2.0 * (upper - lower)
-    low, high = lower + shrink, upper - shrink
-    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
-    if np.any(start < low) or np.any(start > high):
-        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
-    rng = np.random.default_rng(seed)
-    harmonic = np.arange(1, harmonics + 1, dtype=float)
-    omega = 2.0 * math.pi * base_frequency * harmonic
-    t = np.linspace(0.0, 1.0 / base_frequency, EXCITATION_CHECK_SAMPLES, endpoint=False)
-    best = [(math.inf, None)] * len(start)
-    for _ in range(candidates):
-        a = rng.standard_normal((len(start), harmonics))
-        b = rng.standard_normal((len(start), harmonics))
-        a -= a.mean(axis=1, keepdims=True)
-        b -= np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic)
-        unit = FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
-        scale = _excitation_scale(unit, start, t, low, high, arm, dynamics, acceleration_limit,
-                                  margin)
-        q, qd, qdd = _scaled(unit, start, scale).evaluate(t)
-        for j in range(len(start)):
-            columns = regressor(q[:, j], qd[:, j], qdd[:, j])
-            columns = columns / np.maximum(np.linalg.norm(columns, axis=0), 1e-300)
-            condition = np.linalg.cond(columns) if scale[j] > 0 else math.inf
-            if condition < best[j][0]:
-                best[j] = (condition, (a[j] * scale[j], b[j] * scale[j]))
-    if any(design is None for _, design in best):
-        raise ValueError('no excitation fits the limits: the start pose needs more torque to '
-                         'hold than the torque limit allows')
-    a = np.array([design[0] for _, design in best])
-    b = np.array([design[1] for _, design in best])
-    return FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
-
-
-def _scaled(unit: FourierExcitation, start: np.ndarray, scale: np.ndarray) -> FourierExcitation:
-    omega = 2.0 * math.pi * unit.base_frequency * np.arange(1, unit.a.shape[1] + 1)
-    b = unit.b * scale[:, None]
-    return FourierExcitation(unit.base_frequency, start + (b / omega).sum(axis=1),
-                             unit.a * scale[:, None], b)
-
-
-def _excitation_scale(unit: FourierExcitation, start: np.ndarray, t: np.ndarray,
-                      low: np.ndarray, high: np.ndarray, arm: ArmConfig,
-                      dynamics: ArmDynamics, acceleration_limit, margin: float) -> np.ndarray:
-    """Largest per-joint scale (J,) of the unit design within every limit."""
-    q, qd, qdd = unit.evaluate(t)
-    deviation = q - start
-    with np.errstate(divide='ignore'):
-        scale = np.minimum.reduce([
-            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
-            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
-            margin * np.array(arm.velocity) / np.abs(qd).max(0),
-            np.asarray(acceleration_limit, dtype=float) / np.abs(qdd).max(0)])
-    torque_limit = margin * np.array(arm.effort)
-
-    def within(s: np.ndarray) -> np.ndarray:
-        tau = dynamics.torque(start + s * deviation, s * qd, s * qdd)
-        return np.abs(tau).max(0) <= torque_limit
-
-    ok = within(scale)
-    low_s, high_s = np.zeros_like(scale), scale.copy()
-    for _ in range(TORQUE_BISECTIONS):
-        middle = (low_s + high_s) / 2.0
-        inside = within(middle)
-        low_s, high_s = np.where(inside, middle, low_s), np.where(inside, high_s, middle)
-    scale = np.where(ok, scale, low_s) * (1.0 - EXCITATION_CHECK_MARGIN)
-    return np.where(within(scale), scale, 0.0)
-
-
-def excitation_log(excitation: FourierExcitation, dynamics: Optional[ArmDynamics] = None, *,
-                   joint_names: Optional[Sequence[str]] = None, rate: float = 1000.0,
-                   seconds: float = 60.0, position_noise: float = 0.0,
-                   effort_noise: float = 0.0, velocity: bool = True,
-                   seed: int = 0) -> JointLog:
-    """
-    Return the model's exact response to the excitation as a log, with optional white noise.
-
-    Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, tau from
-    ArmDynamics.torque; then N(0, position_noise^2) [rad] added to q and N(0, effort_noise^2)
-    [N m] to tau, seeded. velocity=False leaves the velocity out (it is then differentiated).
-    """
-    dynamics = dynamics or load_dynamics()
-    times = np.arange(int(round(seconds * rate))) / rate
-    q, qd, qdd = excitation.evaluate(times)
-    tau = dynamics.torque(q, qd, qdd)
-    rng = np.random.default_rng(seed)
-    q = q + position_noise * rng.standard_normal(q.shape)
-    tau = tau + effort_noise * rng.standard_normal(tau.shape)
-    return JointLog(times, tuple(joint_names or default_config().joint_names), q,
-                    qd if velocity else None, tau)

@@ -1,0 +1,173 @@
+"""
+Excitation for the identification: a finite Fourier series within the arm's limits (no ROS).
+
+:func:`fourier_excitation` designs a Swevers-style :class:`FourierExcitation` per joint, from
+rest at a start pose, scaled within a share of each position range, velocity, acceleration and
+torque limit and chosen for the best conditioned regressor; :func:`excitation_log` gives the
+per-joint model's exact response to it as a :class:`~arm_kinematics.logs.joint_log.JointLog`,
+with optional white noise. Units: rad, rad/s, rad/s^2, N m, s, Hz.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Optional, Sequence
+
+from arm_kinematics.core.config import ArmConfig, default_config
+from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, regressor
+from arm_kinematics.logs.joint_log import JointLog
+import numpy as np
+
+EXCITATION_HARMONICS = 5
+EXCITATION_BASE_FREQUENCY = 0.1   # [Hz]: period 10 s, harmonics up to 0.5 Hz
+EXCITATION_MARGIN = 0.8           # use this share of each velocity, acceleration, torque limit
+#                                   and of the position range (centred)
+EXCITATION_ACCELERATION_LIMIT = 10.0   # [rad/s^2], the arm config has none
+EXCITATION_CANDIDATES = 16        # random designs per joint; the best conditioned one is kept
+EXCITATION_CHECK_SAMPLES = 4000   # samples of one period on which the limits are checked
+EXCITATION_CHECK_MARGIN = 1e-4    # ... and the scale kept this much lower: a sampled maximum
+#                                   misses the true one by up to (pi harmonics / samples)^2 / 2
+TORQUE_BISECTIONS = 40
+
+
+@dataclasses.dataclass(frozen=True)
+class FourierExcitation:
+    """
+    A finite Fourier series per joint (Swevers et al.), periodic, from rest to rest.
+
+    q_j(t) = q0_j + sum_l (a_jl sin(l w t) - b_jl cos(l w t)) / (l w), w = 2 pi base_frequency,
+    so qd_j = sum_l a_jl cos(l w t) + b_jl sin(l w t). offset q0 [rad] (J,); a, b [rad/s]
+    (J, harmonics). With sum_l a_jl = 0 and sum_l l b_jl = 0 the joint is at rest at t = 0.
+    """
+
+    base_frequency: float
+    offset: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+
+    @property
+    def period(self) -> float:
+        """Return the period [s]."""
+        return 1.0 / self.base_frequency
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return q [rad], qd [rad/s], qdd [rad/s^2], each (N, J), at times t [s] (N,)."""
+        omega = 2.0 * math.pi * self.base_frequency * np.arange(1, self.a.shape[1] + 1)
+        phase = np.asarray(t, dtype=float)[:, None] * omega
+        sin, cos = np.sin(phase), np.cos(phase)
+        q = self.offset + sin @ (self.a / omega).T - cos @ (self.b / omega).T
+        qd = cos @ self.a.T + sin @ self.b.T
+        qdd = cos @ (self.b * omega).T - sin @ (self.a * omega).T
+        return q, qd, qdd
+
+
+def fourier_excitation(arm: Optional[ArmConfig] = None, dynamics: Optional[ArmDynamics] = None,
+                       *, seed: int = 0, harmonics: int = EXCITATION_HARMONICS,
+                       base_frequency: float = EXCITATION_BASE_FREQUENCY,
+                       start: Optional[Sequence[float]] = None,
+                       acceleration_limit: float | Sequence[float] =
+                       EXCITATION_ACCELERATION_LIMIT,
+                       margin: float = EXCITATION_MARGIN,
+                       candidates: int = EXCITATION_CANDIDATES) -> FourierExcitation:
+    """
+    Design an excitation from rest at ``start`` [rad] (default: mid-range), deterministic.
+
+    Per joint, EXCITATION_CANDIDATES random coefficient sets are each scaled to stay within
+    ``margin`` of the position range (centred), the velocity limit, ``acceleration_limit``
+    [rad/s^2] and the torque limit (torque by ArmDynamics.torque), and the one whose
+    unit-scaled regressor is best conditioned is kept. ValueError when the start pose is not
+    within the shrunk range or needs more than the torque limit to hold.
+    """
+    arm = arm or default_config()
+    dynamics = dynamics or load_dynamics()
+    lower, upper = np.array(arm.lower), np.array(arm.upper)
+    shrink = (1.0 - margin) / 2.0 * (upper - lower)
+    low, high = lower + shrink, upper - shrink
+    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
+    if np.any(start < low) or np.any(start > high):
+        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
+    rng = np.random.default_rng(seed)
+    harmonic = np.arange(1, harmonics + 1, dtype=float)
+    omega = 2.0 * math.pi * base_frequency * harmonic
+    t = np.linspace(0.0, 1.0 / base_frequency, EXCITATION_CHECK_SAMPLES, endpoint=False)
+    best = [(math.inf, None)] * len(start)
+    for _ in range(candidates):
+        a = rng.standard_normal((len(start), harmonics))
+        b = rng.standard_normal((len(start), harmonics))
+        a -= a.mean(axis=1, keepdims=True)
+        b -= np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic)
+        unit = FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
+        scale = _excitation_scale(unit, start, t, low, high, arm, dynamics, acceleration_limit,
+                                  margin)
+        q, qd, qdd = _scaled(unit, start, scale).evaluate(t)
+        for j in range(len(start)):
+            columns = regressor(q[:, j], qd[:, j], qdd[:, j])
+            columns = columns / np.maximum(np.linalg.norm(columns, axis=0), 1e-300)
+            condition = np.linalg.cond(columns) if scale[j] > 0 else math.inf
+            if condition < best[j][0]:
+                best[j] = (condition, (a[j] * scale[j], b[j] * scale[j]))
+    if any(design is None for _, design in best):
+        raise ValueError('no excitation fits the limits: the start pose needs more torque to '
+                         'hold than the torque limit allows')
+    a = np.array([design[0] for _, design in best])
+    b = np.array([design[1] for _, design in best])
+    return FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
+
+
+def _scaled(unit: FourierExcitation, start: np.ndarray, scale: np.ndarray) -> FourierExcitation:
+    omega = 2.0 * math.pi * unit.base_frequency * np.arange(1, unit.a.shape[1] + 1)
+    b = unit.b * scale[:, None]
+    return FourierExcitation(unit.base_frequency, start + (b / omega).sum(axis=1),
+                             unit.a * scale[:, None], b)
+
+
+def _excitation_scale(unit: FourierExcitation, start: np.ndarray, t: np.ndarray,
+                      low: np.ndarray, high: np.ndarray, arm: ArmConfig,
+                      dynamics: ArmDynamics, acceleration_limit, margin: float) -> np.ndarray:
+    """Largest per-joint scale (J,) of the unit design within every limit."""
+    q, qd, qdd = unit.evaluate(t)
+    deviation = q - start
+    with np.errstate(divide='ignore'):
+        scale = np.minimum.reduce([
+            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
+            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
+            margin * np.array(arm.velocity) / np.abs(qd).max(0),
+            np.asarray(acceleration_limit, dtype=float) / np.abs(qdd).max(0)])
+    torque_limit = margin * np.array(arm.effort)
+
+    def within(s: np.ndarray) -> np.ndarray:
+        tau = dynamics.torque(start + s * deviation, s * qd, s * qdd)
+        return np.abs(tau).max(0) <= torque_limit
+
+    ok = within(scale)
+    low_s, high_s = np.zeros_like(scale), scale.copy()
+    for _ in range(TORQUE_BISECTIONS):
+        middle = (low_s + high_s) / 2.0
+        inside = within(middle)
+        low_s, high_s = np.where(inside, middle, low_s), np.where(inside, high_s, middle)
+    scale = np.where(ok, scale, low_s) * (1.0 - EXCITATION_CHECK_MARGIN)
+    return np.where(within(scale), scale, 0.0)
+
+
+def excitation_log(excitation: FourierExcitation, dynamics: Optional[ArmDynamics] = None, *,
+                   joint_names: Optional[Sequence[str]] = None, rate: float = 1000.0,
+                   seconds: float = 60.0, position_noise: float = 0.0,
+                   effort_noise: float = 0.0, velocity: bool = True,
+                   seed: int = 0) -> JointLog:
+    """
+    Return the model's exact response to the excitation as a log, with optional white noise.
+
+    Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, tau from
+    ArmDynamics.torque; then N(0, position_noise^2) [rad] added to q and N(0, effort_noise^2)
+    [N m] to tau, seeded. velocity=False leaves the velocity out (it is then differentiated).
+    """
+    dynamics = dynamics or load_dynamics()
+    times = np.arange(int(round(seconds * rate))) / rate
+    q, qd, qdd = excitation.evaluate(times)
+    tau = dynamics.torque(q, qd, qdd)
+    rng = np.random.default_rng(seed)
+    q = q + position_noise * rng.standard_normal(q.shape)
+    tau = tau + effort_noise * rng.standard_normal(tau.shape)
+    return JointLog(times, tuple(joint_names or default_config().joint_names), q,
+                    qd if velocity else None, tau)
