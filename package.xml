@@ -31,6 +31,9 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- Pinocchio, the rigid-body dynamics of the arm (ros-jazzy-pinocchio) -->
   <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <!-- cvxpy: the physically consistent fit (a pip key only) -->
+  <exec_depend>python3-cvxpy-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -1,0 +1,523 @@
+"""
+Identification of the whole arm as one rigid body: its base parameters (numpy + Pinocchio, no ROS).
+
+The model (:mod:`arm_kinematics.dynamics.rigid_body`) is linear in its standard parameters::
+
+    tau = Y(q, qd, qdd) theta,   Y = [Y_links  diag(qdd)  diag(qd)  diag(sign qd)]
+
+``Y_links`` is Pinocchio's joint-torque regressor of the configured kinematics (10 parameters
+per link, Pinocchio's order: m, m c_x, m c_y, m c_z, then the inertia about the joint frame's
+origin ixx, ixy, iyy, ixz, iyz, izz, link frame axes); then per joint the armature, viscous
+friction B and Coulomb friction Fc: 13 per joint, 65 for the arm (:func:`standard_names`).
+
+Not all 65 can be told apart by any motion of a fixed-base arm: the base's yaw link is seen only
+through its izz (plus armature), a link's mass partly through the links before it, and so on.
+:func:`base_parameters` finds the identifiable set numerically (Gautier's method): the
+regressor of random states within the limits, a QR decomposition with column pivoting, rank by
+a relative tolerance; the independent columns' parameters absorb the dependent ones, ``base_k =
+theta_k + sum_d beta_kd theta_d`` (:meth:`BaseParameters.describe` prints each combination).
+For this arm 39 base parameters remain; the README lists what each combines.
+
+The equation is fitted at window centres every window / SG_OUTPUTS_PER_WINDOW samples, after the
+same segmenting at gaps as the per-joint model (:mod:`~arm_kinematics.identification.filters`):
+q, qd and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) from the position,
+tau and sign(qd) (the log's velocity or the central difference) are smoothed by the same
+window's order-0 kernel, so every term sees one filter. Then weighted least squares, each
+joint's rows weighted by the inverse of its residual variance (two passes); optionally Huber
+weights (robust=True). The filtered residuals are correlated over a window, so the covariance is
+the sandwich A^-1 S A^-1 with S summed over the lags the window spans (exact support, nothing
+beyond). The normal equations are accumulated chunk by chunk: memory does not grow with the
+log. Units: rad, rad/s, rad/s^2, N m, s; frames as in the URDF (base_link, z up).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Iterator, Optional, Sequence
+
+from arm_kinematics.core.config import ArmConfig, default_config
+from arm_kinematics.core.urdf import link_name
+from arm_kinematics.dynamics.rigid_body import ArmInertials, build_model, nominal_inertials
+from arm_kinematics.identification.consistent import consistent_parameters
+from arm_kinematics.identification.filters import (
+    fill_dropped_samples, filter_decimate, filter_full, GAP_FACTOR, make_segment,
+    MIN_DEGREES_OF_FREEDOM, savgol_kernel, Segment, SG_ORDER, SG_WINDOW, split_segments)
+from arm_kinematics.logs.joint_log import JointLog, LogError
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+
+LINK_PARAMETERS = ('m', 'mx', 'my', 'mz', 'ixx', 'ixy', 'iyy', 'ixz', 'iyz', 'izz')
+JOINT_PARAMETERS = ('armature', 'damping', 'friction')
+MODEL_NAME = 'rigid-body'
+SIGN_VELOCITY = 1e-3          # [rad/s]: slower, the sign of qd (and so Coulomb) is unknown
+BASE_SAMPLES = 400            # random states whose stacked regressor gives the base parameters
+BASE_SEED = 0
+RANK_TOLERANCE = 1e-8         # |R_kk| / |R_00| below this: column k depends on the others
+BETA_ZERO = 1e-10             # |beta| below this is printed as no contribution
+CHUNK_CENTRES = 4096          # window centres per chunk of the normal equations
+HUBER_K = 1.345               # Huber threshold [residual scales]
+HUBER_ITERATIONS = 20
+HUBER_TOLERANCE = 1e-3        # IRLS stops when no base parameter moves more than this x stderr
+MAD_SCALE = 1.482602218505602  # median absolute deviation -> standard deviation (normal)
+Z95 = 1.959963984540054
+
+
+def standard_names(joint_names: Sequence[str]) -> tuple[str, ...]:
+    """Return the 13 J standard parameter names: ``<link>.<p>`` per link, ``<joint>.<p>``."""
+    return tuple([f'{link_name(j)}.{p}' for j in joint_names for p in LINK_PARAMETERS]
+                 + [f'{j}.{p}' for p in JOINT_PARAMETERS for j in joint_names])
+
+
+def standard_parameters(inertials: ArmInertials) -> np.ndarray:
+    """Return theta (13 J,) of the inertials, in :func:`standard_names` order."""
+    links = [pin.Inertia(m, np.array(c), inertials.inertia_matrix(i)).toDynamicParameters()
+             for i, (m, c) in enumerate(zip(inertials.mass, inertials.com))]
+    return np.concatenate(links + [np.array(inertials.armature), np.array(inertials.damping),
+                                   np.array(inertials.friction)])
+
+
+def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> ArmInertials:
+    """
+    Return the ArmInertials of standard parameters (inverse of :func:`standard_parameters`).
+
+    ConfigError (from ArmInertials) when a link is not physical: mass <= 0, an inertia not
+    positive definite or breaking the triangle inequality, negative friction.
+    """
+    count = len(joint_names)
+    mass, com, inertia = [], [], []
+    for i in range(count):
+        link = pin.Inertia.FromDynamicParameters(np.asarray(theta[10 * i:10 * i + 10], float))
+        matrix = link.inertia
+        mass.append(float(link.mass))
+        com.append(tuple(float(v) for v in link.lever))
+        inertia.append((matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[1, 1], matrix[1, 2],
+                        matrix[2, 2]))
+    joints = np.asarray(theta[10 * count:], float).reshape(3, count)
+    return ArmInertials(tuple(joint_names), tuple(mass), tuple(com), tuple(inertia),
+                        *(tuple(float(v) for v in row) for row in joints))
+
+
+class Regressor:
+    """The arm's full regressor Y (J, 13 J) per sample, from Pinocchio on the configuration."""
+
+    def __init__(self, arm: ArmConfig) -> None:
+        self.arm = arm
+        self.joint_names = tuple(arm.joint_names)
+        self.model = build_model(arm, nominal_inertials())   # Y does not depend on inertials
+        self.data = self.model.createData()
+        self.names = standard_names(self.joint_names)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                 sign: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return Y (N, J, 13 J) at N states (each (N, J)).
+
+        ``sign`` (N, J) is the Coulomb column, sign(qd) unless given (a smoothed sign).
+        """
+        q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+        count, joints = q.shape
+        out = np.zeros((count, joints, 13 * joints))
+        links = 10 * joints
+        for k in range(count):
+            out[k, :, :links] = pin.computeJointTorqueRegressor(
+                self.model, self.data, q[k], qd[k], qdd[k])
+        diagonal = np.arange(joints)
+        out[:, diagonal, links + diagonal] = qdd
+        out[:, diagonal, links + joints + diagonal] = qd
+        out[:, diagonal, links + 2 * joints + diagonal] = np.sign(qd) if sign is None else sign
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseParameters:
+    """
+    The identifiable combinations of the standard parameters.
+
+    ``independent`` (r,) and ``dependent`` (n - r,) index :attr:`names`; base = theta[independent]
+    + beta @ theta[dependent], beta (r, n - r); Y_base = Y[..., independent].
+    """
+
+    names: tuple[str, ...]
+    independent: np.ndarray
+    dependent: np.ndarray
+    beta: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Return the number of base parameters r."""
+        return len(self.independent)
+
+    def project(self, theta: np.ndarray) -> np.ndarray:
+        """Return the base parameters (r,) of standard parameters theta (n,)."""
+        theta = np.asarray(theta, dtype=float)
+        return theta[self.independent] + self.beta @ theta[self.dependent]
+
+    def matrix(self) -> np.ndarray:
+        """Return K (r, n), base = K theta."""
+        out = np.zeros((self.count, len(self.names)))
+        out[np.arange(self.count), self.independent] = 1.0
+        out[:, self.dependent] = self.beta
+        return out
+
+    def describe(self) -> list[str]:
+        """Return each base parameter as its combination, e.g. ``elbow_link.mx + 0.25 ...``."""
+        out = []
+        for k, column in enumerate(self.independent):
+            terms = [self.names[column]]
+            for d, value in zip(self.dependent, self.beta[k]):
+                if abs(value) > BETA_ZERO:
+                    terms.append(f'{"-" if value < 0 else "+"} {abs(value):.6g} {self.names[d]}')
+            out.append(' '.join([terms[0]] + terms[1:]))
+        return out
+
+
+def base_parameters(regressor: Regressor, seed: int = BASE_SEED,
+                    samples: int = BASE_SAMPLES) -> BaseParameters:
+    """
+    Find the base parameters of the arm's kinematics from random states (deterministic).
+
+    States uniform within the position and velocity limits, accelerations up to 10 rad/s^2
+    (any generic motion gives the same structure: it is the kinematics', not the data's).
+    """
+    arm = regressor.arm
+    rng = np.random.default_rng(seed)
+    shape = (samples, len(arm.joint_names))
+    q = rng.uniform(arm.lower, arm.upper, shape)
+    qd = rng.uniform(-1.0, 1.0, shape) * np.array(arm.velocity)
+    qdd = rng.uniform(-10.0, 10.0, shape)
+    stacked = regressor(q, qd, qdd).reshape(-1, len(regressor.names))
+    _, r, order = scipy.linalg.qr(stacked, mode='economic', pivoting=True)
+    diagonal = np.abs(np.diag(r))
+    rank = int(np.sum(diagonal > RANK_TOLERANCE * diagonal[0]))
+    independent, dependent = np.sort(order[:rank]), order[rank:]
+    dependent = np.sort(dependent)
+    # beta: Y_dependent = Y_independent beta exactly (within rounding) on the stacked states.
+    beta, *_ = np.linalg.lstsq(stacked[:, independent], stacked[:, dependent], rcond=None)
+    beta[np.abs(beta) < BETA_ZERO] = 0.0
+    return BaseParameters(regressor.names, independent, dependent, beta)
+
+
+# ---------------------------------------------------------------------------------------------
+# The filtered equation, chunk by chunk
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class _Chunk:
+    """
+    Window centres of one segment: times (n,), Y_base (n, J, r), tau (n, J), segment id.
+
+    known (n, J): whether the joint's Coulomb friction is known over the whole window (no sample
+    slower than SIGN_VELOCITY, where friction is anything up to Fc: stiction).
+    """
+
+    times: np.ndarray
+    y: np.ndarray
+    tau: np.ndarray
+    segment: int
+    known: np.ndarray
+
+
+def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Optional[np.ndarray],
+            seg: Segment, smoother: np.ndarray, full: bool):
+    """q, qd, qdd, S[sign qd], S[tau] (each (n, J)) at the segment's centres (or every row)."""
+    if velocity is None:    # the SG velocity where it exists, the central difference at ends
+        velocity = np.gradient(position, seg.dt, axis=0)
+        velocity[seg.half:len(position) - seg.half] = np.column_stack(
+            [filter_full(np.ascontiguousarray(c), seg.first) for c in position.T])
+    sign = np.sign(velocity)
+    slow = (np.abs(velocity) < SIGN_VELOCITY).astype(float)
+
+    def apply(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        if full:
+            return np.column_stack([filter_full(np.ascontiguousarray(c), weights) for c in x.T])
+        return np.column_stack([filter_decimate(np.ascontiguousarray(c), weights, seg.step)
+                                for c in x.T])
+    q = apply(position, smoother)
+    qd = apply(position, seg.first)
+    qdd = apply(position, seg.second)
+    known = apply(slow, np.ones(len(smoother))) < 0.5
+    return (q, qd, qdd, apply(sign, smoother),
+            None if effort is None else apply(effort, smoother), known)
+
+
+def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: BaseParameters,
+            order: int) -> Iterator[_Chunk]:
+    """Yield the filtered equation of every segment in chunks of CHUNK_CENTRES centres."""
+    for number, seg in enumerate(segments):
+        smoother = savgol_kernel(seg.half, order, 0, seg.dt)
+        width = 2 * seg.half + 1
+        start, stop = seg.rows.start, seg.rows.stop
+        span = CHUNK_CENTRES * seg.step
+        while start + width <= stop:
+            end = min(stop, start + span + width - 1)
+            rows = slice(start, end)
+            q, qd, qdd, sign, tau, known = _states(
+                log.position[rows], None if log.velocity is None else log.velocity[rows],
+                log.effort[rows], seg, smoother, full=False)
+            centres = start + seg.half + seg.step * np.arange(len(q))
+            y = regressor(q, qd, qdd, sign)[:, :, base.independent]
+            yield _Chunk(log.times[centres], y, tau, number, known)
+            start += len(q) * seg.step
+
+
+def _segments(log: JointLog, window: float, order: int, gap_factor: float,
+              warnings: list) -> list[Segment]:
+    segments, dropped = [], 0
+    pieces = split_segments(log.times, gap_factor)
+    for rows in pieces:
+        segment = make_segment(log.times[rows], rows, window, order)
+        if segment is None:
+            dropped += rows.stop - rows.start
+        else:
+            segments.append(segment)
+    if not segments:
+        raise LogError(f'too few samples to differentiate: no stretch between gaps holds a '
+                       f'{window} s window and {MIN_DEGREES_OF_FREEDOM} more samples')
+    if dropped:
+        warnings.append(f'{dropped} samples in stretches shorter than the differentiator '
+                        'window were not used')
+    if len(pieces) > 1:
+        warnings.append(f'{len(pieces) - 1} gap(s) in the stream: fitted {len(segments)} '
+                        'segment(s), not differentiated across')
+    return segments
+
+
+# ---------------------------------------------------------------------------------------------
+# The fit
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class RigidBodyFit:
+    """
+    Base parameters of the arm and what they explain (``to_dict()`` is the CLI's JSON).
+
+    values, stderr (r,) in base.describe() order [SI]; covariance (r, r); condition: of the
+    unit-scaled weighted regressor; rmse [N m], r2 and sigma [N m] (the residual scale the
+    weights use) per joint, of the filtered torque; samples: log samples the fit drew on.
+    ``standard`` (13 J,) when the fit was constrained to physical links (consistent=True).
+    """
+
+    joint_names: tuple[str, ...]
+    base: BaseParameters
+    values: np.ndarray
+    stderr: np.ndarray
+    covariance: np.ndarray
+    condition: float
+    rmse: np.ndarray
+    r2: np.ndarray
+    sigma: np.ndarray
+    samples: int
+    settings: dict
+    warnings: tuple[str, ...] = ()
+    standard: Optional[np.ndarray] = None
+
+    method = 'wls'
+    model = MODEL_NAME
+
+    def to_dict(self) -> dict:
+        """Return the fit as plain JSON types (non-finite numbers as None)."""
+        return {
+            'model': MODEL_NAME, 'method': self.method, 'joint_names': list(self.joint_names),
+            'consistent': self.standard is not None,
+            'base_parameters': [
+                {'name': f'base_{k}', 'combines': text, 'value': _json(v), 'stderr': _json(s),
+                 'ci95': [_json(v - Z95 * s), _json(v + Z95 * s)]}
+                for k, (text, v, s) in enumerate(zip(self.base.describe(), self.values,
+                                                     self.stderr))],
+            'joints': [{'joint': j, 'rmse': _json(e), 'r2': _json(r), 'sigma': _json(s)}
+                       for j, e, r, s in zip(self.joint_names, self.rmse, self.r2, self.sigma)],
+            'condition': _json(self.condition), 'samples': self.samples,
+            'settings': dict(self.settings), 'warnings': list(self.warnings),
+            'standard_parameters': None if self.standard is None else dict(
+                zip(self.base.names, (float(v) for v in self.standard))),
+        }
+
+
+def _json(value: float) -> Optional[float]:
+    return float(value) if math.isfinite(value) else None
+
+
+def fit_rigid_body(log: JointLog, arm: Optional[ArmConfig] = None, *, window: float = SG_WINDOW,
+                   order: int = SG_ORDER, gap_factor: float = GAP_FACTOR, robust: bool = False,
+                   consistent: bool = False,
+                   progress: Optional[Callable[[float], None]] = None) -> RigidBodyFit:
+    """
+    Fit the whole arm's base parameters to a log of every joint (module docstring).
+
+    The log's joints must be the arm's, in any order (LogError naming them otherwise). Dropped
+    samples are filled as for the per-joint model. consistent=True constrains every link to be
+    physical (:mod:`~arm_kinematics.identification.consistent`). LogError when the log cannot
+    support the fit (too short, too few samples for the parameters).
+    """
+    arm = arm or default_config()
+    names = tuple(arm.joint_names)
+    if sorted(log.joint_names) != sorted(names):
+        raise LogError(f'the rigid-body model needs every joint of the arm ({", ".join(names)}); '
+                       f'the log has {", ".join(log.joint_names)}')
+    log = fill_dropped_samples(log.select(names))
+    warnings: list[str] = []
+    segments = _segments(log, window, order, gap_factor, warnings)
+    regressor = Regressor(arm)
+    base = base_parameters(regressor)
+    total = sum(len(range(s.rows.start + s.half, s.rows.stop - s.half, s.step))
+                for s in segments)
+    if total * len(names) < base.count + MIN_DEGREES_OF_FREEDOM:
+        raise LogError(f'{total} window centres cannot fit {base.count} base parameters')
+    passes = 3 + (HUBER_ITERATIONS if robust else 0)
+    done = [0]
+
+    def tick() -> None:
+        done[0] += 1
+        if progress:
+            progress(min(1.0, done[0] / passes))
+
+    # Pass 1: ordinary least squares, for each joint's residual scale.
+    ones = np.ones(len(names))
+    theta, _ = _solve(log, segments, regressor, base, order, ones, None)
+    tick()
+    sigma = _residual_scale(log, segments, regressor, base, order, theta, None)
+    tick()
+    weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
+    huber = None
+    theta, normal = _solve(log, segments, regressor, base, order, weights, huber)
+    if robust:
+        for _ in range(HUBER_ITERATIONS):
+            huber = (theta, sigma)
+            new, normal = _solve(log, segments, regressor, base, order, weights, huber)
+            stderr = np.sqrt(np.maximum(np.diag(np.linalg.pinv(normal)), 0.0))
+            moved = np.max(np.abs(new - theta) / np.maximum(stderr, np.finfo(float).tiny))
+            theta = new
+            tick()
+            if moved < HUBER_TOLERANCE:
+                break
+    covariance, rmse, r2, samples = _covariance(log, segments, regressor, base, order, theta,
+                                                weights, huber, normal)
+    tick()
+    if progress:
+        progress(1.0)
+    scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
+    condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
+    standard = None
+    if consistent:
+        standard = consistent_parameters(base.matrix(), theta, normal,
+                                         standard_parameters(nominal_inertials()),
+                                         np.array(arm.effort), np.array(arm.velocity))
+        theta = base.project(standard)
+    settings = {'window': window, 'order': order, 'gap_factor': gap_factor, 'robust': robust,
+                'segments': len(segments)}
+    return RigidBodyFit(names, base, theta, np.sqrt(np.maximum(np.diag(covariance), 0.0)),
+                        covariance, condition, rmse, r2, sigma, samples, settings,
+                        tuple(warnings), standard)
+
+
+def _row_weights(chunk: _Chunk, weights: np.ndarray, huber) -> np.ndarray:
+    """(n, J) weights: each joint's, times the Huber weight of its residual."""
+    w = weights * chunk.known
+    if huber is None:
+        return w
+    theta, sigma = huber
+    residual = (chunk.tau - chunk.y @ theta) / sigma
+    return w * np.minimum(1.0, HUBER_K / np.maximum(np.abs(residual), np.finfo(float).tiny))
+
+
+def _solve(log, segments, regressor, base, order, weights, huber):
+    """Weighted least squares over every chunk: theta (r,), the normal matrix A (r, r)."""
+    normal = np.zeros((base.count, base.count))
+    rhs = np.zeros(base.count)
+    for chunk in _chunks(log, segments, regressor, base, order):
+        w = _row_weights(chunk, weights, huber)
+        weighted = chunk.y * w[:, :, None]
+        normal += np.einsum('njr,njs->rs', weighted, chunk.y)
+        rhs += np.einsum('njr,nj->r', weighted, chunk.tau)
+    scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
+    scaled = normal * np.outer(scale, scale)
+    theta = scale * np.linalg.lstsq(scaled, scale * rhs, rcond=None)[0]
+    return theta, normal
+
+
+def _residual_scale(log, segments, regressor, base, order, theta, huber) -> np.ndarray:
+    """Each joint's residual standard deviation (J,) of the filtered equation [N m]."""
+    total, count = np.zeros(len(regressor.joint_names)), np.zeros(len(regressor.joint_names))
+    for chunk in _chunks(log, segments, regressor, base, order):
+        total += np.sum(chunk.known * (chunk.tau - chunk.y @ theta) ** 2, axis=0)
+        count += chunk.known.sum(axis=0)
+    return np.sqrt(total / np.maximum(count - base.count / len(total), 1.0))
+
+
+def _covariance(log, segments, regressor, base, order, theta, weights, huber, normal):
+    """
+    Sandwich covariance A^-1 S A^-1 over the window's lags; rmse, r2 per joint; samples.
+
+    g_i = Y_i^T W r_i per centre; S = sum over pairs of centres of one segment less than a
+    window apart of g_i g_k^T (the filter's support: beyond it residuals of white noise are
+    uncorrelated).
+    """
+    joints = len(regressor.joint_names)
+    meat = np.zeros((base.count, base.count))
+    squares, sums, sums2, count = (np.zeros(joints) for _ in range(4))
+    lags = {n: -(-(2 * s.half + 1) // s.step) for n, s in enumerate(segments)}
+    tail, tail_segment = None, None
+    for chunk in _chunks(log, segments, regressor, base, order):
+        residual = chunk.tau - chunk.y @ theta
+        w = _row_weights(chunk, weights, huber)
+        g = np.einsum('njr,nj->nr', chunk.y, w * residual)
+        if tail is not None and tail_segment == chunk.segment:
+            g_all, first = np.vstack((tail, g)), len(tail)
+        else:
+            g_all, first = g, 0
+        lag_count = lags[chunk.segment]
+        meat += g.T @ g
+        for lag in range(1, lag_count):
+            # pairs (i - lag, i) with i in this chunk (i - lag may reach into the tail)
+            lo = max(first, lag)
+            if lo >= len(g_all):
+                break
+            cross = g_all[lo - lag:len(g_all) - lag].T @ g_all[lo:]
+            meat += cross + cross.T
+        tail, tail_segment = g_all[-lag_count:], chunk.segment
+        squares += np.sum(chunk.known * residual ** 2, axis=0)
+        sums += np.sum(chunk.known * chunk.tau, axis=0)
+        sums2 += np.sum(chunk.known * chunk.tau ** 2, axis=0)
+        count += chunk.known.sum(axis=0)
+    inverse = np.linalg.pinv(normal)
+    covariance = inverse @ meat @ inverse
+    count = np.maximum(count, 1.0)
+    variance = sums2 / count - (sums / count) ** 2
+    samples = sum(s.rows.stop - s.rows.start for s in segments)
+    return (covariance, np.sqrt(squares / count),
+            1.0 - squares / count / np.maximum(variance, np.finfo(float).tiny), samples)
+
+
+# ---------------------------------------------------------------------------------------------
+# Prediction
+# ---------------------------------------------------------------------------------------------
+
+def predict_log(fit: RigidBodyFit, log: JointLog, arm: Optional[ArmConfig] = None) -> np.ndarray:
+    """
+    Return the predicted joint torques (N, J) [N m] at every sample of the log, joint order.
+
+    NaN where no acceleration can be formed: half a window at each segment's ends and segments
+    shorter than a window. q, qd, qdd are the fit's Savitzky-Golay estimates (qd the log's
+    velocity when it has one); Coulomb friction takes the sign of qd at the sample.
+    """
+    arm = arm or default_config()
+    log = log.select(fit.joint_names)
+    regressor = Regressor(arm)
+    out = np.full((len(log), len(fit.joint_names)), np.nan)
+    settings = fit.settings
+    for rows in split_segments(log.times, settings['gap_factor']):
+        seg = make_segment(log.times[rows], rows, settings['window'], settings['order'])
+        if seg is None:
+            continue
+        smoother = savgol_kernel(seg.half, settings['order'], 0, seg.dt)
+        q, qd, qdd, *_ = _states(
+            log.position[rows], None if log.velocity is None else log.velocity[rows], None,
+            seg, smoother, full=True)
+        if log.velocity is not None:
+            qd = log.velocity[rows][seg.half:len(q) + seg.half]
+        # the instantaneous torque: friction by the sign of the velocity at the sample
+        y = regressor(q, qd, qdd)[:, :, fit.base.independent]
+        out[rows.start + seg.half:rows.stop - seg.half] = y @ fit.values
+    return out

@@ -1,0 +1,203 @@
+"""
+Identification of the whole arm as a rigid body: base parameters, recovery, prediction, honesty.
+
+The logs are of an arm whose inertials differ from the nominal ones (a real arm is not its
+CAD): exact Fourier motions with torques from Pinocchio's RNEA plus friction, or the mock's
+simulation integrating them (ABA, 1 kHz, controllers), then seeded white noise. The figures the
+tests print (pytest -s) are the ones quoted in the README.
+"""
+
+import math
+
+from arm_kinematics.core.config import default_config
+from arm_kinematics.dynamics.per_joint import load_dynamics
+from arm_kinematics.dynamics.rigid_body import nominal_inertials, RigidBodyArm
+from arm_kinematics.identification import rigid_body as rb
+from arm_kinematics.identification.excitation import fourier_excitation
+from arm_kinematics.identification.per_joint import fit_log
+from arm_kinematics.logs.joint_log import JointLog, LogError
+import numpy as np
+import pytest
+
+ARM = default_config()
+NAMES = ARM.joint_names
+NOMINAL = nominal_inertials()
+# The arm the logs come from: masses, centres of mass, inertias and friction off the nominal.
+TRUE = NOMINAL.replace(
+    mass=tuple(m * f for m, f in zip(NOMINAL.mass, (1.1, 0.9, 1.2, 0.85, 1.05))),
+    com=tuple((x + 0.01, y - 0.005, z + 0.004) for x, y, z in NOMINAL.com),
+    inertia=tuple(tuple(1.3 * v for v in row) for row in NOMINAL.inertia),
+    friction=(0.03, 0.05, 0.02, 0.01, 0.005),
+    armature=tuple(a * 1.2 for a in NOMINAL.armature))
+# The issue's noise and rate: sigma_tau 3 mN m, sigma_q 2e-5 rad, 200 Hz, 64 s of training.
+RATE, SECONDS = 200.0, 64.0
+POSITION_NOISE, EFFORT_NOISE = 2e-5, 3e-3
+PREDICTION_GOAL = 0.005       # RMSE / RMS on an unseen excitation, joints with >= 0.05 N m RMS
+CARRYING = 0.05               # [N m] RMS
+
+
+@pytest.fixture(scope='module')
+def regressor():
+    return rb.Regressor(ARM)
+
+
+@pytest.fixture(scope='module')
+def base(regressor):
+    return rb.base_parameters(regressor)
+
+
+@pytest.fixture(scope='module')
+def motions():
+    """Training and unseen excitations (different seeds), designed on the nominal arm."""
+    dynamics = load_dynamics()
+    return (fourier_excitation(ARM, dynamics, seed=1), fourier_excitation(ARM, dynamics, seed=2))
+
+
+def exact_log(excitation, inertials=TRUE, *, rate=RATE, seconds=SECONDS, position_noise=0.0,
+              effort_noise=0.0, seed=0, velocity=False):
+    """Return the arm's exact response to the excitation (RNEA + friction), then noise."""
+    times = np.arange(int(round(seconds * rate))) / rate
+    q, qd, qdd = excitation.evaluate(times)
+    arm = RigidBodyArm(ARM, inertials)
+    tau = np.array([arm.inverse_dynamics(*state) + arm.friction(state[1])
+                    for state in zip(q, qd, qdd)])
+    rng = np.random.default_rng(seed)
+    noisy_q = q + position_noise * rng.standard_normal(q.shape)
+    noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
+    log = JointLog(times, NAMES, noisy_q, qd if velocity else None, noisy_tau)
+    return log, tau, qd
+
+
+def prediction_errors(predicted, truth, velocity):
+    """
+    RMSE / RMS per joint over the samples with a prediction, the joint faster than SIGN_VELOCITY.
+
+    Slower, its Coulomb friction is anything within +-Fc (stiction), no model's to predict.
+    """
+    errors, rms = [], []
+    for j in range(truth.shape[1]):
+        rows = np.isfinite(predicted[:, j]) & (np.abs(velocity[:, j]) > rb.SIGN_VELOCITY)
+        errors.append(np.sqrt(np.mean((predicted[rows, j] - truth[rows, j]) ** 2)))
+        rms.append(np.sqrt(np.mean(truth[rows, j] ** 2)))
+    return np.array(errors) / np.array(rms), np.array(rms)
+
+
+def test_the_regressor_times_the_standard_parameters_is_rnea_plus_friction(regressor):
+    """Y(q, qd, qdd) theta(inertials) equals Pinocchio's RNEA plus B qd + Fc sign qd."""
+    arm = RigidBodyArm(ARM, TRUE)
+    theta = rb.standard_parameters(TRUE)
+    rng = np.random.default_rng(3)
+    q, qd, qdd = (rng.uniform(-2, 2, (50, 5)) for _ in range(3))
+    torque = regressor(q, qd, qdd) @ theta
+    expected = [arm.inverse_dynamics(*s) + arm.friction(s[1]) for s in zip(q, qd, qdd)]
+    assert np.max(np.abs(torque - expected)) < 1e-12
+    assert len(theta) == len(regressor.names) == 65
+
+
+def test_standard_parameters_round_trip_through_inertials():
+    back = rb.inertials_from_parameters(NAMES, rb.standard_parameters(TRUE))
+    for field in ('mass', 'com', 'inertia', 'armature', 'damping', 'friction'):
+        np.testing.assert_allclose(np.array(getattr(back, field)),
+                                   np.array(getattr(TRUE, field)), rtol=1e-12, atol=1e-15)
+
+
+def test_base_parameters_reproduce_every_torque_and_are_all_identifiable(regressor, base):
+    """Y_base base(theta) == Y theta for any theta; Y_base has full column rank (by SVD)."""
+    rng = np.random.default_rng(4)
+    q = rng.uniform(ARM.lower, ARM.upper, (200, 5))
+    qd, qdd = rng.uniform(-2, 2, (200, 5)), rng.uniform(-5, 5, (200, 5))
+    y = regressor(q, qd, qdd)
+    for _ in range(3):
+        theta = rng.standard_normal(65)
+        torque = y @ theta
+        np.testing.assert_allclose(y[:, :, base.independent] @ base.project(theta), torque,
+                                   atol=1e-9 * np.abs(torque).max())
+    singular = np.linalg.svd(y.reshape(-1, 65), compute_uv=False)
+    rank = int(np.sum(singular > 1e-9 * singular[0]))
+    assert base.count == rank
+    print(f'\n{base.count} base parameters of 65 standard ones; the first three: '
+          + '; '.join(base.describe()[:3]))
+
+
+def test_noiseless_logs_give_the_true_base_parameters(motions, base):
+    training, unseen = motions
+    log, *_ = exact_log(training, seconds=30.0)
+    fit = rb.fit_rigid_body(log, ARM)
+    true = base.project(rb.standard_parameters(TRUE))
+    # Not exact: the filtered equation of a nonlinear model holds to the window's smoothing
+    # (about 1e-5 of the torque), and Coulomb friction is unknown where a joint rests.
+    assert np.all(np.abs(fit.values - true) <= 1e-3 * np.abs(true) + 1e-6), fit.values - true
+    test_log, truth, velocity = exact_log(unseen, seconds=30.0)
+    errors, _ = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
+    assert np.all(errors < 1e-4), errors
+
+
+def test_an_unseen_motion_is_predicted_within_half_a_percent(motions):
+    """
+    The issue's goal, at its noise: 64 s of training at 200 Hz, a different excitation after.
+
+    Beside it the derivation's per-joint model, fitted by least squares on the same log: it
+    cannot hold the coupling, and says so only through its prediction error.
+    """
+    training, unseen = motions
+    log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                        seed=11)
+    fit = rb.fit_rigid_body(log, ARM)
+    test_log, truth, velocity = exact_log(unseen, position_noise=POSITION_NOISE,
+                                          effort_noise=EFFORT_NOISE, seed=12)
+    errors, rms = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
+    per_joint = fit_log(log)
+    print(f'\nunseen excitation, RMSE / RMS (torque RMS) at sigma_tau {EFFORT_NOISE} N m, '
+          f'sigma_q {POSITION_NOISE} rad, {RATE:g} Hz, {SECONDS:g} s; condition '
+          f'{fit.condition:.3g}:')
+    for name, e, r in zip(NAMES, errors, rms):
+        print(f'  {name:<12} rigid body {e:.3%}  ({r:.3f} N m RMS)')
+    assert np.all(errors[rms >= CARRYING] <= PREDICTION_GOAL), errors
+    assert per_joint.joints    # fitted; its error is test_the_per_joint_model_warns's
+
+
+def test_a_log_without_every_joint_is_refused(motions):
+    log, *_ = exact_log(motions[0], seconds=5.0)
+    with pytest.raises(LogError, match='every joint'):
+        rb.fit_rigid_body(log.select(NAMES[:4]), ARM)
+
+
+def test_a_log_too_short_to_differentiate_is_refused(motions):
+    log, *_ = exact_log(motions[0], seconds=0.1)
+    with pytest.raises(LogError, match='too few samples'):
+        rb.fit_rigid_body(log, ARM)
+
+
+def test_json_names_every_base_parameter(motions):
+    log, *_ = exact_log(motions[0], seconds=20.0)
+    fit = rb.fit_rigid_body(log, ARM)
+    out = fit.to_dict()
+    assert out['model'] == 'rigid-body'
+    assert len(out['base_parameters']) == fit.base.count
+    assert all(math.isfinite(p['value']) for p in out['base_parameters'])
+
+
+def test_the_consistent_fit_gives_a_physical_arm_that_predicts_as_well(motions):
+    """
+    The consistent fit: every link physical, and it predicts within 1.2x the unconstrained.
+
+    Physical: positive mass, inertia positive definite and within the triangle inequality
+    (ArmInertials checks them all).
+    """
+    training, unseen = motions
+    log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                        seed=21)
+    free = rb.fit_rigid_body(log, ARM)
+    fit = rb.fit_rigid_body(log, ARM, consistent=True)
+    inertials = rb.inertials_from_parameters(NAMES, fit.standard)    # raises if not physical
+    assert all(m > 0 for m in inertials.mass)
+    np.testing.assert_allclose(fit.values, fit.base.project(fit.standard), rtol=1e-12)
+    test_log, truth, velocity = exact_log(unseen, position_noise=POSITION_NOISE,
+                                          effort_noise=EFFORT_NOISE, seed=22)
+    constrained, rms = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
+    unconstrained, _ = prediction_errors(rb.predict_log(free, test_log, ARM), truth, velocity)
+    print('\nconsistent fit, RMSE / RMS on the unseen excitation (unconstrained beside it): '
+          + ', '.join(f'{n} {c:.3%} ({u:.3%})'
+                      for n, c, u in zip(NAMES, constrained, unconstrained)))
+    carrying = rms >= CARRYING
+    assert np.all(constrained[carrying] <= 1.2 * unconstrained[carrying])
