@@ -38,7 +38,7 @@ CARRYING = 0.05               # [N m] RMS
 
 @pytest.fixture(scope='module')
 def regressor():
-    return rb.Regressor(ARM)
+    return rb.Regressor(rb.arm_model(ARM))
 
 
 @pytest.fixture(scope='module')
@@ -122,13 +122,13 @@ def test_base_parameters_reproduce_every_torque_and_are_all_identifiable(regress
 def test_noiseless_logs_give_the_true_base_parameters(motions, base):
     training, unseen = motions
     log, *_ = exact_log(training, seconds=30.0)
-    fit = rb.fit_rigid_body(log, ARM)
+    fit = rb.fit_rigid_body(log)
     true = base.project(rb.standard_parameters(TRUE))
     # Not exact: the filtered equation of a nonlinear model holds to the window's smoothing
     # (about 1e-5 of the torque), and Coulomb friction is unknown where a joint rests.
     assert np.all(np.abs(fit.values - true) <= 1e-3 * np.abs(true) + 1e-6), fit.values - true
     test_log, truth, velocity = exact_log(unseen, seconds=30.0)
-    errors, _ = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
+    errors, _ = prediction_errors(rb.predict_log(fit, test_log), truth, velocity)
     assert np.all(errors < 1e-4), errors
 
 
@@ -142,10 +142,10 @@ def test_an_unseen_motion_is_predicted_within_half_a_percent(motions):
     training, unseen = motions
     log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
                         seed=11)
-    fit = rb.fit_rigid_body(log, ARM)
+    fit = rb.fit_rigid_body(log)
     test_log, truth, velocity = exact_log(unseen, position_noise=POSITION_NOISE,
                                           effort_noise=EFFORT_NOISE, seed=12)
-    errors, rms = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
+    errors, rms = prediction_errors(rb.predict_log(fit, test_log), truth, velocity)
     per_joint = fit_log(log)
     print(f'\nunseen excitation, RMSE / RMS (torque RMS) at sigma_tau {EFFORT_NOISE} N m, '
           f'sigma_q {POSITION_NOISE} rad, {RATE:g} Hz, {SECONDS:g} s; condition '
@@ -159,18 +159,18 @@ def test_an_unseen_motion_is_predicted_within_half_a_percent(motions):
 def test_a_log_without_every_joint_is_refused(motions):
     log, *_ = exact_log(motions[0], seconds=5.0)
     with pytest.raises(LogError, match='every joint'):
-        rb.fit_rigid_body(log.select(NAMES[:4]), ARM)
+        rb.fit_rigid_body(log.select(NAMES[:4]))
 
 
 def test_a_log_too_short_to_differentiate_is_refused(motions):
     log, *_ = exact_log(motions[0], seconds=0.1)
     with pytest.raises(LogError, match='too few samples'):
-        rb.fit_rigid_body(log, ARM)
+        rb.fit_rigid_body(log)
 
 
 def test_json_names_every_base_parameter(motions):
     log, *_ = exact_log(motions[0], seconds=20.0)
-    fit = rb.fit_rigid_body(log, ARM)
+    fit = rb.fit_rigid_body(log)
     out = fit.to_dict()
     assert out['model'] == 'rigid-body'
     assert len(out['base_parameters']) == fit.base.count
@@ -187,17 +187,72 @@ def test_the_consistent_fit_gives_a_physical_arm_that_predicts_as_well(motions):
     training, unseen = motions
     log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
                         seed=21)
-    free = rb.fit_rigid_body(log, ARM)
-    fit = rb.fit_rigid_body(log, ARM, consistent=True)
+    free = rb.fit_rigid_body(log)
+    fit = rb.fit_rigid_body(log, consistent=True)
     inertials = rb.inertials_from_parameters(NAMES, fit.standard)    # raises if not physical
     assert all(m > 0 for m in inertials.mass)
     np.testing.assert_allclose(fit.values, fit.base.project(fit.standard), rtol=1e-12)
     test_log, truth, velocity = exact_log(unseen, position_noise=POSITION_NOISE,
                                           effort_noise=EFFORT_NOISE, seed=22)
-    constrained, rms = prediction_errors(rb.predict_log(fit, test_log, ARM), truth, velocity)
-    unconstrained, _ = prediction_errors(rb.predict_log(free, test_log, ARM), truth, velocity)
+    constrained, rms = prediction_errors(rb.predict_log(fit, test_log), truth, velocity)
+    unconstrained, _ = prediction_errors(rb.predict_log(free, test_log), truth, velocity)
     print('\nconsistent fit, RMSE / RMS on the unseen excitation (unconstrained beside it): '
           + ', '.join(f'{n} {c:.3%} ({u:.3%})'
                       for n, c, u in zip(NAMES, constrained, unconstrained)))
     carrying = rms >= CARRYING
     assert np.all(constrained[carrying] <= 1.2 * unconstrained[carrying])
+
+
+def test_the_urdf_gives_the_same_regressor(tmp_path, regressor):
+    """The packaged URDF read by Pinocchio's parser: the same kinematics, the same Y."""
+    from arm_kinematics.core.urdf import arm_urdf
+
+    path = tmp_path / 'arm.urdf'
+    path.write_text(arm_urdf(ARM))
+    other = rb.Regressor(rb.urdf_model(path))
+    assert other.joint_names == regressor.joint_names
+    assert other.names == regressor.names
+    rng = np.random.default_rng(5)
+    q, qd, qdd = (rng.uniform(-2, 2, (20, 5)) for _ in range(3))
+    np.testing.assert_allclose(other(q, qd, qdd), regressor(q, qd, qdd), atol=1e-12)
+
+
+def test_a_bad_urdf_is_refused_by_name(tmp_path):
+    path = tmp_path / 'bad.urdf'
+    path.write_text('<robot name="x"><link name="a"/></robot>')
+    with pytest.raises(ValueError, match='bad.urdf'):
+        rb.urdf_model(path)
+    with pytest.raises(ValueError, match='cannot read'):
+        rb.urdf_model(tmp_path / 'missing.urdf')
+
+
+def test_a_saved_model_predicts_as_the_fit_did(motions, tmp_path):
+    """--save then predict: the same torques from the file alone, for both models."""
+    from arm_kinematics.identification import model_file
+
+    log, *_ = exact_log(motions[0], seconds=20.0)
+    test_log, *_ = exact_log(motions[1], seconds=10.0)
+    fit = rb.fit_rigid_body(log)
+    rigid = model_file.from_fit(fit)
+    np.testing.assert_array_equal(rigid.predict(test_log), rb.predict_log(fit, test_log))
+    for identified in (rigid, model_file.from_fit(fit_log(log))):
+        path = tmp_path / f'{identified.kind}.yaml'
+        model_file.save_model(path, identified)
+        loaded = model_file.load_model(path)
+        predicted = identified.predict(test_log)
+        assert np.isfinite(predicted[20:-20]).all() and np.isnan(predicted[:20]).all()
+        np.testing.assert_allclose(loaded.predict(test_log), predicted, rtol=1e-12,
+                                   atol=1e-12)
+
+
+def test_a_model_file_that_is_not_one_is_refused(tmp_path):
+    from arm_kinematics.identification import model_file
+
+    path = tmp_path / 'm.yaml'
+    for text, match in (('[1, 2]', 'not an identified model'),
+                        ('format: arm_kinematics/identified_model\nversion: 9\n', 'version 9'),
+                        ('format: arm_kinematics/identified_model\nversion: 1\nmodel: x\n',
+                         'malformed')):
+        path.write_text(text)
+        with pytest.raises(model_file.ModelFileError, match=match):
+            model_file.load_model(path)

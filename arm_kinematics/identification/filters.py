@@ -156,6 +156,31 @@ def make_segment(times: np.ndarray, rows: slice, window: float, order: int) -> O
                    savgol_kernel(half, order, 1, dt), second, implied_smoother(second, dt))
 
 
+def sample_states(log: JointLog, window: float = SG_WINDOW, order: int = SG_ORDER,
+                  gap_factor: float = GAP_FACTOR) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return q [rad], qd [rad/s], qdd [rad/s^2] (N, J) at every sample, Savitzky-Golay estimates.
+
+    The fits' differentiator, centred on each sample of each stretch between gaps; qd is the
+    log's velocity when it has one. NaN where no window fits: half a window at each end of a
+    stretch, and stretches shorter than a window.
+    """
+    out = [np.full(log.position.shape, np.nan) for _ in range(3)]
+    for rows in split_segments(log.times, gap_factor):
+        seg = make_segment(log.times[rows], rows, window, order)
+        if seg is None:
+            continue
+        inner = slice(rows.start + seg.half, rows.stop - seg.half)
+        position = log.position[rows]
+        for values, weights in zip(out, (savgol_kernel(seg.half, order, 0, seg.dt), seg.first,
+                                         seg.second)):
+            values[inner] = np.column_stack(
+                [filter_full(np.ascontiguousarray(c), weights) for c in position.T])
+        if log.velocity is not None:
+            out[1][inner] = log.velocity[inner]
+    return out[0], out[1], out[2]
+
+
 # numpy, not scipy.stats.median_abs_deviation: it agrees (2e-16, with center 0: the MAD of
 # differences about zero, not about their median) but takes 1.1x (1e6 samples) to 3x (5e3)
 # longer, and scipy is no runtime dependency of the package.

@@ -34,15 +34,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pathlib
 from typing import Callable, Iterator, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, default_config
 from arm_kinematics.core.urdf import link_name
-from arm_kinematics.dynamics.rigid_body import ArmInertials, build_model, nominal_inertials
+from arm_kinematics.dynamics.rigid_body import (
+    ArmInertials, build_model, GRAVITY_M_S2, nominal_inertials)
 from arm_kinematics.identification.consistent import consistent_parameters
 from arm_kinematics.identification.filters import (
     fill_dropped_samples, filter_decimate, filter_full, GAP_FACTOR, make_segment,
-    MIN_DEGREES_OF_FREEDOM, savgol_kernel, Segment, SG_ORDER, SG_WINDOW, split_segments)
+    MIN_DEGREES_OF_FREEDOM, sample_states, savgol_kernel, Segment, SG_ORDER, SG_WINDOW,
+    split_segments)
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pinocchio as pin
@@ -64,10 +67,52 @@ MAD_SCALE = 1.482602218505602  # median absolute deviation -> standard deviation
 Z95 = 1.959963984540054
 
 
-def standard_names(joint_names: Sequence[str]) -> tuple[str, ...]:
+def arm_model(arm: Optional[ArmConfig] = None) -> pin.Model:
+    """Return the Pinocchio model of the configured arm with its nominal inertials."""
+    arm = arm or default_config()
+    return build_model(arm, nominal_inertials().replace(joint_names=arm.joint_names))
+
+
+def urdf_model(path: str | pathlib.Path) -> pin.Model:
+    """
+    Return the Pinocchio model of a URDF file: a fixed-base chain of 1-DoF joints.
+
+    ValueError naming the problem when the file cannot be read or holds other joints.
+    """
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (OSError, ValueError, RuntimeError) as error:
+        raise ValueError(f'cannot read the URDF {path}: {error}') from error
+    several = [model.names[i] for i in range(1, model.njoints) if model.joints[i].nv != 1]
+    if several or model.njoints < 2:
+        raise ValueError(f'the URDF {path} must be a chain of revolute or prismatic joints'
+                         + (f'; {", ".join(several)} are not 1-DoF' if several else ''))
+    model.gravity = pin.Motion(np.array((0.0, 0.0, -GRAVITY_M_S2)), np.zeros(3))
+    return model
+
+
+def link_names(model: pin.Model) -> tuple[str, ...]:
+    """Return the name of the body each joint moves (its first body frame), joint order."""
+    names = []
+    for joint in range(1, model.njoints):
+        bodies = [f.name for f in model.frames
+                  if f.parentJoint == joint and f.type == pin.FrameType.BODY]
+        names.append(bodies[0] if bodies else link_name(model.names[joint]))
+    return tuple(names)
+
+
+def standard_names(model: pin.Model) -> tuple[str, ...]:
     """Return the 13 J standard parameter names: ``<link>.<p>`` per link, ``<joint>.<p>``."""
-    return tuple([f'{link_name(j)}.{p}' for j in joint_names for p in LINK_PARAMETERS]
-                 + [f'{j}.{p}' for p in JOINT_PARAMETERS for j in joint_names])
+    joints = tuple(model.names[1:])
+    return tuple([f'{link}.{p}' for link in link_names(model) for p in LINK_PARAMETERS]
+                 + [f'{j}.{p}' for p in JOINT_PARAMETERS for j in joints])
+
+
+def model_parameters(model: pin.Model) -> np.ndarray:
+    """Return the standard parameters (13 J,) a Pinocchio model carries (its inertias etc.)."""
+    links = [model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)]
+    return np.concatenate(links + [np.array(model.armature), np.array(model.damping),
+                                   np.array(model.friction)])
 
 
 def standard_parameters(inertials: ArmInertials) -> np.ndarray:
@@ -78,6 +123,22 @@ def standard_parameters(inertials: ArmInertials) -> np.ndarray:
                                    np.array(inertials.friction)])
 
 
+def link_inertials(theta: np.ndarray, joints: int) -> list[tuple[float, tuple, tuple]]:
+    """
+    Return (mass, COM, inertia about the COM) per link of standard parameters theta (13 J,).
+
+    mass [kg], COM (3,) [m] in the link frame, inertia (ixx, ixy, ixz, iyy, iyz, izz) [kg m^2].
+    """
+    out = []
+    for i in range(joints):
+        link = pin.Inertia.FromDynamicParameters(np.asarray(theta[10 * i:10 * i + 10], float))
+        matrix = link.inertia
+        out.append((float(link.mass), tuple(float(v) for v in link.lever),
+                    (matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[1, 1], matrix[1, 2],
+                     matrix[2, 2])))
+    return out
+
+
 def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> ArmInertials:
     """
     Return the ArmInertials of standard parameters (inverse of :func:`standard_parameters`).
@@ -86,28 +147,20 @@ def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> 
     positive definite or breaking the triangle inequality, negative friction.
     """
     count = len(joint_names)
-    mass, com, inertia = [], [], []
-    for i in range(count):
-        link = pin.Inertia.FromDynamicParameters(np.asarray(theta[10 * i:10 * i + 10], float))
-        matrix = link.inertia
-        mass.append(float(link.mass))
-        com.append(tuple(float(v) for v in link.lever))
-        inertia.append((matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[1, 1], matrix[1, 2],
-                        matrix[2, 2]))
+    mass, com, inertia = zip(*link_inertials(theta, count))
     joints = np.asarray(theta[10 * count:], float).reshape(3, count)
-    return ArmInertials(tuple(joint_names), tuple(mass), tuple(com), tuple(inertia),
+    return ArmInertials(tuple(joint_names), mass, com, inertia,
                         *(tuple(float(v) for v in row) for row in joints))
 
 
 class Regressor:
-    """The arm's full regressor Y (J, 13 J) per sample, from Pinocchio on the configuration."""
+    """The full regressor Y (J, 13 J) of a Pinocchio model, per sample."""
 
-    def __init__(self, arm: ArmConfig) -> None:
-        self.arm = arm
-        self.joint_names = tuple(arm.joint_names)
-        self.model = build_model(arm, nominal_inertials())   # Y does not depend on inertials
-        self.data = self.model.createData()
-        self.names = standard_names(self.joint_names)
+    def __init__(self, model: pin.Model) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.joint_names = tuple(model.names[1:])
+        self.names = standard_names(model)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                  sign: Optional[np.ndarray] = None) -> np.ndarray:
@@ -178,14 +231,17 @@ def base_parameters(regressor: Regressor, seed: int = BASE_SEED,
     """
     Find the base parameters of the arm's kinematics from random states (deterministic).
 
-    States uniform within the position and velocity limits, accelerations up to 10 rad/s^2
-    (any generic motion gives the same structure: it is the kinematics', not the data's).
+    States uniform within the position limits (at most +-pi), velocities up to 1 rad/s,
+    accelerations up to 10 rad/s^2: any generic motion gives the same structure, which is the
+    kinematics', not the data's.
     """
-    arm = regressor.arm
+    model = regressor.model
     rng = np.random.default_rng(seed)
-    shape = (samples, len(arm.joint_names))
-    q = rng.uniform(arm.lower, arm.upper, shape)
-    qd = rng.uniform(-1.0, 1.0, shape) * np.array(arm.velocity)
+    shape = (samples, model.nv)
+    lower = np.maximum(model.lowerPositionLimit, -math.pi)
+    upper = np.minimum(model.upperPositionLimit, math.pi)
+    q = rng.uniform(lower, upper, shape)
+    qd = rng.uniform(-1.0, 1.0, shape)
     qdd = rng.uniform(-10.0, 10.0, shape)
     stacked = regressor(q, qd, qdd).reshape(-1, len(regressor.names))
     _, r, order = scipy.linalg.qr(stacked, mode='economic', pivoting=True)
@@ -339,27 +395,31 @@ def _json(value: float) -> Optional[float]:
     return float(value) if math.isfinite(value) else None
 
 
-def fit_rigid_body(log: JointLog, arm: Optional[ArmConfig] = None, *, window: float = SG_WINDOW,
-                   order: int = SG_ORDER, gap_factor: float = GAP_FACTOR, robust: bool = False,
+def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
+                   window: float = SG_WINDOW, order: int = SG_ORDER,
+                   gap_factor: float = GAP_FACTOR, robust: bool = False,
                    consistent: bool = False,
                    progress: Optional[Callable[[float], None]] = None) -> RigidBodyFit:
     """
     Fit the whole arm's base parameters to a log of every joint (module docstring).
 
-    The log's joints must be the arm's, in any order (LogError naming them otherwise). Dropped
+    ``model``: the kinematics (:func:`arm_model` of the packaged arm by default, or
+    :func:`urdf_model`); its inertials are the prior of the consistent fit only. The log must
+    hold every joint of the model, in any order (LogError naming them otherwise). Dropped
     samples are filled as for the per-joint model. consistent=True constrains every link to be
     physical (:mod:`~arm_kinematics.identification.consistent`). LogError when the log cannot
     support the fit (too short, too few samples for the parameters).
     """
-    arm = arm or default_config()
-    names = tuple(arm.joint_names)
-    if sorted(log.joint_names) != sorted(names):
+    model = model or arm_model()
+    regressor = Regressor(model)
+    names = regressor.joint_names
+    missing = [n for n in names if n not in log.joint_names]
+    if missing:
         raise LogError(f'the rigid-body model needs every joint of the arm ({", ".join(names)}); '
-                       f'the log has {", ".join(log.joint_names)}')
+                       f'the log has no {", ".join(missing)}')
     log = fill_dropped_samples(log.select(names))
     warnings: list[str] = []
     segments = _segments(log, window, order, gap_factor, warnings)
-    regressor = Regressor(arm)
     base = base_parameters(regressor)
     total = sum(len(range(s.rows.start + s.half, s.rows.stop - s.half, s.step))
                 for s in segments)
@@ -401,9 +461,8 @@ def fit_rigid_body(log: JointLog, arm: Optional[ArmConfig] = None, *, window: fl
     condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
     standard = None
     if consistent:
-        standard = consistent_parameters(base.matrix(), theta, normal,
-                                         standard_parameters(nominal_inertials()),
-                                         np.array(arm.effort), np.array(arm.velocity))
+        standard = consistent_parameters(base.matrix(), theta, normal, model_parameters(model),
+                                         model.effortLimit, model.velocityLimit)
         theta = base.project(standard)
     settings = {'window': window, 'order': order, 'gap_factor': gap_factor, 'robust': robust,
                 'segments': len(segments)}
@@ -494,7 +553,8 @@ def _covariance(log, segments, regressor, base, order, theta, weights, huber, no
 # Prediction
 # ---------------------------------------------------------------------------------------------
 
-def predict_log(fit: RigidBodyFit, log: JointLog, arm: Optional[ArmConfig] = None) -> np.ndarray:
+def predict_log(fit: RigidBodyFit, log: JointLog,
+                model: Optional[pin.Model] = None) -> np.ndarray:
     """
     Return the predicted joint torques (N, J) [N m] at every sample of the log, joint order.
 
@@ -502,22 +562,13 @@ def predict_log(fit: RigidBodyFit, log: JointLog, arm: Optional[ArmConfig] = Non
     shorter than a window. q, qd, qdd are the fit's Savitzky-Golay estimates (qd the log's
     velocity when it has one); Coulomb friction takes the sign of qd at the sample.
     """
-    arm = arm or default_config()
     log = log.select(fit.joint_names)
-    regressor = Regressor(arm)
-    out = np.full((len(log), len(fit.joint_names)), np.nan)
+    regressor = Regressor(model or arm_model())
     settings = fit.settings
-    for rows in split_segments(log.times, settings['gap_factor']):
-        seg = make_segment(log.times[rows], rows, settings['window'], settings['order'])
-        if seg is None:
-            continue
-        smoother = savgol_kernel(seg.half, settings['order'], 0, seg.dt)
-        q, qd, qdd, *_ = _states(
-            log.position[rows], None if log.velocity is None else log.velocity[rows], None,
-            seg, smoother, full=True)
-        if log.velocity is not None:
-            qd = log.velocity[rows][seg.half:len(q) + seg.half]
-        # the instantaneous torque: friction by the sign of the velocity at the sample
-        y = regressor(q, qd, qdd)[:, :, fit.base.independent]
-        out[rows.start + seg.half:rows.stop - seg.half] = y @ fit.values
+    q, qd, qdd = sample_states(log, settings['window'], settings['order'],
+                               settings['gap_factor'])
+    out = np.full(q.shape, np.nan)
+    rows = np.all(np.isfinite(q), axis=1)
+    # the instantaneous torque: friction by the sign of the velocity at the sample
+    out[rows] = regressor(q[rows], qd[rows], qdd[rows])[:, :, fit.base.independent] @ fit.values
     return out
