@@ -37,14 +37,19 @@ import struct
 import sys
 import tempfile
 import time
-from typing import Callable, Sequence
+from typing import Callable, Optional, Sequence
 
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
+from arm_kinematics.core.urdf import arm_urdf, replace_inertials
+from arm_kinematics.identification import model_file, rigid_body as rb
+from arm_kinematics.identification.consistent import ConsistencyError
+from arm_kinematics.identification.model_file import MODELS
 from arm_kinematics.identification.per_joint import fit_log, FitResult, METHODS, torque_prediction
 from arm_kinematics.logs.joint_log import (
     BAG_VERSION, COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC,
     JOINT_STATE_TYPE, LogError, PHASE_TYPE, read_log, STORAGES, typestore)
+import numpy as np
 
 # sysid record: the command topics recorded beside the joint states, and their types.
 TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
@@ -70,17 +75,43 @@ def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> N
                              help='fit a rosbag2 (mcap, sqlite3) or CSV log')
     fit.add_argument('log', help='rosbag2 directory or file, or a .csv log')
     fit.add_argument('--joints', nargs='+', metavar='NAME', help='joints to fit (default: all)')
-    fit.add_argument('--method', choices=METHODS, default='ls',
-                     help="'ls': least squares over any motion (default); 'experiments': the "
-                          "derivation's hold / constant velocity / torque step")
+    fit.add_argument('--model', choices=MODELS, default='per-joint',
+                     help="'per-joint': the derivation's model, each joint alone (default); "
+                          "'rigid-body': the whole arm's base parameters (every joint)")
+    fit.add_argument('--method', choices=METHODS,
+                     help="per-joint: 'ls' least squares over any motion (default); "
+                          "'experiments' the derivation's hold / constant velocity / torque "
+                          'step')
     fit.add_argument('--topic', default=DEFAULT_TOPIC, help='joint-state topic in a bag')
     fit.add_argument('--effort-from-command', action='store_true',
                      help=f'take the torque from {DEFAULT_EFFORT_TOPIC} instead of effort')
     fit.add_argument('--coulomb', action='store_true', help='also fit Coulomb friction')
     fit.add_argument('--robust', action='store_true', help='Huber weighting against outliers')
+    fit.add_argument('--urdf', metavar='FILE',
+                     help="rigid-body: this URDF's kinematics instead of --config's")
+    fit.add_argument('--consistent', action='store_true',
+                     help='rigid-body: constrain every link to a physical body')
+    fit.add_argument('--save', metavar='MODEL.yaml',
+                     help='write the fitted model (for sysid predict)')
+    fit.add_argument('--urdf-out', metavar='FILE',
+                     help='with --consistent: write the URDF with the identified inertials')
+    fit.add_argument('--validate', metavar='LOG2',
+                     help='predict a second log and report the torque errors')
     fit.add_argument('--json', action='store_true', help='machine-readable output')
     fit.add_argument('--plot', metavar='PNG', help='draw measured and predicted torque')
     fit.set_defaults(run=run_fit)
+    predict = actions.add_parser('predict', parents=list(parents),
+                                 help='predict the joint torques of a log with a saved model')
+    predict.add_argument('model', metavar='MODEL.yaml', help='a model file of sysid fit --save')
+    predict.add_argument('log', help='rosbag2 directory or file, or a .csv log')
+    predict.add_argument('--csv', metavar='OUT.csv', required=True,
+                         help='write time, <joint>_effort per sample (NaN: no prediction)')
+    predict.add_argument('--json', action='store_true',
+                         help="print RMSE and RMSE/RMS per joint against the log's effort")
+    predict.add_argument('--topic', default=DEFAULT_TOPIC, help='joint-state topic in a bag')
+    predict.add_argument('--effort-from-command', action='store_true',
+                         help=f'take the torque from {DEFAULT_EFFORT_TOPIC} instead of effort')
+    predict.set_defaults(run=run_predict)
     record = actions.add_parser('record', parents=list(parents),
                                 help='record joint states and commands to a rosbag2 '
                                 '(mcap), optionally exciting the arm')
@@ -117,35 +148,145 @@ class Progress:
         self.bar.close()
 
 
-def run_fit(args: argparse.Namespace, arm) -> int:
-    """Fit a log and print the estimates."""
+def read_options(args: argparse.Namespace, arm) -> dict:
+    """Return read_log's options of --topic and --effort-from-command."""
     options = {'topic': args.topic}
     if args.effort_from_command:
         options.update(effort_topic=DEFAULT_EFFORT_TOPIC, command_joints=arm.joint_names)
+    return options
+
+
+def read_with_progress(path: str, options: dict):
+    """Read a log with a progress bar (LogError as read_log)."""
+    reading = Progress('reading')
     try:
-        reading = Progress('reading')
-        try:
-            log = read_log(args.log, progress=reading, **options)
-        finally:
-            reading.close()
+        return read_log(path, progress=reading, **options)
+    finally:
+        reading.close()
+
+
+def check_fit_options(args: argparse.Namespace) -> None:
+    """Raise UsageError for options that do not go with --model (the README's table)."""
+    rigid = args.model == 'rigid-body'
+    if rigid and args.method:
+        raise UsageError('--method applies to --model per-joint only (rigid-body is fitted by '
+                         'weighted least squares)')
+    if rigid and args.joints:
+        raise UsageError('--joints applies to --model per-joint only: rigid-body fits the '
+                         'whole arm')
+    for option, value in (('--urdf', args.urdf), ('--consistent', args.consistent)):
+        if value and not rigid:
+            raise UsageError(f'{option} applies to --model rigid-body only')
+    if args.urdf_out and not args.consistent:
+        raise UsageError('--urdf-out needs --consistent: base parameters alone do not fix '
+                         'the inertials of each link')
+
+
+def run_fit(args: argparse.Namespace, arm) -> int:
+    """Fit a log and print the estimates."""
+    check_fit_options(args)
+    options = read_options(args, arm)
+    try:
+        kinematics = None
+        if args.model == 'rigid-body':
+            kinematics = rb.urdf_model(args.urdf) if args.urdf else rb.arm_model(arm)
+        log = read_with_progress(args.log, options)
+        second = read_with_progress(args.validate, options) if args.validate else None
         fitting = Progress('fitting')
         try:
-            result = fit_log(log, method=args.method, joints=args.joints, coulomb=args.coulomb,
-                             robust=args.robust, progress=fitting)
+            if kinematics is not None:
+                result = rb.fit_rigid_body(log, kinematics, robust=args.robust,
+                                           consistent=args.consistent, progress=fitting)
+            else:
+                result = fit_log(log, method=args.method or 'ls', joints=args.joints,
+                                 coulomb=args.coulomb, robust=args.robust, progress=fitting)
         finally:
             fitting.close()
-    except LogError as error:
+        identified = model_file.from_fit(result, kinematics)
+        checked = None
+        if second is not None:
+            predicted = identified.predict(second)
+            checked = model_file.validation(
+                predicted, second.select(identified.joint_names).effort,
+                identified.joint_names)
+    except (LogError, ConsistencyError) as error:
         print(f'arm-kinematics sysid fit: {error}', file=sys.stderr)
         return EXIT_USAGE
     except (KeyError, ValueError) as error:
         raise UsageError(str(error)) from error
+    if args.save:
+        model_file.save_model(args.save, identified)
+    if args.urdf_out:
+        write_urdf(args.urdf_out, result, kinematics, args.urdf, arm)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        out = result.to_dict()
+        if checked is not None:
+            out['validation'] = {'log': args.validate, 'joints': checked}
+        print(json.dumps(out))
     else:
-        print_table(result)
+        (print_rigid_table if kinematics is not None else print_table)(result)
+        if checked is not None:
+            print_validation(args.validate, checked)
     if args.plot:
-        plot(result, log, args.plot)
+        plot(result, identified, log, args.plot)
     return EXIT_OK
+
+
+def run_predict(args: argparse.Namespace, arm) -> int:
+    """Predict the torques of a log with a model file; write the CSV (and print errors)."""
+    try:
+        identified = model_file.load_model(args.model)
+        log = read_with_progress(args.log, read_options(args, arm))
+        predicted = identified.predict(log)
+    except (LogError, model_file.ModelFileError) as error:
+        print(f'arm-kinematics sysid predict: {error}', file=sys.stderr)
+        return EXIT_USAGE
+    header = 'time,' + ','.join(f'{j}_effort' for j in identified.joint_names)
+    with open(args.csv, 'w', encoding='utf-8') as out:
+        out.write(header + '\n')
+        for t, row in zip(log.times, predicted):
+            out.write(f'{t!r},' + ','.join(repr(float(v)) for v in row) + '\n')
+    if args.json:
+        measured = log.select(identified.joint_names).effort
+        print(json.dumps({'model': identified.kind, 'log': args.log,
+                          'joints': model_file.validation(predicted, measured,
+                                                          identified.joint_names)}))
+    return EXIT_OK
+
+
+def write_urdf(path: str, result, kinematics, urdf: Optional[str], arm) -> None:
+    """Write the URDF (--urdf's, or the arm's) with the consistent fit's inertials."""
+    text = pathlib.Path(urdf).read_text() if urdf else arm_urdf(arm)
+    theta, joints = result.standard, len(result.joint_names)
+    links = dict(zip(rb.link_names(kinematics), rb.link_inertials(theta, joints)))
+    friction = np.asarray(theta[10 * joints:]).reshape(3, joints)
+    dynamics = {name: (friction[1, j], friction[2, j], friction[0, j])
+                for j, name in enumerate(result.joint_names)}
+    pathlib.Path(path).write_text(replace_inertials(text, links, dynamics))
+
+
+def print_validation(path: str, checked: dict) -> None:
+    """Print the prediction errors on a second log."""
+    print(f'validation on {path} (predicted against measured effort):')
+    for joint, e in checked.items():
+        ratio = 'n/a' if e['ratio'] is None else f'{e["ratio"]:.3%}'
+        print(f'  {joint:<12} rmse {e["rmse"]:.3g} N m, {ratio} of its RMS '
+              f'({e["rms"]:.3g} N m), {e["samples"]} samples')
+
+
+def print_rigid_table(result: rb.RigidBodyFit) -> None:
+    """Print the base parameters with standard errors, the fit per joint and warnings."""
+    consistent = ', physically consistent' if result.standard is not None else ''
+    print(f'model: rigid-body ({result.method}{consistent}), {result.base.count} base '
+          f'parameters, condition {result.condition:.3g}, {result.samples} samples')
+    for warning in result.warnings:
+        print(f'warning: {warning}')
+    for joint, rmse, r2 in zip(result.joint_names, result.rmse, result.r2):
+        print(f'{joint}: r2 {r2:.6f}, rmse {rmse:.3g} N m')
+    print('base parameters (value ± stderr: combination of standard parameters, SI):')
+    for k, (text, value, stderr) in enumerate(zip(result.base.describe(), result.values,
+                                                  result.stderr)):
+        print(f'  base_{k:<3} {value: .6g} ± {stderr:.2g}: {text}')
 
 
 def print_table(result: FitResult) -> None:
@@ -164,24 +305,33 @@ def print_table(result: FitResult) -> None:
             print(f'  warning: {warning}')
 
 
-def plot(result: FitResult, log, path: str) -> None:
+def plot(result, identified, log, path: str) -> None:
     """Write a PNG of measured and predicted torque per joint."""
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot
 
-    times, measured, predicted = torque_prediction(result, log)
-    figure, axes = pyplot.subplots(len(result.joints), 1, sharex=True, squeeze=False,
-                                   figsize=(9, 2.2 * len(result.joints)))
-    for j, fit in enumerate(result.joints):
+    if isinstance(result, FitResult):
+        times, measured, predicted = torque_prediction(result, log)
+        title = f'torque, {result.method} fit (filtered as fitted)'
+        scores = [f'r2 {fit.r2:.4f}' for fit in result.joints]
+    else:
+        times, predicted = log.times, identified.predict(log)
+        measured = log.select(identified.joint_names).effort
+        title = 'torque, rigid-body fit (predicted per sample)'
+        scores = [f'r2 {r2:.4f}' for r2 in result.r2]
+    names = identified.joint_names
+    figure, axes = pyplot.subplots(len(names), 1, sharex=True, squeeze=False,
+                                   figsize=(9, 2.2 * len(names)))
+    for j, name in enumerate(names):
         axis = axes[j][0]
         axis.plot(times, measured[:, j], label='measured', linewidth=1.0)
         axis.plot(times, predicted[:, j], label='predicted', linewidth=1.0, linestyle='--')
-        axis.set_ylabel(f'{fit.joint}\n[N m]')
-        axis.set_title(f'r2 {fit.r2:.4f}', fontsize=8, loc='right')
+        axis.set_ylabel(f'{name}\n[N m]')
+        axis.set_title(scores[j], fontsize=8, loc='right')
     axes[0][0].legend(loc='upper left', fontsize=8)
     axes[-1][0].set_xlabel('time [s]')
-    figure.suptitle(f'torque, {result.method} fit (filtered as fitted)')
+    figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=100)
     pyplot.close(figure)

@@ -127,3 +127,64 @@ def _link(name: str, towards: tuple[float, float, float],
 
 def _vector(values: tuple[float, ...]) -> str:
     return ' '.join(repr(float(v)) if isinstance(v, float) else str(v) for v in values)
+
+
+def replace_inertials(urdf: str, links: dict, joints: dict) -> str:
+    """
+    Return URDF text with identified ``<inertial>`` and ``<dynamics>`` in place of the old.
+
+    ``links`` {link: (mass [kg], COM (3,) [m], (ixx, ixy, ixz, iyy, iyz, izz) about the COM
+    [kg m^2])}, in the link frame (for a moving joint's child link, the joint's frame);
+    ``joints`` {joint: (damping [N m s/rad], friction [N m], armature [kg m^2])}. Links hung
+    on a listed link by fixed joints lose their ``<inertial>``: the identified body holds them
+    (Pinocchio merges them into it). Armature has no URDF element: a comment in the joint
+    states it. ValueError naming a link or joint the URDF does not have.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    root = ElementTree.fromstring(urdf)
+    by_name = {e.get('name'): e for e in root.findall('link')}
+    joint_elements = {e.get('name'): e for e in root.findall('joint')}
+    for name in links:
+        if name not in by_name:
+            raise ValueError(f'the URDF has no link {name!r}')
+    for name in joints:
+        if name not in joint_elements:
+            raise ValueError(f'the URDF has no joint {name!r}')
+    children: dict = {}
+    for joint in joint_elements.values():
+        if joint.get('type') == 'fixed':
+            children.setdefault(joint.find('parent').get('link'), []).append(
+                joint.find('child').get('link'))
+    merged = set()
+    stack = [c for name in links for c in children.get(name, [])]
+    while stack:
+        name = stack.pop()
+        if name not in merged and name not in links:
+            merged.add(name)
+            stack += children.get(name, [])
+    for name in merged:
+        for old in by_name[name].findall('inertial'):
+            by_name[name].remove(old)
+    for name, (mass, com, inertia) in links.items():
+        link = by_name[name]
+        for old in link.findall('inertial'):
+            link.remove(old)
+        inertial = ElementTree.Element('inertial')
+        ElementTree.SubElement(inertial, 'origin', xyz=_vector(tuple(float(v) for v in com)),
+                               rpy='0 0 0')
+        ElementTree.SubElement(inertial, 'mass', value=repr(float(mass)))
+        ElementTree.SubElement(inertial, 'inertia', **{
+            key: repr(float(v)) for key, v in zip(('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz'),
+                                                  inertia)})
+        link.insert(0, inertial)
+    for name, (damping, friction, armature) in joints.items():
+        joint = joint_elements[name]
+        for old in joint.findall('dynamics'):
+            joint.remove(old)
+        joint.append(ElementTree.Element('dynamics', damping=repr(float(damping)),
+                                         friction=repr(float(friction))))
+        joint.append(ElementTree.Comment(f' armature (rotor inertia): {float(armature)!r} '
+                                         'kg m^2 '))
+    ElementTree.indent(root, space='  ')
+    return '<?xml version="1.0"?>\n' + ElementTree.tostring(root, encoding='unicode') + '\n'

@@ -1,0 +1,42 @@
+"""
+Logs of a rigid-body arm for the identification tests: an arm off its nominal inertials.
+
+Exact Fourier motions with torques from Pinocchio's RNEA plus friction, then seeded white
+noise (a real arm is not its CAD: its masses, centres of mass, inertias and friction differ).
+"""
+
+from arm_kinematics.core.config import default_config
+from arm_kinematics.dynamics.rigid_body import nominal_inertials, RigidBodyArm
+from arm_kinematics.logs.joint_log import JointLog
+import numpy as np
+
+ARM = default_config()
+NAMES = ARM.joint_names
+NOMINAL = nominal_inertials()
+# The arm the logs come from: masses, centres of mass, inertias and friction off the nominal.
+TRUE = NOMINAL.replace(
+    mass=tuple(m * f for m, f in zip(NOMINAL.mass, (1.1, 0.9, 1.2, 0.85, 1.05))),
+    com=tuple((x + 0.01, y - 0.005, z + 0.004) for x, y, z in NOMINAL.com),
+    inertia=tuple(tuple(1.3 * v for v in row) for row in NOMINAL.inertia),
+    friction=(0.03, 0.05, 0.02, 0.01, 0.005),
+    armature=tuple(a * 1.2 for a in NOMINAL.armature))
+# The issue's noise and rate: sigma_tau 3 mN m, sigma_q 2e-5 rad, 200 Hz, 64 s of training.
+RATE, SECONDS = 200.0, 64.0
+POSITION_NOISE, EFFORT_NOISE = 2e-5, 3e-3
+PREDICTION_GOAL = 0.005       # RMSE / RMS on an unseen excitation, joints with >= 0.05 N m RMS
+CARRYING = 0.05               # [N m] RMS
+
+
+def exact_log(excitation, inertials=TRUE, *, rate=RATE, seconds=SECONDS, position_noise=0.0,
+              effort_noise=0.0, seed=0, velocity=False):
+    """Return the arm's exact response to the excitation (RNEA + friction), then noise."""
+    times = np.arange(int(round(seconds * rate))) / rate
+    q, qd, qdd = excitation.evaluate(times)
+    arm = RigidBodyArm(ARM, inertials)
+    tau = np.array([arm.inverse_dynamics(*state) + arm.friction(state[1])
+                    for state in zip(q, qd, qdd)])
+    rng = np.random.default_rng(seed)
+    noisy_q = q + position_noise * rng.standard_normal(q.shape)
+    noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
+    log = JointLog(times, NAMES, noisy_q, qd if velocity else None, noisy_tau)
+    return log, tau, qd
