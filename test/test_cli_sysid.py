@@ -52,7 +52,8 @@ def test_text_output_and_plot(capsys, tmp_path, log):
     code, out, _ = run(capsys, 'sysid', 'fit', path, '--joints', 'shoulder', '--plot', picture)
     assert code == 0
     assert out.startswith('method: ls') and 'shoulder: r2' in out and 'inertia' in out
-    assert 'elbow' not in out
+    assert 'elbow: r2' not in out and 'coupling: ' in out     # the others moved
+    assert 'cross-validated error' in out
     assert picture.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 

@@ -227,3 +227,36 @@ def test_a_model_file_that_is_not_one_is_refused(tmp_path):
         path.write_text(text)
         with pytest.raises(model_file.ModelFileError, match=match):
             model_file.load_model(path)
+
+
+def test_the_per_joint_model_warns_of_coupling_and_its_cv_error_shows_it(motions):
+    """
+    On the rigid arm the per-joint model's intervals look tight, yet it cannot predict.
+
+    It says so: a coupling warning naming the joints that moved, and a cross-validated error
+    far above the rigid-body model's on the same log; on its own plant (no coupling) the
+    cross-validated error is at the noise.
+    """
+    from arm_kinematics.identification.excitation import excitation_log
+
+    training, unseen = motions
+    log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                        seed=31)
+    result = fit_log(log)
+    assert any(w.startswith('coupling: base_yaw, shoulder') for w in result.warnings)
+    cv = np.array([fit.cv_error for fit in result.joints])
+    test_log, truth, velocity = exact_log(unseen, seed=32)
+    from arm_kinematics.identification import model_file
+    per_joint_errors, rms = prediction_errors(model_file.from_fit(result).predict(test_log),
+                                              truth, velocity)
+    plant = excitation_log(training, load_dynamics(), rate=RATE, seconds=SECONDS,
+                           effort_noise=EFFORT_NOISE, seed=33)
+    own = np.array([fit.cv_error for fit in fit_log(plant).joints])
+    print('\nper-joint model on the rigid arm: cross-validated error '
+          + ', '.join(f'{n} {c:.1%}' for n, c in zip(NAMES, cv))
+          + '; unseen excitation ' + ', '.join(f'{e:.1%}' for e in per_joint_errors)
+          + '; on its own plant ' + ', '.join(f'{c:.2%}' for c in own))
+    carrying = rms >= CARRYING
+    assert np.all(cv[carrying] > 0.02) and np.all(per_joint_errors[carrying] > 0.02)
+    plant_rms = np.sqrt(np.mean(plant.effort ** 2, axis=0))
+    assert np.all(own[plant_rms >= CARRYING] < 0.02) and np.all(own < cv)

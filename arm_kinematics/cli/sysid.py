@@ -295,7 +295,9 @@ def print_table(result: FitResult) -> None:
     for warning in result.warnings:
         print(f'warning: {warning}')
     for fit in result.joints:
-        print(f'{fit.joint}: r2 {fit.r2:.6f}, rmse {fit.rmse:.3g} N m, {fit.samples} samples')
+        cv = ('' if not math.isfinite(fit.cv_error)
+              else f', cross-validated error {fit.cv_error:.2%} of its RMS')
+        print(f'{fit.joint}: r2 {fit.r2:.6f}, rmse {fit.rmse:.3g} N m{cv}, {fit.samples} samples')
         for name, estimate in fit.parameters.items():
             if math.isfinite(estimate.value):
                 print(f'  {name:<12} {estimate.value: .6g} ± {estimate.stderr:.2g}')

@@ -82,6 +82,8 @@ MIN_STEP_SAMPLES = 5          # fewest samples in the initial-acceleration windo
 WINDOW_ROUNDING = 1e-9        # relative slack on initial_window for float stamps
 
 METHODS = ('ls', 'experiments')
+CV_FOLDS = 5                  # contiguous folds of the cross-validated error
+COUPLING_SPAN = 0.01          # [rad]: a joint spanning more moved (coupling_warning)
 DEFAULT_WINDOW_SAMPLES = 120_000  # SampleWindow: 2 min at 1 kHz
 
 
@@ -131,6 +133,7 @@ class JointFit:
     condition: float
     warnings: tuple[str, ...] = ()
     stderr_factor: float = 1.0
+    cv_error: float = math.nan
 
     def __getitem__(self, name: str) -> ParameterEstimate:
         return self.parameters[name]
@@ -144,7 +147,7 @@ class JointFit:
                         'stderr': _json(stderr)},
             r2=_json(self.r2), rmse=_json(self.rmse), samples=self.samples,
             condition=_json(self.condition), stderr_factor=_json(self.stderr_factor),
-            warnings=list(self.warnings))
+            cv_error=_json(self.cv_error), warnings=list(self.warnings))
         return out
 
 
@@ -389,7 +392,32 @@ def _fit_joint(joint: str, data: Prepared, j: int, coulomb: bool, robust: bool,
     r2 = 1.0 - np.sum(w * residual ** 2) / spread if spread > 0.0 else math.nan
     return JointFit(joint, 'ls', parameters, (q_mean, g_mean, g_stderr), float(r2),
                     float(np.sqrt(np.mean(residual ** 2))), data.samples, condition,
-                    tuple(warnings), factor)
+                    tuple(warnings), factor,
+                    _cross_validated(columns[:, chosen], tau, w, block, noise))
+
+
+def _cross_validated(columns: np.ndarray, tau: np.ndarray, w: np.ndarray, block: int,
+                     noise: np.ndarray) -> float:
+    """
+    RMSE of the filtered torque predicted on held-out stretches, over its RMS (NaN if short).
+
+    CV_FOLDS contiguous folds; each is predicted by a fit of the rest less a window's guard
+    each side (the filtered rows are correlated over a window). A model that holds has about
+    the noise's share; one that cannot hold the arm (coupling) much more, however tight its
+    intervals.
+    """
+    n, p = columns.shape
+    if n < CV_FOLDS * (p + MIN_DEGREES_OF_FREEDOM + 2 * block):
+        return math.nan
+    bounds = np.linspace(0, n, CV_FOLDS + 1).astype(int)
+    errors = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        train = np.ones(n, dtype=bool)
+        train[max(0, a - block):min(n, b + block)] = False
+        theta = _solve(columns[train], tau[train], w[train], block, noise)[0]
+        errors.append(tau[a:b] - columns[a:b] @ theta)
+    rms = math.sqrt(float(np.mean(tau ** 2)))
+    return math.sqrt(float(np.mean(np.concatenate(errors) ** 2))) / rms if rms else math.nan
 
 
 def _huber(data: Prepared, j: int, chosen: list, theta: np.ndarray, w: np.ndarray,
@@ -745,15 +773,38 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
     """
     log = fill_dropped_samples(log)
     if method == 'ls':
-        return fit_least_squares(log, joints, coulomb=coulomb, robust=robust, weights=weights,
-                                 window=window, order=order, gap_factor=gap_factor,
-                                 progress=progress)
-    if method == 'experiments':
+        result = fit_least_squares(log, joints, coulomb=coulomb, robust=robust,
+                                   weights=weights, window=window, order=order,
+                                   gap_factor=gap_factor, progress=progress)
+    elif method == 'experiments':
         if coulomb or robust or weights is not None:
             raise ValueError('coulomb, robust and weights apply to method ls only')
-        return fit_experiments(log, joints, initial_window=initial_window, window=window,
-                               order=order, gap_factor=gap_factor, progress=progress)
-    raise ValueError(f'unknown method {method!r} (use one of {", ".join(METHODS)})')
+        result = fit_experiments(log, joints, initial_window=initial_window, window=window,
+                                 order=order, gap_factor=gap_factor, progress=progress)
+    else:
+        raise ValueError(f'unknown method {method!r} (use one of {", ".join(METHODS)})')
+    warning = coupling_warning(log, [fit.joint for fit in result.joints])
+    if warning:
+        result = dataclasses.replace(result, warnings=result.warnings + (warning,))
+    return result
+
+
+def coupling_warning(log: JointLog, fitted: Sequence[str]) -> Optional[str]:
+    """
+    Return the warning that other joints moved while ``fitted`` were fitted, or None.
+
+    A joint moved when its position spans more than COUPLING_SPAN. On a real arm (a coupled
+    rigid body) their motion puts torques on each fitted joint that the per-joint model does
+    not have: they count as error, the intervals do not show it, the cv_error does.
+    """
+    moved = [name for name, column in zip(log.joint_names, log.position.T)
+             if float(np.ptp(column)) > COUPLING_SPAN]
+    if not any(set(moved) - {joint} for joint in fitted):
+        return None
+    return (f'coupling: {", ".join(moved)} moved during the fit; the per-joint model takes '
+            "each joint alone, so the torques one joint's motion puts on another (a rigid "
+            "arm's coupling) count as error its intervals do not show: compare each joint's "
+            'cv_error, or fit --model rigid-body')
 
 
 class SampleWindow:
