@@ -12,14 +12,14 @@ import math
 from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.identification import rigid_body as rb
-from arm_kinematics.identification.excitation import fourier_excitation
+from arm_kinematics.identification.excitation import fourier_excitation, whole_arm_excitation
 from arm_kinematics.identification.per_joint import fit_log
 from arm_kinematics.logs.joint_log import LogError
 import numpy as np
 import pytest
 from rigid_logs import (
-    ARM, CARRYING, EFFORT_NOISE, exact_log, NAMES, POSITION_NOISE, PREDICTION_GOAL, RATE,
-    SECONDS, TRUE)
+    ARM, CARRYING, EFFORT_NOISE, exact_log, NAMES, NOMINAL, POSITION_NOISE, PREDICTION_GOAL,
+    RATE, SECONDS, TRUE)
 
 
 @pytest.fixture(scope='module')
@@ -34,9 +34,12 @@ def base(regressor):
 
 @pytest.fixture(scope='module')
 def motions():
-    """Training and unseen excitations (different seeds), designed on the nominal arm."""
-    dynamics = load_dynamics()
-    return (fourier_excitation(ARM, dynamics, seed=1), fourier_excitation(ARM, dynamics, seed=2))
+    """
+    Return training and unseen excitations, both designed on the nominal arm.
+
+    Training: the whole arm's optimised excitation; unseen: a per-joint design.
+    """
+    return (whole_arm_excitation(seed=0), fourier_excitation(ARM, load_dynamics(), seed=2))
 
 
 def prediction_errors(predicted, truth, velocity):
@@ -260,3 +263,46 @@ def test_the_per_joint_model_warns_of_coupling_and_its_cv_error_shows_it(motions
     assert np.all(cv[carrying] > 0.02) and np.all(per_joint_errors[carrying] > 0.02)
     plant_rms = np.sqrt(np.mean(plant.effort ** 2, axis=0))
     assert np.all(own[plant_rms >= CARRYING] < 0.02) and np.all(own < cv)
+
+
+def test_the_whole_arm_excitation_keeps_every_limit_and_starts_at_rest(tmp_path):
+    """Checked on a fine grid by the rigid arm's own RNEA (the nominal arm's, as designed)."""
+    design = whole_arm_excitation(seed=3, cache=str(tmp_path))
+    again = whole_arm_excitation(seed=3, cache=str(tmp_path))           # from the cache
+    for field in ('offset', 'a', 'b'):
+        np.testing.assert_array_equal(getattr(again, field), getattr(design, field))
+    assert len(list(tmp_path.glob('excitation-*.npz'))) == 1
+    t = np.linspace(0.0, design.period, 20_000, endpoint=False)
+    q, qd, qdd = design.evaluate(t)
+    np.testing.assert_allclose(q[0], (np.array(ARM.lower) + np.array(ARM.upper)) / 2,
+                               atol=1e-12)
+    assert np.abs(qd[0]).max() < 1e-12 and np.abs(qdd[0]).max() < 1e-9
+    margin = 0.8
+    span = np.array(ARM.upper) - np.array(ARM.lower)
+    assert np.all(q >= np.array(ARM.lower) + 0.1 * span - 1e-9)
+    assert np.all(q <= np.array(ARM.upper) - 0.1 * span + 1e-9)
+    assert np.all(np.abs(qd).max(0) <= margin * np.array(ARM.velocity))
+    assert np.all(np.abs(qdd).max(0) <= 10.0 + 1e-9)
+    arm = RigidBodyArm(ARM, NOMINAL)
+    tau = np.array([arm.inverse_dynamics(*s) + arm.friction(s[1]) for s in zip(q, qd, qdd)])
+    assert np.all(np.abs(tau).max(0) <= margin * np.array(ARM.effort) * (1 + 1e-3))
+
+
+def test_each_criterion_improves_on_random_designs(regressor, base):
+    """The design minimises its criterion: better than any of its random candidates alone."""
+    def scores(design):
+        t = np.linspace(0.0, design.period, 400, endpoint=False)
+        y = regressor(*design.evaluate(t))[:, :, base.independent].reshape(-1, base.count)
+        return (np.linalg.cond(y / np.linalg.norm(y, axis=0)), np.linalg.slogdet(y.T @ y)[1])
+
+    conditioned = scores(whole_arm_excitation(seed=4, criterion='condition'))
+    unrefined = scores(whole_arm_excitation(seed=4, criterion='condition', refinements=0,
+                                            candidates=1))
+    d_optimal = scores(whole_arm_excitation(seed=4))
+    print(f'\nwhole-arm excitation: condition {conditioned[0]:.3g} (one random design '
+          f'{unrefined[0]:.3g}); d-optimal log det {d_optimal[1]:.4g} (condition '
+          f'{d_optimal[0]:.3g}), the best-conditioned {conditioned[1]:.4g}')
+    assert conditioned[0] < unrefined[0]
+    assert d_optimal[1] > conditioned[1]
+    with pytest.raises(ValueError, match='criterion'):
+        whole_arm_excitation(criterion='fastest')

@@ -171,3 +171,162 @@ def excitation_log(excitation: FourierExcitation, dynamics: Optional[ArmDynamics
     tau = tau + effort_noise * rng.standard_normal(tau.shape)
     return JointLog(times, tuple(joint_names or default_config().joint_names), q,
                     qd if velocity else None, tau)
+
+
+# ---------------------------------------------------------------------------------------------
+# The whole arm's excitation: the rigid body's base regressor, as well conditioned as can be
+# ---------------------------------------------------------------------------------------------
+
+WHOLE_ARM_CANDIDATES = 24         # random designs tried
+WHOLE_ARM_REFINEMENTS = 60        # then random perturbations of the best, kept when better
+WHOLE_ARM_STEP = 0.3              # a perturbation's size, relative to the coefficients' rms
+WHOLE_ARM_SAMPLES = 400           # samples of one period for the condition and the torque
+CACHE_VERSION = 1
+CRITERIA = ('d-optimal', 'condition')
+
+
+def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATION_HARMONICS,
+                         base_frequency: float = EXCITATION_BASE_FREQUENCY,
+                         start: Optional[Sequence[float]] = None,
+                         acceleration_limit: float = EXCITATION_ACCELERATION_LIMIT,
+                         margin: float = EXCITATION_MARGIN,
+                         candidates: int = WHOLE_ARM_CANDIDATES,
+                         refinements: int = WHOLE_ARM_REFINEMENTS,
+                         criterion: str = 'd-optimal',
+                         cache: Optional[str] = None) -> FourierExcitation:
+    """
+    Design one excitation of every joint at once for the rigid-body fit, deterministic.
+
+    ``model``: the nominal arm's Pinocchio model (``rigid_body.arm_model()`` by default, or a
+    URDF's), never a truth: its inertias and friction only bound the torque. Every design moves
+    from rest at ``start`` (default: mid-range), stays within ``margin`` of each position range,
+    velocity limit, ``acceleration_limit`` [rad/s^2] and effort limit (RNEA plus friction on
+    WHOLE_ARM_SAMPLES samples of a period, then checked on EXCITATION_CHECK_SAMPLES). It is the
+    best of ``candidates`` random designs, then of ``refinements`` perturbations of the best,
+    by ``criterion`` over a period of the base regressor Y: 'condition', the condition number
+    of Y with unit columns (Swevers), or 'd-optimal' (default), the largest det(Y^T Y), which
+    rewards amplitude as well as balance: on the packaged arm at the issue's noise it predicts
+    unseen motions better (wrist pitch 0.11-0.19 % of its torque RMS against 0.43-0.54 % for
+    the best-conditioned design; the other joints alike or better; README). ``cache``: a
+    directory where designs are kept by their inputs (designing takes about a second).
+    """
+    import hashlib
+    import pathlib
+
+    import pinocchio as pin
+
+    from arm_kinematics.identification import rigid_body as rb
+
+    if criterion not in CRITERIA:
+        raise ValueError(f'criterion must be one of {", ".join(CRITERIA)}, got {criterion!r}')
+    model = model or rb.arm_model()
+    lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
+    key = hashlib.sha256(repr((CACHE_VERSION, rb.standard_names(model), str(model),
+                               rb.model_parameters(model).tolist(), seed, harmonics,
+                               base_frequency, start.tolist(), acceleration_limit, margin,
+                               candidates, refinements, criterion)).encode()).hexdigest()[:16]
+    path = pathlib.Path(cache) / f'excitation-{key}.npz' if cache else None
+    if path is not None and path.exists():
+        saved = np.load(path)
+        return FourierExcitation(float(saved['base_frequency']), saved['offset'], saved['a'],
+                                 saved['b'])
+    regressor = rb.Regressor(model)
+    base = rb.base_parameters(regressor)
+    data = model.createData()
+    joints = model.nv
+    shrink = (1.0 - margin) / 2.0 * (upper - lower)
+    low, high = lower + shrink, upper - shrink
+    if np.any(start < low) or np.any(start > high):
+        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
+    rng = np.random.default_rng(seed)
+    harmonic = np.arange(1, harmonics + 1, dtype=float)
+    omega = 2.0 * math.pi * base_frequency * harmonic
+    t = np.linspace(0.0, 1.0 / base_frequency, WHOLE_ARM_SAMPLES, endpoint=False)
+    effort = margin * np.array(model.effortLimit)
+    velocity_limit = margin * np.array(model.velocityLimit)
+    friction = np.array(model.damping), np.array(model.friction)
+
+    def torque(design: FourierExcitation, times: np.ndarray) -> np.ndarray:
+        q, qd, qdd = design.evaluate(times)
+        return np.array([pin.rnea(model, data, *s) for s in zip(q, qd, qdd)]) + (
+            friction[0] * qd + friction[1] * np.sign(qd))
+
+    def scaled(a: np.ndarray, b: np.ndarray) -> Optional[FourierExcitation]:
+        """Return the design's largest version within every limit, or None."""
+        unit = FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
+        q, qd, qdd = unit.evaluate(t)
+        deviation = q - start
+        with np.errstate(divide='ignore', invalid='ignore'):
+            scale = np.nanmin(np.vstack([
+                np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
+                np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
+                velocity_limit / np.abs(qd).max(0),
+                acceleration_limit / np.abs(qdd).max(0)]), axis=0)
+        scale = scale * (1.0 - EXCITATION_CHECK_MARGIN)
+        # The torques couple: shrink each joint over its effort limit, the others as far as
+        # their own limits allow, until every joint is within its own.
+        for _ in range(TORQUE_BISECTIONS):
+            design = _scaled(unit, start, scale)
+            over = np.abs(torque(design, t)).max(0) / effort
+            if np.all(over <= 1.0):
+                return design
+            scale = scale * np.where(over > 1.0, 0.97 / np.sqrt(over), 1.0)
+        return None
+
+    def condition(design: Optional[FourierExcitation]) -> float:
+        """Return the criterion to minimise (inf for no design)."""
+        if design is None:
+            return math.inf
+        q, qd, qdd = design.evaluate(t)
+        y = regressor(q, qd, qdd)[:, :, base.independent].reshape(-1, base.count)
+        if criterion == 'd-optimal':
+            sign, logdet = np.linalg.slogdet(y.T @ y)
+            return -logdet if sign > 0 else math.inf
+        norms = np.linalg.norm(y, axis=0)
+        return float(np.linalg.cond(y / norms)) if np.all(norms > 0.0) else math.inf
+
+    def project(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rest at t = 0: sum_l a_jl = 0 and sum_l l b_jl = 0."""
+        a = a - a.mean(axis=1, keepdims=True)
+        b = b - np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic)
+        return a, b
+
+    best, best_condition = None, math.inf
+    for _ in range(candidates):
+        a, b = project(*rng.standard_normal((2, joints, harmonics)))
+        design = scaled(a, b)
+        value = condition(design)
+        if value < best_condition:
+            best, best_condition, unit = design, value, (a, b)
+    if best is None:
+        raise ValueError('no excitation fits the limits: the start pose needs more torque to '
+                         'hold than the effort limits allow')
+    for _ in range(refinements):
+        a, b = project(*(u + WHOLE_ARM_STEP * np.sqrt(np.mean(u ** 2))
+                         * rng.standard_normal(u.shape) for u in unit))
+        design = scaled(a, b)
+        value = condition(design)
+        if value < best_condition:
+            best, best_condition, unit = design, value, (a, b)
+    # Peaks between the coarse samples: shrink to the fine grid's (scaling keeps rest at 0).
+    fine = np.linspace(0.0, 1.0 / base_frequency, EXCITATION_CHECK_SAMPLES, endpoint=False)
+    q, qd, qdd = best.evaluate(fine)
+    deviation = q - start
+    with np.errstate(divide='ignore', invalid='ignore'):
+        ratio = np.nanmin(np.vstack([
+            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
+            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
+            velocity_limit / np.abs(qd).max(0), acceleration_limit / np.abs(qdd).max(0)]),
+            axis=0)
+    best = _scaled(best, start, np.minimum(ratio, 1.0) * (1.0 - EXCITATION_CHECK_MARGIN))
+    for _ in range(TORQUE_BISECTIONS):
+        peak = np.abs(torque(best, fine)).max(0)
+        if np.all(peak <= effort):
+            break
+        best = _scaled(best, start, np.full(joints, 0.99))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, base_frequency=best.base_frequency, offset=best.offset, a=best.a,
+                 b=best.b)
+    return best
