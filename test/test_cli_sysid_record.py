@@ -14,7 +14,11 @@ import time
 
 from arm_kinematics.cli import main as cli
 from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
+from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
+from arm_kinematics.dynamics.rigid_body import load_true_inertials, RigidBodyArm
+from arm_kinematics.identification.filters import sample_states
+from arm_kinematics.identification.model_file import load_model
 from arm_kinematics.logs.joint_log import read_log
 from arm_kinematics.ros.child import Child
 import numpy as np
@@ -66,17 +70,42 @@ def topics(path):
         return {c.topic: c.msgcount for c in reader.connections}
 
 
-def test_record_excites_the_mock_into_a_single_mcap_file_that_fits_its_truth(
-        capsys, tmp_path, mock):
-    out = tmp_path / 'run.mcap'
-    code, _, err = run(capsys, 'sysid', 'record', out, '--excite', '--timeout', DEADLINE_S)
+def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_truth(
+        capsys, tmp_path):
+    """
+    The whole arm's excitation on the mock's rigid body (its default plant), then fitted.
+
+    The rigid-body fit of the recording predicts the mock's true torque: RNEA of its truth
+    (config/mock_hardware.yaml) plus friction, at the states of the recording.
+    """
+    mock = Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p',
+                      'real_time_factor:=10.0')
+    try:
+        out = tmp_path / 'run.mcap'
+        code, _, err = run(capsys, 'sysid', 'record', out, '--excite', '--timeout', DEADLINE_S)
+    finally:
+        mock.stop()
     assert code == 0, err
     assert out.is_file() and list(tmp_path.iterdir()) == [out]      # no staging left
     log = read_log(out)
     assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
     assert abs(np.sum(log.phase == 'excitation') - 2000) <= 5       # two 10 s periods
     assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1
-    assert_fits_the_truth(capsys, out)
+    saved = tmp_path / 'model.yaml'
+    code, out_text, err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',
+                              saved)
+    assert code == 0, err
+    predicted = load_model(saved).predict(log)
+    truth = RigidBodyArm(default_config(), load_true_inertials())
+    q, qd, qdd = sample_states(log)
+    rows = np.all(np.isfinite(predicted), axis=1) & np.all(np.abs(qd) > 1e-2, axis=1)
+    true = np.array([truth.inverse_dynamics(*s) + truth.friction(s[1])
+                     for s in zip(q[rows], qd[rows], qdd[rows])])
+    error = np.sqrt(np.mean((predicted[rows] - true) ** 2, axis=0))
+    rms = np.sqrt(np.mean(true ** 2, axis=0))
+    print(f'\nrecorded excitation, rigid-body fit against the truth: RMSE / RMS '
+          + ', '.join(f'{e:.3%}' for e in error / rms))
+    assert np.all((error / rms)[rms > 0.05] < 0.01), error / rms
 
 
 def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):

@@ -1,12 +1,21 @@
 """
-``arm-kinematics sysid``: identify each joint's I, B and G from a log, or record one.
+``arm-kinematics sysid``: identify the arm's dynamics from a log, predict with it, or record one.
 
-``sysid fit LOG`` reads a rosbag2 (mcap or sqlite3; a directory or a file) or a CSV log and
-prints per joint ``inertia`` [kg m^2], ``damping`` [N m s/rad], ``gravity_cos`` and
-``gravity_sin`` [N m] (and ``coulomb`` [N m] with ``--coulomb``), each with its standard error,
-plus ``r2``, ``rmse`` [N m] and ``samples``. ``--json`` prints the same as one JSON object;
-``--plot out.png`` draws measured against predicted torque per joint. A bad log exits 2 with a
-message naming the problem; nothing partial is printed.
+``sysid fit LOG`` reads a rosbag2 (mcap or sqlite3; a directory or a file) or a CSV log. With
+``--model per-joint`` (the default, the derivation's model) it prints per joint ``inertia`` [kg
+m^2], ``damping`` [N m s/rad], ``gravity_cos`` and ``gravity_sin`` [N m] (and ``coulomb`` [N m]
+with ``--coulomb``), each with its standard error, plus ``r2``, ``rmse`` [N m], the
+cross-validated error and ``samples``, and a ``coupling:`` warning when other joints moved.
+With ``--model rigid-body`` it fits the whole arm (every joint; the kinematics of ``--config``
+or ``--urdf``) and prints its base parameters with standard errors and what each combines, the
+condition number and r2, rmse per joint; ``--consistent`` constrains every link to a physical
+body and ``--urdf-out`` then writes the URDF with the identified inertials. ``--save M.yaml``
+writes the model, ``--validate LOG2`` predicts a second log and prints the torque error per
+joint. ``--json`` prints the same as one JSON object; ``--plot out.png`` draws measured against
+predicted torque per joint. ``sysid predict M.yaml LOG --csv OUT.csv`` writes the predicted
+torque of every sample (``time,<joint>_effort,...``; NaN where no acceleration can be formed),
+``--json`` the error against the log's effort. A bad log, model file or URDF, or options that
+do not go with the model, exit 2 with a message naming the problem; nothing partial is printed.
 
 ``sysid record OUT`` records the joint states (``--topic``, default ``/joint_states``), the
 ros2_control commands (``/forward_position_controller/commands``,
@@ -18,10 +27,11 @@ stream (its stamps, so simulated seconds under sim time); without it Ctrl-C stop
 writes the bag whole. ``--excite`` first plays the Fourier excitation from the arm's pose over
 ``joint_trajectory_controller/joint_trajectory``, whole periods filling S (two without
 ``--seconds``, and then the recording ends with it), labelled ``excitation`` on
-``/sysid/phase``; its torque is kept within the limits by the packaged model
-(config/mock_hardware.yaml). Exit 0 done, 1 no joint state within ``--timeout`` s (nothing is
-written), the stream stopping for that long (what came is written) or nobody taking the
-excitation, 2 bad arguments or an existing OUT.
+``/sysid/phase``: the whole arm's excitation
+(:func:`~arm_kinematics.identification.excitation.whole_arm_excitation`), its torque kept within
+the limits by the nominal arm of ``--config`` (its inertials), never a truth. Exit 0 done, 1
+no joint state within ``--timeout`` s (nothing is written), the stream stopping for that long
+(what came is written) or nobody taking the excitation, 2 bad arguments or an existing OUT.
 """
 
 from __future__ import annotations
@@ -516,7 +526,7 @@ def follow_stream(ros, recorder: BagRecorder, args: argparse.Namespace,
 def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     """Send the Fourier excitation from the arm's pose; returns its plan."""
     from arm_kinematics.identification import experiments
-    from arm_kinematics.identification.excitation import fourier_excitation
+    from arm_kinematics.identification.excitation import default_cache, whole_arm_excitation
     from arm_kinematics.ros.common import COMMAND_QOS
     from arm_kinematics.ros.messages import trajectory_message
     from trajectory_msgs.msg import JointTrajectory
@@ -526,7 +536,8 @@ def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
         raise RecordError(f'the joint states on {args.topic} do not name every joint of the '
                           f'arm ({", ".join(arm.joint_names)})')
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as worker:   # keep spinning
-        designing = worker.submit(fourier_excitation, arm, seed=args.seed, start=start)
+        designing = worker.submit(whole_arm_excitation, rb.arm_model(arm), seed=args.seed,
+                                  start=start, cache=default_cache())
         follow_stream(ros, recorder, args, designing.done)
     try:
         design = designing.result()

@@ -185,6 +185,14 @@ CACHE_VERSION = 1
 CRITERIA = ('d-optimal', 'condition')
 
 
+def default_cache() -> str:
+    """Return the directory designed excitations are kept in ($XDG_CACHE_HOME/arm_kinematics)."""
+    import os
+
+    root = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return os.path.join(root, 'arm_kinematics')
+
+
 def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATION_HARMONICS,
                          base_frequency: float = EXCITATION_BASE_FREQUENCY,
                          start: Optional[Sequence[float]] = None,
