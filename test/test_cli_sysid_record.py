@@ -13,8 +13,8 @@ import subprocess
 import time
 
 from arm_kinematics.cli import main as cli
-from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
 from arm_kinematics.core.config import default_config
+from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.rigid_body import load_true_inertials, RigidBodyArm
 from arm_kinematics.identification.filters import sample_states
@@ -103,7 +103,7 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
                      for s in zip(q[rows], qd[rows], qdd[rows])])
     error = np.sqrt(np.mean((predicted[rows] - true) ** 2, axis=0))
     rms = np.sqrt(np.mean(true ** 2, axis=0))
-    print(f'\nrecorded excitation, rigid-body fit against the truth: RMSE / RMS '
+    print('\nrecorded excitation, rigid-body fit against the truth: RMSE / RMS '
           + ', '.join(f'{e:.3%}' for e in error / rms))
     assert np.all((error / rms)[rms > 0.05] < 0.01), error / rms
 
