@@ -14,7 +14,7 @@ from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.identification import rigid_body as rb
 from arm_kinematics.identification.excitation import fourier_excitation, whole_arm_excitation
 from arm_kinematics.identification.per_joint import fit_log
-from arm_kinematics.logs.joint_log import LogError
+from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pytest
 from rigid_logs import (
@@ -306,3 +306,31 @@ def test_each_criterion_improves_on_random_designs(regressor, base):
     assert d_optimal[1] > conditioned[1]
     with pytest.raises(ValueError, match='criterion'):
         whole_arm_excitation(criterion='fastest')
+
+
+@pytest.mark.slow
+def test_the_95_percent_intervals_cover_the_truth_in_95_percent_of_repetitions():
+    """
+    Pooled over the base parameters, the 95 % intervals cover the truth 95 +- 3 % of the time.
+
+    The issue's check: 200 seeded noisy repetitions of one motion, simulated once, the noise
+    redrawn.
+    """
+    design = whole_arm_excitation(seed=0)
+    clean, torque, _ = exact_log(design)
+    true = None
+    z = []
+    for k in range(200):
+        rng = np.random.default_rng(1000 + k)
+        log = JointLog(clean.times, clean.joint_names,
+                       clean.position + POSITION_NOISE * rng.standard_normal(torque.shape),
+                       None, torque + EFFORT_NOISE * rng.standard_normal(torque.shape))
+        fit = rb.fit_rigid_body(log)
+        if true is None:
+            true = fit.base.project(rb.standard_parameters(TRUE))
+        z.append((fit.values - true) / fit.stderr)
+    z = np.array(z)
+    coverage = float(np.mean(np.abs(z) <= rb.Z95))
+    print(f'\n95 % intervals of {z.shape[1]} base parameters over {len(z)} repetitions: '
+          f'coverage {coverage:.1%}, mean z {z.mean():+.3f}, std z {z.std():.3f}')
+    assert 0.92 <= coverage <= 0.98
