@@ -6,9 +6,8 @@ noise (a real arm is not its CAD: its masses, centres of mass, inertias and fric
 """
 
 from arm_kinematics.core.config import default_config
-from arm_kinematics.dynamics.rigid_body import nominal_inertials, RigidBodyArm
-from arm_kinematics.logs.joint_log import JointLog
-import numpy as np
+from arm_kinematics.dynamics.rigid_body import nominal_inertials
+from arm_kinematics.identification.excitation import rigid_body_log
 
 ARM = default_config()
 NAMES = ARM.joint_names
@@ -29,14 +28,8 @@ CARRYING = 0.05               # [N m] RMS
 
 def exact_log(excitation, inertials=TRUE, *, rate=RATE, seconds=SECONDS, position_noise=0.0,
               effort_noise=0.0, seed=0, velocity=False):
-    """Return the arm's exact response to the excitation (RNEA + friction), then noise."""
-    times = np.arange(int(round(seconds * rate))) / rate
-    q, qd, qdd = excitation.evaluate(times)
-    arm = RigidBodyArm(ARM, inertials)
-    tau = np.array([arm.inverse_dynamics(*state) + arm.friction(state[1])
-                    for state in zip(q, qd, qdd)])
-    rng = np.random.default_rng(seed)
-    noisy_q = q + position_noise * rng.standard_normal(q.shape)
-    noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
-    log = JointLog(times, NAMES, noisy_q, qd if velocity else None, noisy_tau)
-    return log, tau, qd
+    """Return (log, true torque, true velocity) of the arm's exact response, then noise."""
+    log, tau = rigid_body_log(excitation, inertials, ARM, rate=rate, seconds=seconds,
+                              position_noise=position_noise, effort_noise=effort_noise,
+                              velocity=velocity, seed=seed)
+    return log, tau, excitation.evaluate(log.times)[1]

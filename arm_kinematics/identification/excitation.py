@@ -338,3 +338,29 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
         np.savez(path, base_frequency=best.base_frequency, offset=best.offset, a=best.a,
                  b=best.b)
     return best
+
+
+def rigid_body_log(excitation: FourierExcitation, inertials, arm: Optional[ArmConfig] = None,
+                   *, rate: float = 1000.0, seconds: float = 60.0,
+                   position_noise: float = 0.0, effort_noise: float = 0.0,
+                   velocity: bool = False, seed: int = 0) -> tuple[JointLog, np.ndarray]:
+    """
+    Return the rigid arm's exact response to the excitation as a log, and its true torque.
+
+    Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, the torque by
+    Pinocchio's RNEA of ``inertials`` (an ArmInertials) plus B qd + Fc sign(qd); then seeded
+    white noise on q [rad] and the torque [N m]. Returns (log, noiseless torque (N, J)).
+    """
+    from arm_kinematics.dynamics.rigid_body import RigidBodyArm
+
+    arm = arm or default_config()
+    times = np.arange(int(round(seconds * rate))) / rate
+    q, qd, qdd = excitation.evaluate(times)
+    body = RigidBodyArm(arm, inertials)
+    tau = np.array([body.inverse_dynamics(*state) for state in zip(q, qd, qdd)])
+    tau += body.friction(qd)
+    rng = np.random.default_rng(seed)
+    noisy_q = q + position_noise * rng.standard_normal(q.shape)
+    noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
+    return JointLog(times, tuple(arm.joint_names), noisy_q, qd if velocity else None,
+                    noisy_tau), tau

@@ -417,7 +417,7 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     if missing:
         raise LogError(f'the rigid-body model needs every joint of the arm ({", ".join(names)}); '
                        f'the log has no {", ".join(missing)}')
-    log = fill_dropped_samples(log.select(names))
+    log = fill_dropped_samples(log if log.joint_names == names else log.select(names))
     warnings: list[str] = []
     segments = _segments(log, window, order, gap_factor, warnings)
     base = base_parameters(regressor)
