@@ -126,7 +126,6 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
     ratio = float(np.max(errors(consistent)[carrying] / free[carrying]))
     rows.append(('rigid-body --consistent, 64 s at 200 Hz', wall, cpu,
                  f'error / unconstrained <= {ratio:.3f}; goal <= 1.2 {_met(ratio <= 1.2)}'))
-    del log, test
     long_log, _ = rigid_body_log(design, truth, rate=1000.0, seconds=600.0, seed=13, **noise)
     tracemalloc.start()
     wall, cpu, _ = best_of(lambda: rb.fit_rigid_body(long_log), 1)
@@ -141,7 +140,7 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
 
 
 def rigid_truth():
-    """The benchmark's arm: the nominal one with masses, COMs, inertias, friction changed."""
+    """Return the benchmark's arm: the nominal one, masses, COMs, inertias, friction changed."""
     from arm_kinematics.dynamics.rigid_body import nominal_inertials
 
     nominal = nominal_inertials()
