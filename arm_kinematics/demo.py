@@ -12,14 +12,20 @@ Then it identifies the arm: a fresh mock in simulated time (10x real time) and s
 whose ``/sysid/run_experiments`` drives the arm through the derivation's three experiments and
 a Fourier excitation, and prints each joint's I, B and G by both methods beside the mock's true
 values (read from the running mock) and the derivation's figures.
+
+Last, the whole arm: ``sysid record --excite`` records the optimised excitation and an unseen
+one on the rigid-body mock, and a table shows how well the per-joint and the rigid-body model,
+both fitted on the first, predict the torque of the second.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import pathlib
 import signal
 import sys
+import tempfile
 import time
 from typing import Optional, Sequence
 
@@ -51,6 +57,11 @@ IDENTIFICATION_NODES = (
     ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
     ('sysid_node', ('-p', 'use_sim_time:=true')),
 )
+WHOLE_ARM_NODES = (
+    ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
+)
+# Seeds of the whole arm's excitation: the one fitted, the unseen one predicted.
+WHOLE_ARM_SEEDS = (0, 7)
 # The joint the derivation identifies.
 IDENTIFIED_JOINT = 'shoulder'
 # Wall time the experiments may take [s] (about 10 s at 10x real time).
@@ -237,6 +248,53 @@ def identify_the_arm(ros: RosSession) -> int:
     return 0
 
 
+def identify_the_whole_arm(ros: RosSession) -> int:
+    """
+    Identify the whole arm on the rigid-body mock, then predict a motion it has not seen.
+
+    ``sysid record --excite`` plays the whole arm's optimised excitation (two periods, sim
+    time) into a bag, then another design into a second bag; both models are fitted on the
+    first and predict the torque of the second. Prints the error of each per joint. 1 on
+    failure.
+    """
+    from arm_kinematics.cli import main as cli
+    from arm_kinematics.identification import rigid_body as rb
+    from arm_kinematics.identification.model_file import from_fit, validation
+    from arm_kinematics.identification.per_joint import fit_log
+    from arm_kinematics.logs.joint_log import LogError, read_log
+
+    print('\nthe whole arm: sysid record --excite plays the optimised excitation on the '
+          'rigid-body mock (sim time, 10x), then an unseen one; each model fitted on the first '
+          'predicts the second', flush=True)
+    with tempfile.TemporaryDirectory() as folder:
+        paths = [pathlib.Path(folder) / f'{name}.mcap' for name in ('train', 'unseen')]
+        for path, seed in zip(paths, WHOLE_ARM_SEEDS):
+            code = cli.main(['sysid', 'record', str(path), '--excite', '--seed', str(seed),
+                             '--timeout', str(START_TIMEOUT_S)])
+            if code != 0:
+                print(f'demo: sysid record --excite exited with {code}', file=sys.stderr)
+                return 1
+        try:
+            train, unseen = (read_log(path) for path in paths)
+            rigid = rb.fit_rigid_body(train)
+            models = {'per joint': from_fit(fit_log(train)), 'rigid body': from_fit(rigid)}
+            checked = {name: validation(model.predict(unseen), unseen.effort,
+                                        unseen.joint_names) for name, model in models.items()}
+        except LogError as error:
+            print(f'demo: {error}', file=sys.stderr)
+            return 1
+    print(f'{"joint":<12} {"torque RMS [N m]":>17}   error on the unseen motion (RMSE / RMS)')
+    print(f'{"":<12} {"":>17}   {"per joint":>10} {"rigid body":>11}')
+    for joint in unseen.joint_names:
+        rows = [checked[name][joint] for name in ('per joint', 'rigid body')]
+        print(f'{joint:<12} {rows[0]["rms"]:>17.3f}   {rows[0]["ratio"]:>10.2%} '
+              f'{rows[1]["ratio"]:>11.2%}')
+    print(f'(rigid body: {rigid.base.count} base parameters, condition {rigid.condition:.3g}; '
+          "per joint: the derivation's model by least squares, each joint alone, which warns "
+          'of the coupling it cannot hold)')
+    return 0
+
+
 def run_with(nodes, job) -> int:
     """Start ``nodes``, run ``job(ros)``, stop them; returns the failures counted."""
     children = [Child.node(name, *args) for name, args in nodes]
@@ -265,6 +323,7 @@ def main() -> int:
     try:
         failures = run_with(NODES, move_the_arm)
         failures += run_with(IDENTIFICATION_NODES, identify_the_arm)
+        failures += run_with(WHOLE_ARM_NODES, identify_the_whole_arm)
     except KeyboardInterrupt:
         return 1
     print('demo: done' if not failures else f'demo: {failures} problem(s)')
