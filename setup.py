@@ -15,6 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/rviz', glob('rviz/*.rviz')),
         ('share/' + PACKAGE + '/msg_examples', glob('msg_examples/*.yaml')),
         ('share/' + PACKAGE + '/msg_examples/mock_log', glob('msg_examples/mock_log/*')),
     ],

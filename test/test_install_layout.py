@@ -26,7 +26,7 @@ def test_package_in_ament_index():
     assert Path(get_package_share_directory(PACKAGE)) == prefix / 'share' / PACKAGE
 
 
-@pytest.mark.parametrize('name', ['package.xml', 'config/arm.yaml'])
+@pytest.mark.parametrize('name', ['package.xml', 'config/arm.yaml', 'rviz/arm.rviz'])
 def test_share_file_installed(name):
     installed = Path(get_package_share_directory(PACKAGE)) / name
     assert installed.is_file()
