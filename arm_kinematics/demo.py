@@ -9,9 +9,9 @@ to settle, and prints the target, the joint solution ik_node commanded, and fk_n
 with its reason and nothing moves.
 
 Then it identifies the arm: a fresh mock in simulated time (10x real time) and sysid_node,
-whose ``/sysid/run_experiments`` drives the arm through the derivation's three experiments and
-a Fourier excitation, and prints each joint's I, B and G by both methods beside the mock's true
-values (read from the running mock) and the derivation's figures.
+whose ``/sysid/run_experiments`` action drives the arm through the derivation's three
+experiments and a Fourier excitation, and prints each joint's I, B and G by both methods
+beside the mock's true values (read from the running mock) and the derivation's figures.
 
 Last, the whole arm: ``sysid record --excite`` records the optimised excitation and an unseen
 one on the rigid-body mock, and a table shows how well the per-joint and the rigid-body model,
@@ -30,13 +30,14 @@ import time
 from typing import Optional, Sequence
 
 from arm_kinematics.core.config import ConfigError, default_config
-from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_SERVICE
+from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_ACTION
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.mock_truth import read_truth
 from arm_kinematics.ros.session import ClientTimeout, RosSession
-from arm_kinematics_interfaces.srv import RunExperiments, SolveIK
+from arm_kinematics_interfaces.action import RunExperiments
+from arm_kinematics_interfaces.srv import SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from std_msgs.msg import Float64MultiArray
 
@@ -149,7 +150,7 @@ class ComparisonRow:
         return ((self.experiments - self.true) / scale, (self.least_squares - self.true) / scale)
 
 
-def comparison_rows(response: RunExperiments.Response, truth: ArmDynamics,
+def comparison_rows(response: RunExperiments.Result, truth: ArmDynamics,
                     joint_names: Optional[Sequence[str]] = None) -> list[ComparisonRow]:
     """
     Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
@@ -230,10 +231,13 @@ def identify_the_arm(ros: RosSession) -> int:
     """
     print('\nidentification: sysid_node drives the rigid-body mock (sim time, 10x) through the '
           "derivation's experiments, the shoulder alone, the other joints held", flush=True)
-    response = ros.call(ros.client(RunExperiments, SYSID_RUN_SERVICE),
-                        RunExperiments.Request(joints=[IDENTIFIED_JOINT]), IDENTIFY_TIMEOUT_S)
-    if not response.success:
-        print(f'identification failed: {response.message}')
+    answer = ros.call_action(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
+                             RunExperiments.Goal(joints=[IDENTIFIED_JOINT]),
+                             timeout=IDENTIFY_TIMEOUT_S)
+    response = answer.result if answer is not None else None
+    if response is None or not response.success:
+        print('identification failed: '
+              + (response.message if response else 'goal rejected (a run is going on)'))
         return 1
     try:
         truth = read_truth(ros, default_config()).per_joint(default_config())

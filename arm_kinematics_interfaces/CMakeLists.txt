@@ -3,6 +3,7 @@ project(arm_kinematics_interfaces)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(action_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(std_msgs REQUIRED)
@@ -12,10 +13,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SolvePoseIK.srv"
   "srv/ComputeFK.srv"
   "srv/FitDynamics.srv"
-  "srv/RunExperiments.srv"
   "msg/JointEstimate.msg"
   "msg/DynamicsEstimates.msg"
-  DEPENDENCIES geometry_msgs sensor_msgs std_msgs
+  "action/RunExperiments.action"
+  DEPENDENCIES action_msgs geometry_msgs sensor_msgs std_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

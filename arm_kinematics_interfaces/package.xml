@@ -3,13 +3,14 @@
 <package format="3">
   <name>arm_kinematics_interfaces</name>
   <version>0.1.0</version>
-  <description>Service and message definitions of arm_kinematics (IK, FK, system identification).</description>
+  <description>Service, action and message definitions of arm_kinematics (IK, FK, system identification).</description>
   <maintainer email="maintainers@arm-kinematics.dev">arm_kinematics maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>action_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>std_msgs</depend>

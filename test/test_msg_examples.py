@@ -6,8 +6,8 @@ from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.joint_state import select_positions
 from arm_kinematics.ros.messages import set_message_fields
-from arm_kinematics_interfaces.srv import (
-    ComputeFK, FitDynamics, RunExperiments, SolveIK, SolvePoseIK)
+from arm_kinematics_interfaces.action import RunExperiments
+from arm_kinematics_interfaces.srv import ComputeFK, FitDynamics, SolveIK, SolvePoseIK
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -20,7 +20,7 @@ TYPES = {
     'solve_ik_pose_request.yaml': SolvePoseIK.Request,
     'compute_fk_request.yaml': ComputeFK.Request,
     'fit_dynamics_request.yaml': FitDynamics.Request,
-    'run_experiments_request.yaml': RunExperiments.Request,
+    'run_experiments_goal.yaml': RunExperiments.Goal,
     'joint_state.yaml': JointState,
 }
 

@@ -4,17 +4,19 @@ sysid_node over real DDS: experiments on the mock, live estimates, fits of logs,
 The mock runs in simulated time at REAL_TIME_FACTOR (the sysid node in sim time too): in the
 harness, or for the long runs as its own process (in the test's process its physics would hold
 the interpreter lock against the node's worker threads). Its true dynamics are read back over
-DDS from its read-only ``dynamics.*`` parameters. The figures the
-experiments test prints (pytest -s) are the ones quoted in the sysid reports.
+DDS from its read-only ``dynamics.*`` parameters. The experiments are an action, sent by the
+probe node (RosSession.send_goal, call_action). The figures the experiments test prints
+(pytest -s) are the ones quoted in the sysid reports.
 """
 
 import math
 import pathlib
 import signal
 
+from action_msgs.msg import GoalStatus
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import (
-    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_SERVICE,
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
     TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.simulation import ControlMode
@@ -22,21 +24,22 @@ from arm_kinematics.identification import experiments as ex
 from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
 from arm_kinematics.identification.per_joint import fit_log, INITIAL_WINDOW
 from arm_kinematics.logs.joint_log import read_log, write_bag
-from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS, MockHardware
+from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS
 from arm_kinematics.nodes.sysid_node import (
     ESTIMATES_QOS, PARAMETERS, SysIdNode)
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics.ros.messages import trajectory_message
 from arm_kinematics.ros.mock_truth import read_truth
+from arm_kinematics_interfaces.action import RunExperiments
 from arm_kinematics_interfaces.msg import DynamicsEstimates
-from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
+from arm_kinematics_interfaces.srv import FitDynamics
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import Parameter
-from ros_harness import DEADLINE_S
+from ros_harness import DEADLINE_S, mock_arguments, start_mock
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
@@ -45,7 +48,6 @@ pytestmark = pytest.mark.ros
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
-REAL_TIME_FACTOR = 10.0
 RUN_DEADLINE_S = 20 * DEADLINE_S      # a whole run of the experiments (about 45 s simulated)
 # The issue's noise: sigma_theta, and the velocity's and torque's.
 NOISE = {'noise_position': 1e-4, 'noise_velocity': 1e-3, 'noise_effort': 1e-3}
@@ -60,31 +62,16 @@ PHASES = (['hold', ''] * 3 + ['velocity', ''] * 2 + ['torque_step', ''] * 2
           + ['excitation', ''])
 
 
-# The per-joint identification is checked on the plant it models exactly, the per-joint one;
-# on the rigid body only a joint moving alone is that model (test_the_derivations_protocol...).
-PLANT = {'dynamics.model': 'per_joint'}
-
-
-def start_mock(ros, **parameters):
-    """Start mock_hardware in simulated time at REAL_TIME_FACTOR (the per-joint plant)."""
-    parameters = {'use_sim_time': True, 'real_time_factor': REAL_TIME_FACTOR, **PLANT,
-                  **parameters}
-    return ros.add_node(MockHardware, parameter_overrides=[
-        Parameter(name, value=value) for name, value in parameters.items()])
-
-
-def mock_arguments(**parameters):
-    """--ros-args of the installed mock_hardware in sim time at REAL_TIME_FACTOR (per joint)."""
-    parameters = {'use_sim_time': 'true', 'real_time_factor': REAL_TIME_FACTOR, **PLANT,
-                  **parameters}
-    return [a for name, value in parameters.items() for a in ('-p', f'{name}:={value}')]
-
-
 def start_sysid(ros, **parameters):
     """Start sysid_node in the harness, in sim time, fitting on the timer only when asked."""
     parameters = {'use_sim_time': True, 'publish_period': 0.0, **parameters}
     return ros.add_node(SysIdNode, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
+
+
+def changes(values: list) -> list:
+    """Return ``values`` without repeats in a row (the phases a feedback stream went through)."""
+    return [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
 
 
 def true_dynamics(ros) -> ArmDynamics:
@@ -124,22 +111,32 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     Both tables against the truth, noiseless and with the issue's noise, at 100 Hz.
 
     The bag written is the recording: fitting it again gives the same experiments table, and
-    the phases announced on sysid/phase came in the schedule's order.
+    the phases announced on sysid/phase and in the goal's feedback came in the schedule's
+    order, the feedback's progress growing to 1.
     """
     mock = Child.node('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
     try:
         start_sysid(ros)
         phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
-        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
+        feedback = []
         bag = tmp_path / 'run'
-        response = ros.call(client, RunExperiments.Request(
-            excitation=True, record_path=str(bag)), timeout=RUN_DEADLINE_S)
+        answer = ros.call_action(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
+                                 RunExperiments.Goal(excitation=True, record_path=str(bag)),
+                                 feedback.append, RUN_DEADLINE_S)
+        response = answer.result
         assert response.success, response.message
         truth = true_dynamics(ros)
     finally:
         mock.stop()           # its own clean exit is test_mock_hardware's to check
+    assert answer.status == GoalStatus.STATUS_SUCCEEDED
     assert ros.spin_until(lambda: len(phases) >= len(PHASES))
     assert [p.data for p in phases] == PHASES
+    assert ros.spin_until(lambda: feedback and feedback[-1].progress == 1.0)
+    assert changes([f.phase for f in feedback]) == [''] + PHASES
+    for field in ('progress', 'elapsed', 'samples'):
+        values = [getattr(f, field) for f in feedback]
+        assert values == sorted(values), field
+    assert len(feedback) > len(PHASES) and feedback[-1].samples > 1000   # periodic ones too
     assert [j.joint_name for j in response.experiments.joints] == NAMES
     assert response.experiments.method == 'experiments'
     assert response.least_squares.method == 'ls'
@@ -180,9 +177,9 @@ def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_should
     mock = Child.node('mock_hardware', *mock_arguments(**{'dynamics.model': 'rigid_body'}))
     try:
         start_sysid(ros)
-        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
-        response = ros.call(client, RunExperiments.Request(joints=['shoulder']),
-                            timeout=RUN_DEADLINE_S)
+        response = ros.call_action(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
+                                   RunExperiments.Goal(joints=['shoulder']),
+                                   timeout=RUN_DEADLINE_S).result
         assert response.success, response.message
         truth = read_truth(ros, ARM).per_joint(ARM)
     finally:
@@ -304,27 +301,76 @@ def test_parameters_are_validated_with_reasons(ros, name, value, words):
     assert node.timer is not None and node.timer.timer_period_ns == 500_000_000
 
 
-def test_run_experiments_refuses_what_it_cannot_do(ros, tmp_path):
+def aborted_with(answer, words: str) -> bool:
+    """Return whether a goal ended aborted, success=false, its message naming ``words``."""
+    result = answer.result
+    return (answer.status == GoalStatus.STATUS_ABORTED and not result.success
+            and words in result.message)
+
+
+def test_run_experiments_aborts_what_it_cannot_do_with_the_reason(ros, tmp_path):
     node = start_sysid(ros, sample_timeout=0.5)
-    client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
+    client = ros.action_client(RunExperiments, SYSID_RUN_ACTION)
     tmp_path.joinpath('taken').mkdir()
-    for request, words in [
-            (RunExperiments.Request(joints=['shoulder', 'gripper']),
-             'unknown joint(s) gripper'),
-            (RunExperiments.Request(record_path=str(tmp_path / 'taken')), 'exists already'),
-            (RunExperiments.Request(), 'no joint_states for 0.5 s')]:   # no arm running
-        response = ros.call(client, request)
-        assert not response.success and words in response.message, response.message
+    for goal, words in [
+            (RunExperiments.Goal(joints=['shoulder', 'gripper']), 'unknown joint(s) gripper'),
+            (RunExperiments.Goal(record_path=str(tmp_path / 'taken')), 'exists already'),
+            (RunExperiments.Goal(), 'no joint_states for 0.5 s')]:   # no arm running
+        answer = ros.call_action(client, goal)
+        assert aborted_with(answer, words), (answer.status, answer.result.message)
     node.set_parameters([Parameter('experiment.hold_offsets', value=[0.0, 4.0])])
     start_mock(ros)
-    response = ros.call(client, RunExperiments.Request(joints=['elbow']))
-    assert not response.success and 'elbow [-0.675, 4.000] rad' in response.message
+    answer = ros.call_action(client, RunExperiments.Goal(joints=['elbow']))
+    assert aborted_with(answer, 'elbow [-0.675, 4.000] rad'), answer.result.message
     other = ros.add_node(SysIdNode, namespace='commanded', parameter_overrides=[
         Parameter('effort_from_command', value=True)])
-    client = ros.node.create_client(RunExperiments, '/commanded/' + SYSID_RUN_SERVICE)
-    response = ros.call(client, RunExperiments.Request())
-    assert not response.success and 'effort_from_command' in response.message
+    client = ros.action_client(RunExperiments, '/commanded/' + SYSID_RUN_ACTION)
+    answer = ros.call_action(client, RunExperiments.Goal())
+    assert aborted_with(answer, 'effort_from_command'), answer.result.message
     assert other.window is not None
+
+
+def test_a_second_goal_is_rejected_and_a_cancelled_run_holds_and_answers_what_it_recorded(
+        ros, tmp_path):
+    """
+    Cancelled in its velocity runs, the run tells the arm to hold; the partial bag is whole.
+
+    A second goal sent while the run goes on is rejected; once it has ended, the next goal is
+    taken (and aborted: it names no joint of the arm).
+    """
+    mock = start_mock(ros, real_time_factor=5.0)
+    node = Child.node('sysid_node', '-p', 'use_sim_time:=true')
+    bag = tmp_path / 'partial'
+    try:
+        client = ros.action_client(RunExperiments, SYSID_RUN_ACTION)
+        feedback = []
+        first = ros.send_goal(client, RunExperiments.Goal(record_path=str(bag)),
+                              feedback.append, timeout=3 * DEADLINE_S)
+        assert first.accepted
+        result = first.get_result_async()
+        assert ros.spin_until(lambda: any(f.phase == 'velocity' for f in feedback),
+                              RUN_DEADLINE_S)
+        assert not ros.send_goal(client, RunExperiments.Goal()).accepted
+        cancelling = first.cancel_goal_async()
+        assert ros.spin_until(lambda: cancelling.done() and result.done(), RUN_DEADLINE_S)
+        after = ros.call_action(client, RunExperiments.Goal(joints=['gripper']))
+    finally:
+        code = node.stop()
+        err = node.stderr()
+    assert code == 0 and 'Traceback' not in err, err
+    assert len(cancelling.result().goals_canceling) == 1
+    answer = result.result()
+    message = answer.result.message
+    assert answer.status == GoalStatus.STATUS_CANCELED and not answer.result.success
+    assert message.startswith('experiments stopped: cancelled; '), message
+    assert ros.spin_until(lambda: mock.sim.mode is ControlMode.POSITION)
+    assert ros.spin_until(lambda: np.max(np.abs(mock.sim.qd)) < 1e-3)
+    recorded = read_log(bag)
+    assert f'{len(recorded)} samples over' in message and f'recorded to {bag}' in message
+    assert len(recorded) >= feedback[-1].samples
+    assert {'hold'} <= set(recorded.phase) <= {'', 'hold', 'velocity'}
+    assert [j.joint_name for j in answer.result.least_squares.joints] == NAMES
+    assert aborted_with(after, 'unknown joint(s) gripper'), after.result.message
 
 
 def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp_path):
@@ -361,14 +407,19 @@ def test_installed_node_refuses_a_bad_start(setting, words):
 
 
 def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
-    """The installed node is stopped during the velocity runs: the arm is told to hold."""
+    """
+    The installed node is stopped during the velocity runs: the arm is told to hold.
+
+    The node exits cleanly, its goal aborted first with the reason.
+    """
     mock = start_mock(ros, real_time_factor=5.0)
     phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
     node = Child.node('sysid_node', '-p', 'use_sim_time:=true')
     try:
-        client = ros.node.create_client(RunExperiments, SYSID_RUN_SERVICE)
-        assert client.wait_for_service(timeout_sec=3 * DEADLINE_S)
-        future = client.call_async(RunExperiments.Request())
+        handle = ros.send_goal(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
+                               RunExperiments.Goal(), timeout=3 * DEADLINE_S)
+        assert handle.accepted
+        result = handle.get_result_async()
         assert ros.spin_until(lambda: any(p.data == 'velocity' for p in phases),
                               RUN_DEADLINE_S)
         node.process.send_signal(signal.SIGINT)
@@ -377,7 +428,8 @@ def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
         code = node.stop()
         err = node.stderr()
     assert code == 0 and 'Traceback' not in err, err
-    assert not future.done() or not future.result().success
+    assert ros.spin_until(result.done)
+    assert aborted_with(result.result(), 'experiments stopped: the node is shutting down')
     assert ros.spin_until(lambda: mock.sim.mode is ControlMode.POSITION)
     assert ros.spin_until(lambda: np.max(np.abs(mock.sim.qd)) < 1e-3)
 

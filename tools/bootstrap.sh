@@ -89,6 +89,8 @@ if ! stamp_ok build "$build_key" || [ ! -f install/setup.sh ] || [ ! -f "$exe" ]
     || die "Python headers missing (Debian: apt-get install python3-dev)"
   say "colcon build (arm_kinematics, arm_kinematics_interfaces)"
   rm -f "$stamps/build"
+  # --symlink-install leaves links to files since removed or renamed, on which colcon fails.
+  find build install -xtype l -delete 2> /dev/null || true
   quiet colcon env AMENT_PREFIX_PATH="$venv" CMAKE_PREFIX_PATH="$venv" \
     colcon build --symlink-install --paths . arm_kinematics_interfaces
   [ -f "$exe" ] || die "colcon build did not install $exe"

@@ -1,8 +1,8 @@
 """
 The package's ROS names and time constants, in one place (plain Python, no ROS import).
 
-Topic and service names are relative, as the nodes create them: a namespace or a remap moves
-them. Logs (rosbag2 files) name topics absolutely; :func:`absolute` gives that form.
+Topic, service and action names are relative, as the nodes create them: a namespace or a remap
+moves them. Logs (rosbag2 files) name topics absolutely; :func:`absolute` gives that form.
 """
 
 # Frames (REP-103/105).
@@ -31,7 +31,7 @@ CLICKED_POINT_TOPIC = 'clicked_point'
 SYSID_ESTIMATES_TOPIC = 'sysid/estimates'
 SYSID_PHASE_TOPIC = 'sysid/phase'
 SYSID_FIT_SERVICE = 'sysid/fit'
-SYSID_RUN_SERVICE = 'sysid/run_experiments'
+SYSID_RUN_ACTION = 'sysid/run_experiments'   # an action (RunExperiments)
 
 # Nanoseconds per second: ROS stamps are (sec, nanosec) pairs.
 NS_PER_S = 1_000_000_000

@@ -14,12 +14,12 @@ worker thread (one at a time, a period skipped while one runs); a fit that fails
 ValueError) is logged, throttled, and nothing is published. With ``log_path`` the node fits
 that log at start and publishes the result first; a log it cannot fit stops it (exit 1).
 
-Services (their callbacks hand the work to worker threads and await it, so a long call never
-stops the single-threaded executor from taking in the joint states):
+A service and an action (their callbacks hand the work to worker threads and await it, so a
+long call never stops the single-threaded executor from taking in the joint states):
 
-* ``sysid/fit`` (FitDynamics): fit the window or ``log_path`` now (``method`` 'ls' when
-  empty; ``topic`` in a bag); success=false with the reason for a bad log or option.
-* ``sysid/run_experiments`` (RunExperiments): drive the arm through the derivation's
+* ``sysid/fit`` (service FitDynamics): fit the window or ``log_path`` now (``method`` 'ls'
+  when empty; ``topic`` in a bag); success=false with the reason for a bad log or option.
+* ``sysid/run_experiments`` (action RunExperiments): drive the arm through the derivation's
   experiments (:mod:`arm_kinematics.identification.experiments`) from where it stands, over
   ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands`` and
   ``forward_position_controller/commands``, announcing each phase on ``sysid/phase``
@@ -31,11 +31,16 @@ stops the single-threaded executor from taking in the joint states):
   samples cannot place in time biases I by about 10 % at 100 Hz. Waits are on the stream's own
   stamps, so it works in real and simulated time alike, and the arm rests while the
   excitation is designed (from a fit of the holds and velocity runs, in a worker during the
-  steps). Refused with a reason: another run going on, unknown joints,
+  steps). One goal at a time: a second one while a run goes on is rejected. Feedback: the
+  phase at each change and every FEEDBACK_PERIOD_S wall seconds, with the share of the
+  planned schedule done (in stream time). Cancelled, or stopped by the node's shutdown (the
+  goal is then aborted), the arm is told to hold where it is and the result (success=false,
+  the message saying why) has the fits of what was recorded so far, written to record_path
+  as a whole bag. Aborted with the reason (success=false): unknown joints,
   ``effort_from_command`` (the holds and runs are under position control, whose torque only
   JointState.effort carries), an existing record_path, a plan outside the limits, no joint
-  states for ``sample_timeout`` s (then the arm is told to hold where it is, as it is when the
-  node stops in the middle of a run). The window is not fitted on the timer during a run.
+  states for ``sample_timeout`` s (then too the arm is told to hold where it is). The window
+  is not fitted on the timer during a run.
 
 Every fit treats a step between joint states longer than ``gap_factor`` median steps as a gap
 (a dropped message makes two steps): nothing is differentiated across it. Parameters are
@@ -47,6 +52,7 @@ figures (for the demo).
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import math
 import pathlib
 import sys
@@ -57,7 +63,7 @@ from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
-    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_SERVICE,
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
     TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.identification import experiments as ex
@@ -69,11 +75,14 @@ from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     resolve_path, run_node, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
+from arm_kinematics_interfaces.action import RunExperiments
 from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
-from arm_kinematics_interfaces.srv import FitDynamics, RunExperiments
+from arm_kinematics_interfaces.srv import FitDynamics
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -92,6 +101,7 @@ STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort comma
 REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
 REST_LIMIT_S = 10.0           # stream time allowed past settle_time to come to rest [s]
 STOP_TIMEOUT_S = 5.0          # destroy_node waits this long for a run to put the arm on hold
+FEEDBACK_PERIOD_S = 0.5       # wall seconds between a run's progress feedbacks
 
 EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 # name: (default, description, read_only)
@@ -167,6 +177,49 @@ class RunAborted(Exception):
     """The experiments cannot go on; the message says why."""
 
 
+class RunStopped(RunAborted):
+    """The run was cancelled or the node stops: what was recorded so far is still answered."""
+
+
+@dataclasses.dataclass
+class Progress:
+    """A run's phase and how far it is through its planned schedule, in stream time [s]."""
+
+    phase: str = ex.PHASE_NONE
+    start: float = math.nan       # the stamp the schedule starts at
+    planned: float = math.nan     # its planned length: estimated, then exact once known
+    done: float = 0.0             # the share of it done, 0..1 (it never goes back)
+    elapsed: float = 0.0          # since start
+    samples: int = 0              # recorded
+
+    def update(self, recorder: Optional[Recorder]) -> None:
+        """Take a recording's latest stamp and size (the last ones stay once it is over)."""
+        if recorder is None or not len(recorder) or math.isnan(self.start):
+            return
+        self.samples, self.elapsed = len(recorder), recorder.latest_time - self.start
+        if self.planned > 0.0:
+            self.done = max(self.done, min(1.0, self.elapsed / self.planned))
+
+    def feedback(self) -> RunExperiments.Feedback:
+        """Return the action's feedback message."""
+        return RunExperiments.Feedback(phase=self.phase, progress=self.done,
+                                       elapsed=self.elapsed, samples=self.samples)
+
+
+def planned_seconds(motion: ex.TrajectoryPlan, settings: ex.ExperimentSettings,
+                    excitation: bool) -> float:
+    """
+    Return the planned length [s] of a run whose holds and velocity runs are ``motion``.
+
+    Each torque step: settle_time at rest, the step, braking and return; the excitation:
+    its lead, excitation_seconds (before they are rounded up to whole periods), settling.
+    """
+    steps = 2.0 * (settings.settle_time + settings.step_time + settings.return_time)
+    tail = (settings.lead_time + settings.excitation_seconds + settings.settle_time
+            if excitation else 0.0)
+    return motion.end - motion.start + steps + tail
+
+
 class Recorder:
     """The samples received during a run, in arrival order (strictly increasing stamps)."""
 
@@ -223,7 +276,10 @@ class SysIdNode(Node):
         self.recorder: Optional[Recorder] = None
         self.commanded: Optional[np.ndarray] = None
         self.stopping = threading.Event()
-        self.run_lock = threading.Lock()
+        self.cancelled = threading.Event()
+        self.run_lock = threading.Lock()        # taken by an accepted goal, until its run ends
+        self.goal: Optional[ServerGoalHandle] = None
+        self.progress = Progress()
         self.fitter = concurrent.futures.ThreadPoolExecutor(
             max_workers=1, thread_name_prefix='sysid_fit')
         self.workers = concurrent.futures.ThreadPoolExecutor(
@@ -248,11 +304,13 @@ class SysIdNode(Node):
         if p['effort_from_command']:
             self.create_subscription(Float64MultiArray, EFFORT_COMMAND_TOPIC,
                                      self.on_effort_command, COMMAND_QOS)
-        # An awaiting callback holds its callback group: the services get their own.
+        # An awaiting callback holds its callback group: the service and action get their own.
         services = ReentrantCallbackGroup()
         self.create_service(FitDynamics, SYSID_FIT_SERVICE, self.on_fit, callback_group=services)
-        self.create_service(RunExperiments, SYSID_RUN_SERVICE, self.on_run_experiments,
-                            callback_group=services)
+        self.action_server = ActionServer(
+            self, RunExperiments, SYSID_RUN_ACTION, self.on_execute, callback_group=services,
+            goal_callback=self.on_goal, cancel_callback=self.on_cancel)
+        self.create_timer(FEEDBACK_PERIOD_S, self.send_feedback, clock=steady_clock())
         self.add_on_set_parameters_callback(self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         if p['log_path']:
@@ -476,25 +534,64 @@ class SysIdNode(Node):
 
     # --- experiments ---------------------------------------------------------------------------
 
-    async def on_run_experiments(self, request: RunExperiments.Request,
-                                 response: RunExperiments.Response) -> RunExperiments.Response:
-        """Run the experiments in a worker thread and answer the tables."""
+    def on_goal(self, _goal: RunExperiments.Goal) -> GoalResponse:
+        """Accept a goal unless a run goes on (its run lock is released when the run ends)."""
         if not self.run_lock.acquire(blocking=False):
-            response.success, response.message = False, 'busy: experiments are already running'
-            return response
-        return await self.in_worker(self.run_and_release, request, response)
+            self.get_logger().warning('run_experiments: goal rejected, a run is going on')
+            return GoalResponse.REJECT
+        self.cancelled.clear()
+        return GoalResponse.ACCEPT
 
-    def run_and_release(self, request: RunExperiments.Request,
-                        response: RunExperiments.Response) -> RunExperiments.Response:
-        """Run the experiments, then release the run lock (taken by the service callback)."""
+    def on_cancel(self, _goal: ServerGoalHandle) -> CancelResponse:
+        """Accept: the run stops at the next sample, the arm holds, the result has the rest."""
+        self.cancelled.set()
+        with self.condition:
+            self.condition.notify_all()
+        return CancelResponse.ACCEPT
+
+    async def on_execute(self, goal: ServerGoalHandle) -> RunExperiments.Result:
+        """Run the experiments in a worker thread; end the goal as the run ended."""
+        with self.condition:
+            self.progress = Progress()
+        self.goal = goal
+        result = await self.in_worker(self.run_and_release, goal.request,
+                                      RunExperiments.Result())
+        if result.success:
+            goal.succeed()
+        elif goal.is_cancel_requested:
+            goal.canceled()
+        else:
+            goal.abort()
+        self.goal = None
+        return result
+
+    def run_and_release(self, request: RunExperiments.Goal,
+                        result: RunExperiments.Result) -> RunExperiments.Result:
+        """Run the experiments, then release the run lock (taken by the goal callback)."""
         try:
-            return self.run_experiments(request, response)
+            return self.run_experiments(request, result)
         finally:
             self.run_lock.release()
 
-    def run_experiments(self, request: RunExperiments.Request,
-                        response: RunExperiments.Response) -> RunExperiments.Response:
-        """Check the request, drive the arm, fit, record; see the module docstring."""
+    def send_feedback(self) -> None:
+        """Publish the goal's feedback (on the timer and at each phase); nothing without one."""
+        goal = self.goal
+        if goal is None:
+            return
+        with self.condition:
+            self.progress.update(self.recorder)
+            feedback = self.progress.feedback()
+        goal.publish_feedback(feedback)
+
+    def plan_progress(self, start: float, planned: float) -> None:
+        """Take the schedule's start and planned length [s] (stream time), and report them."""
+        with self.condition:
+            self.progress.start, self.progress.planned = start, planned
+        self.send_feedback()
+
+    def run_experiments(self, request: RunExperiments.Goal,
+                        response: RunExperiments.Result) -> RunExperiments.Result:
+        """Check the goal, drive the arm, fit, record; see the module docstring."""
         joints = list(request.joints) or self.names
         unknown = [name for name in joints if name not in self.names]
         problem = (f'unknown joint(s) {", ".join(unknown)} (the arm has '
@@ -513,48 +610,61 @@ class SysIdNode(Node):
             response.success, response.message = False, problem
             return response
         moving = np.array([name in joints for name in self.names])
+        windows: list[ex.PhaseWindow] = []
+        excluded: list[ex.PhaseWindow] = []
         with self.condition:
             self.recorder = Recorder()
+        self.send_feedback()
+        stopped = ''
         try:
-            windows, excluded = self.drive(settings, moving, request.excitation)
+            try:
+                self.drive(settings, moving, request.excitation, windows, excluded)
+            except RunStopped as error:     # cancelled, or the node stops: answer what came
+                stopped = f'experiments stopped: {error}; '
             with self.condition:
                 recording, self.recorder = self.recorder, None
             log = recording.log(self.names, windows)
         except (RunAborted, ValueError) as error:
             with self.condition:
                 self.recorder = None
-            response.success, response.message = False, f'experiments stopped: {error}'
+            response.success = False
+            response.message = f'{stopped or "experiments stopped: "}{error}'
             return response
-        return self.answer(log, excluded, joints, request.record_path, response)
+        self.answer(log, excluded, joints, request.record_path, response)
+        if stopped:
+            response.success, response.message = False, stopped + response.message
+        return response
 
-    def drive(self, settings: ex.ExperimentSettings, moving: np.ndarray,
-              excitation: bool) -> tuple[list[ex.PhaseWindow], list[ex.PhaseWindow]]:
+    def drive(self, settings: ex.ExperimentSettings, moving: np.ndarray, excitation: bool,
+              windows: list[ex.PhaseWindow], excluded: list[ex.PhaseWindow]) -> None:
         """
         Command the experiments, following them in the stream.
 
-        Returns the phase windows and the stretches least squares leaves out (the torque steps
-        and their braking). The excitation is designed, in a worker, while the steps run: from
-        a least-squares fit of the holds and velocity runs (the packaged model where it has no
-        value) to stay within the torque limits.
+        Fills ``windows`` with each phase window as it ends and ``excluded`` with the stretches
+        least squares leaves out (the torque steps and their braking). The excitation is
+        designed, in a worker, while the steps run: from a least-squares fit of the holds and
+        velocity runs (the packaged model where it has no value) to stay within the torque
+        limits.
         """
         self.wait_until(lambda r: len(r) > 0, 'waiting for a first joint state')
-        centre = self.latest()[1]
-        windows: list[ex.PhaseWindow] = []
-        excluded: list[ex.PhaseWindow] = []
+        start, centre = self.latest()
         joints = [name for name, m in zip(self.names, moving) if m]
         designer = concurrent.futures.ThreadPoolExecutor(max_workers=1)
         try:
-            plan = ex.motion_plan(self.arm, centre, moving, settings, self.latest()[0])
+            plan = ex.motion_plan(self.arm, centre, moving, settings, start)
+            self.plan_progress(start, planned_seconds(plan, settings, excitation))
             self.follow(plan, windows, 'holds and velocity runs')
             if excitation:
                 design = designer.submit(self.design_excitation, self.recorder_log(windows),
                                          joints, centre, moving, settings)
             for direction in (1.0, -1.0):
-                excluded.append(self.torque_step(settings, moving, direction, centre, windows))
+                self.torque_step(settings, moving, direction, centre, windows, excluded)
             if excitation:
-                self.follow(ex.excitation_plan(design.result(), settings, self.latest()[0]),
-                            windows, 'the excitation')
+                plan = ex.excitation_plan(design.result(), settings, self.latest()[0])
+                self.plan_progress(start, plan.end - start)
+                self.follow(plan, windows, 'the excitation')
             self.command_positions(centre)
+            self.plan_progress(start, self.latest()[0] - start)     # done: all of it
         except BaseException:
             self.announce(ex.PHASE_NONE)
             with self.condition:
@@ -563,7 +673,6 @@ class SysIdNode(Node):
             raise
         finally:
             designer.shutdown(wait=False, cancel_futures=True)
-        return windows, excluded
 
     def design_excitation(self, log: JointLog, joints: list[str], centre: np.ndarray,
                           moving: np.ndarray, settings: ex.ExperimentSettings
@@ -582,9 +691,14 @@ class SysIdNode(Node):
             return self.recorder.log(self.names, windows)
 
     def torque_step(self, settings: ex.ExperimentSettings, moving: np.ndarray,
-                    direction: float, centre: np.ndarray,
-                    windows: list[ex.PhaseWindow]) -> ex.PhaseWindow:
-        """From rest at the centre, step the torque, brake, come back; returns the stretch."""
+                    direction: float, centre: np.ndarray, windows: list[ex.PhaseWindow],
+                    excluded: list[ex.PhaseWindow]) -> None:
+        """
+        From rest at the centre, step the torque, brake, come back.
+
+        Its stretch goes into ``excluded`` from the command on: to the end of the recording
+        while it runs (a step cut short is left out whole), then to the end of its return.
+        """
         rest = self.wait_at_rest(centre, settings, 'settling before a torque step')
         with self.condition:
             holding = self.recorder.mean_effort(rest)
@@ -592,6 +706,7 @@ class SysIdNode(Node):
         command = ex.step_torques(self.arm, holding, moving, settings, direction)
         claimed = self.claim_effort_joints([n for n, m in zip(self.names, moving) if m])
         sent = self.latest()[0]
+        excluded.append(ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, math.inf))
         self.effort_publisher.publish(Float64MultiArray(
             data=(command[moving] if claimed else command).tolist()))
 
@@ -618,7 +733,7 @@ class SysIdNode(Node):
         windows.append(window)
         back = window.end + settings.return_time
         self.wait_until(lambda r: r.latest_time >= back, 'braking after a torque step')
-        return ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
+        excluded[-1] = ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
 
     def wait_at_rest(self, centre: np.ndarray, settings: ex.ExperimentSettings,
                      what: str) -> float:
@@ -692,31 +807,40 @@ class SysIdNode(Node):
         """
         Wait until ``predicate(recording)`` holds, re-checked at each new sample.
 
-        RunAborted when no sample comes for sample_timeout wall seconds or the node stops.
+        RunAborted when no sample comes for sample_timeout wall seconds; RunStopped when the
+        goal is cancelled or the node stops.
         """
         timeout = self.values['sample_timeout']
         with self.condition:
             while not predicate(self.recorder):
                 count = len(self.recorder)
                 self.condition.wait_for(
-                    lambda: len(self.recorder) > count or self.stopping.is_set(), timeout)
-                if self.stopping.is_set():
-                    raise RunAborted('the node is shutting down')
+                    lambda: len(self.recorder) > count or self.stop_reason(), timeout)
+                if self.stop_reason():
+                    raise RunStopped(self.stop_reason())
                 if len(self.recorder) == count:
                     raise RunAborted(f'no joint_states for {timeout:g} s ({what}); is the arm '
                                      'running?')
 
+    def stop_reason(self) -> str:
+        """Return why a run must stop now ('' when it need not)."""
+        return ('the node is shutting down' if self.stopping.is_set() else
+                'cancelled' if self.cancelled.is_set() else '')
+
     def announce(self, label: str) -> None:
-        """Publish the phase label of the samples from now on."""
+        """Publish the phase label of the samples from now on (also as the goal's feedback)."""
         self.phase_publisher.publish(String(data=label))
+        with self.condition:
+            self.progress.phase = label
+        self.send_feedback()
 
     def command_positions(self, positions: np.ndarray) -> None:
         """Send a position command (hold there)."""
         self.position_publisher.publish(Float64MultiArray(data=np.asarray(positions).tolist()))
 
     def answer(self, log: JointLog, excluded: Sequence[ex.PhaseWindow], joints: list[str],
-               record_path: str, response: RunExperiments.Response) -> RunExperiments.Response:
-        """Fit the recording both ways, write it if asked, and fill the response."""
+               record_path: str, response: RunExperiments.Result) -> RunExperiments.Result:
+        """Fit the recording both ways, write it if asked, and fill the result."""
         problems = []
         notes = [f'{len(log)} samples over {log.times[-1] - log.times[0]:.3g} s; least squares '
                  f'leaves out the {len(excluded)} torque steps and their braking (a torque '
@@ -743,15 +867,30 @@ class SysIdNode(Node):
 
     # --- shutdown ------------------------------------------------------------------------------
 
-    def destroy_node(self) -> None:
-        """Stop a run (the arm is told to hold) and the fitting worker, then the node."""
+    def finish_work(self) -> Callable[[], bool]:
+        """
+        Stop a run (the arm is told to hold); returns whether its goal has ended.
+
+        :func:`~arm_kinematics.ros.common.run_node` calls it on a stop signal and spins until
+        then, so that the goal is aborted with what was recorded, its result sent.
+        """
+        self.stop_run()
+        return lambda: self.goal is None and not self.run_lock.locked()
+
+    def stop_run(self) -> None:
+        """Ask a run to stop at its next wait."""
         self.stopping.set()
         with self.condition:
             self.condition.notify_all()
+
+    def destroy_node(self) -> None:
+        """Stop a run (the arm is told to hold) and the fitting worker, then the node."""
+        self.stop_run()
         if self.run_lock.acquire(timeout=STOP_TIMEOUT_S):
             self.run_lock.release()
         self.fitter.shutdown(wait=True, cancel_futures=True)
         self.workers.shutdown(wait=False, cancel_futures=True)
+        self.action_server.destroy()
         super().destroy_node()
 
 

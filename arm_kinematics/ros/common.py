@@ -11,6 +11,7 @@ import copy
 import pathlib
 import signal
 import sys
+import time
 from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
@@ -45,6 +46,9 @@ SERVICE_CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 
 # run_node(): the executor wakes at least this often to see a stop request [s].
 SPIN_STEP_S = 0.1
+# run_node(): how long a node may take, still spun, to end its work in progress on a stop [s].
+FINISH_TIMEOUT_S = 5.0
+FINISH_LINGER_S = 0.2         # and spins this long after it, for its last answers to leave [s]
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # Seconds between repeats of the same warning about bad input.
 WARN_THROTTLE_S = 5.0
@@ -159,6 +163,10 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
     the executor returns at least every SPIN_STEP_S to look at it, and this thread destroys
     the node and shuts the context down, in that order. The handlers stay installed until the
     process exits, so a repeated signal during the teardown is harmless.
+
+    A node with work in progress (an action's goal) ends it first, still spun, so that its
+    client gets an answer: its ``finish_work()`` stops the work and returns whether it has
+    ended, and the executor spins until then (FINISH_TIMEOUT_S at most).
     """
     stop_requests: list[int] = []
 
@@ -183,8 +191,25 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
         return 1
     finally:
         if node is not None:
+            finish_work(executor, node)
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
     return 0
+
+
+def finish_work(executor, node: Node) -> None:
+    """Spin while a node ends its work in progress, if it has a ``finish_work`` method."""
+    finish = getattr(node, 'finish_work', None)
+    if finish is None or not executor.context.ok():
+        return
+    finished = finish()
+    deadline = time.monotonic() + FINISH_TIMEOUT_S
+    while not finished() and time.monotonic() < deadline and executor.context.ok():
+        executor.spin_once(timeout_sec=SPIN_STEP_S)
+    # Then a little longer: the middleware sends the last answers from its own threads, and a
+    # node destroyed at once loses them (its client would never see the goal's result).
+    deadline = time.monotonic() + FINISH_LINGER_S
+    while time.monotonic() < deadline and executor.context.ok():
+        executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))

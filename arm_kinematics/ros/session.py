@@ -1,11 +1,11 @@
 """
 A private ROS session for the CLI, the demo, the tests and the benchmarks.
 
-One rclpy context of its own, one node and one executor: it calls services, waits for messages
-and reads parameters, standing in for ``ros2 service call``, ``ros2 topic echo`` and ``ros2 param
-get`` (no ros2cli wheels exist). Every wait has a deadline. Calls spin with ``spin_once`` until
-the future is done (repeating ``spin_until_future_complete`` on one executor slows down call
-after call with this rclpy).
+One rclpy context of its own, one node and one executor: it calls services and actions, waits
+for messages and reads parameters, standing in for ``ros2 service call``, ``ros2 action
+send_goal``, ``ros2 topic echo`` and ``ros2 param get`` (no ros2cli wheels exist). Every wait
+has a deadline. Calls spin with ``spin_once`` until the future is done (repeating
+``spin_until_future_complete`` on one executor slows down call after call with this rclpy).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from typing import Any, Callable, Optional, Sequence
 from arm_kinematics.ros.common import SERVICE_CLIENT_QOS
 from rcl_interfaces.srv import GetParameters
 import rclpy
+from rclpy.action import ActionClient
+from rclpy.action.client import ClientGoalHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -103,6 +105,51 @@ class RosSession:
             client.remove_pending_request(future)
             raise ClientTimeout(f'no answer from {client.srv_name} within {timeout:g} s')
         return future.result()
+
+    # --- actions -------------------------------------------------------------------------------
+
+    def action_client(self, action_type: Any, name: str) -> ActionClient:
+        """Create a client of the action ``name``."""
+        return ActionClient(self.node, action_type, name)
+
+    def send_goal(self, client: ActionClient, goal: Any,
+                  feedback: Optional[Callable[[Any], None]] = None,
+                  timeout: float = DEADLINE_S) -> ClientGoalHandle:
+        """
+        Wait for the action server and send ``goal``; return its handle (``accepted`` or not).
+
+        ``feedback(message)`` gets each feedback (the action's Feedback). ClientTimeout when no
+        server or no answer comes within ``timeout`` [s].
+        """
+        deadline = time.monotonic() + timeout
+        if not self.spin_until(client.server_is_ready, timeout):
+            raise ClientTimeout(f'the action server is not available (waited {timeout:g} s): '
+                                'is its node running?')
+        future = client.send_goal_async(
+            goal, feedback_callback=None if feedback is None else (
+                lambda message: feedback(message.feedback)))
+        if not self.spin_until(future.done, max(0.0, deadline - time.monotonic())):
+            raise ClientTimeout(f'the action server did not answer the goal within {timeout:g} s')
+        return future.result()
+
+    def call_action(self, client: ActionClient, goal: Any,
+                    feedback: Optional[Callable[[Any], None]] = None,
+                    timeout: float = DEADLINE_S) -> Optional[Any]:
+        """
+        Send ``goal`` and wait for its end: the answer's ``status`` (GoalStatus) and ``result``.
+
+        None when the goal is rejected; ClientTimeout when it has not ended within ``timeout``.
+        """
+        deadline = time.monotonic() + timeout
+        handle = self.send_goal(client, goal, feedback, timeout)
+        if not handle.accepted:
+            return None
+        future = handle.get_result_async()
+        if not self.spin_until(future.done, max(0.0, deadline - time.monotonic())):
+            raise ClientTimeout(f'the goal has not ended within {timeout:g} s')
+        return future.result()
+
+    # --- parameters ------------------------------------------------------------------------------
 
     def get_parameters(self, node_name: str, names: Sequence[str],
                        timeout: float = DEADLINE_S) -> dict[str, Any]:
