@@ -166,6 +166,37 @@ def test_coulomb_friction_holds_below_its_level_and_slows_the_terminal_velocity(
     np.testing.assert_array_equal(sim.qd, np.zeros(5))
 
 
+@both_plants
+def test_a_stuck_joint_is_held_by_one_solve_exactly_as_the_sweeps_hold_it(model):
+    """
+    The fast path (last step's stuck joints held by one linear solve) gives the friction
+    problem's unique answer: at every step of stick-slip motion it equals the sweeps'.
+    """
+    sticky = {'dynamics': ArmDynamics(**{**vars(DYNAMICS), 'coulomb': (0.02,) * 5}),
+              'inertials': INERTIALS.replace(friction=(0.02,) * 5)}
+    sim = simulation(FREE_ARM, model, **sticky)
+    checked = 0
+    fast, sweeps = sim._held_as_before, sim._friction_by_sweeps
+
+    def both(inverse_mass, qd_free, slide):
+        nonlocal checked
+        stuck = sim._stuck.copy()
+        held = fast(inverse_mass, qd_free, slide)
+        if held is not None:
+            sim._stuck[:] = stuck
+            np.testing.assert_allclose(held, sweeps(inverse_mass, qd_free), rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(sim._stuck, stuck)
+            checked += 1
+        return held
+
+    sim._held_as_before = both
+    for step, effort in enumerate(np.linspace(-0.05, 0.05, 11)):
+        base = sim.gravity(sim.q)
+        sim.command_efforts(base + effort * np.array([1.0, 0.3, 0.6, 0.9, 0.2]))
+        sim.run_for(0.05)
+    assert checked > 100
+
+
 def test_gains_are_critically_damped():
     kp, kd = computed_torque_gains()
     assert kp == WN ** 2 and kd == 2 * WN

@@ -312,6 +312,7 @@ class ArmSimulation:
         self._max_move = self._speed_limit * self.dt    # reference step at the speed limit [rad]
         self._friction_impulse = self.plant.coulomb * self.dt     # [N m s] per step at most
         self._sticky = np.flatnonzero(self.plant.coulomb > 0.0)
+        self._stuck = np.zeros(len(self.plant.coulomb), dtype=bool)   # at rest by friction
         q0 = np.zeros(count) if initial_positions is None else (
             self.check_positions(initial_positions, 'initial positions'))
         self.steps = 0
@@ -573,7 +574,42 @@ class ArmSimulation:
         slide[sticky] = bound[sticky] * np.sign(qd_free[sticky])
         qd = qd_free - inverse_mass @ slide
         if np.all(qd[sticky] * qd_free[sticky] > 0.0):
+            self._stuck[:] = False
             return qd                 # every sticky joint keeps sliding the same way
+        held = self._held_as_before(inverse_mass, qd_free, slide)
+        if held is not None:
+            return held
+        return self._friction_by_sweeps(inverse_mass, qd_free)
+
+    def _held_as_before(self, inverse_mass: np.ndarray, qd_free: np.ndarray,
+                        slide: np.ndarray) -> Optional[np.ndarray]:
+        """
+        Return the velocities if last step's stuck joints stay stuck and the rest slide on.
+
+        The impulses holding the stuck joints still solve one small linear system; the answer
+        is the friction problem's (unique: M^-1 is positive definite) when every holding
+        impulse is within its bound and every other sticky joint keeps its direction. Else
+        None, and the sweeps decide. The common case of a joint at rest costs one solve.
+        """
+        stuck = np.flatnonzero(self._stuck)
+        if len(stuck) == 0:
+            return None
+        impulse = slide.copy()
+        impulse[stuck] = 0.0
+        impulse[stuck] = np.linalg.solve(inverse_mass[np.ix_(stuck, stuck)],
+                                         qd_free[stuck] - inverse_mass[stuck] @ impulse)
+        if np.any(np.abs(impulse[stuck]) > self._friction_impulse[stuck]):
+            return None
+        qd = qd_free - inverse_mass @ impulse
+        sliding = self._sticky[~self._stuck[self._sticky]]
+        if np.any(qd[sliding] * qd_free[sliding] <= 0.0):
+            return None
+        qd[stuck] = 0.0
+        return qd
+
+    def _friction_by_sweeps(self, inverse_mass: np.ndarray, qd_free: np.ndarray) -> np.ndarray:
+        """Return the velocities after the friction impulse, by projected Gauss-Seidel."""
+        sticky, bound = self._sticky, self._friction_impulse
         impulse, qd = np.zeros_like(qd_free), qd_free.copy()
         for _ in range(COULOMB_SWEEPS):
             largest = 0.0
@@ -589,6 +625,8 @@ class ArmSimulation:
                 break
         stuck = sticky[np.abs(impulse[sticky]) < bound[sticky]]
         qd[stuck] = 0.0
+        self._stuck[:] = False
+        self._stuck[stuck] = True
         return qd
 
     def _hard_stop(self, q: np.ndarray, qd: np.ndarray,
