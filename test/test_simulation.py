@@ -169,8 +169,10 @@ def test_coulomb_friction_holds_below_its_level_and_slows_the_terminal_velocity(
 @both_plants
 def test_a_stuck_joint_is_held_by_one_solve_exactly_as_the_sweeps_hold_it(model):
     """
-    The fast path (last step's stuck joints held by one linear solve) gives the friction
-    problem's unique answer: at every step of stick-slip motion it equals the sweeps'.
+    The fast path gives the friction problem's unique answer, as the sweeps do.
+
+    Last step's stuck joints held by one linear solve: at every step of stick-slip motion
+    where it answers, the answer equals the sweeps'.
     """
     sticky = {'dynamics': ArmDynamics(**{**vars(DYNAMICS), 'coulomb': (0.02,) * 5}),
               'inertials': INERTIALS.replace(friction=(0.02,) * 5)}
