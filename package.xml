@@ -20,6 +20,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
+  <!-- GoalStatus: arm-kinematics sysid run, the client of sysid_node's action -->
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>arm_kinematics_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -5,7 +5,8 @@ Subcommands: ``fk`` (tool pose for five joint angles), ``ik`` (joint angles for 
 position), ``urdf`` (the configured arm as URDF), ``mock-params`` (the mock arm's true
 dynamics), ``sysid fit`` (joint dynamics from a log,
 see :mod:`arm_kinematics.cli.sysid`); and, talking to running nodes over ROS (in
-place of ``ros2 service call`` / ``ros2 topic echo``): ``call-ik`` and ``echo-pose``.
+place of ``ros2 service call`` / ``ros2 topic echo`` / ``ros2 action send_goal``): ``call-ik``,
+``echo-pose`` and ``sysid run`` (sysid_node's experiments, :mod:`arm_kinematics.cli.sysid_run`).
 Units: metres and radians, frame base_link.
 Exit codes: 0 success, 1 no solution / the request failed, 2 bad arguments (a message names
 the problem on stderr).

@@ -32,6 +32,9 @@ writes the bag whole. ``--excite`` first plays the Fourier excitation from the a
 the limits by the nominal arm of ``--config`` (its inertials), never a truth. Exit 0 done, 1
 no joint state within ``--timeout`` s (nothing is written), the stream stopping for that long
 (what came is written) or nobody taking the excitation, 2 bad arguments or an existing OUT.
+
+``sysid run`` drives the arm through sysid_node's experiments, a client of its action
+(:mod:`arm_kinematics.cli.sysid_run`).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ import tempfile
 import time
 from typing import Callable, Optional, Sequence
 
+from arm_kinematics.cli import sysid_run
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
 from arm_kinematics.core.urdf import arm_urdf, replace_inertials
@@ -138,6 +142,7 @@ def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> N
                         help='give up after this many seconds without a joint state '
                              f'(default {RECORD_TIMEOUT_S:g})')
     record.set_defaults(run=run_record)
+    sysid_run.add_command(actions, parents)
 
 
 class Progress:
