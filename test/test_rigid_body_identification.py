@@ -334,3 +334,30 @@ def test_the_95_percent_intervals_cover_the_truth_in_95_percent_of_repetitions()
     print(f'\n95 % intervals of {z.shape[1]} base parameters over {len(z)} repetitions: '
           f'coverage {coverage:.1%}, mean z {z.mean():+.3f}, std z {z.std():.3f}')
     assert 0.92 <= coverage <= 0.98
+
+
+def test_the_live_fit_fed_in_batches_agrees_with_the_batch_fit(motions):
+    """
+    Normal equations summed batch by batch give the batch fit's values and stderrs.
+
+    Values within a tenth of a standard error (at a batch's edges the sign of qd comes from
+    the central difference), stderrs near the batch's sandwich; memory bounded (the pending
+    samples never exceed a window and a batch).
+    """
+    log, *_ = exact_log(motions[0], position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                        seed=51, seconds=40.0)
+    batch = rb.fit_rigid_body(log)
+    live = rb.LiveRigidBodyFit()
+    rng = np.random.default_rng(0)
+    start = 0
+    while start < len(log):
+        stop = min(len(log), start + int(rng.integers(1, 400)))
+        live.add(log.times[start:stop], log.position[start:stop], log.effort[start:stop])
+        start = stop
+        assert len(live._pending[0]) <= 2 * 20 + 1 + 400
+    result = live.result()
+    assert np.all(np.abs(result.values - batch.values) <= 0.1 * batch.stderr)
+    ratio = result.stderr / batch.stderr
+    print(f"\nlive fit: stderr / the batch sandwich's: {ratio.min():.2f} .. {ratio.max():.2f}")
+    assert np.all((0.7 < ratio) & (ratio < 1.4))
+    assert result.samples == len(log)

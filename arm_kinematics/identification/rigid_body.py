@@ -572,3 +572,130 @@ def predict_log(fit: RigidBodyFit, log: JointLog,
     # the instantaneous torque: friction by the sign of the velocity at the sample
     out[rows] = regressor(q[rows], qd[rows], qdd[rows])[:, :, fit.base.independent] @ fit.values
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The live fit: normal equations summed as the samples come
+# ---------------------------------------------------------------------------------------------
+
+class LiveRigidBodyFit:
+    """
+    The rigid-body fit of a stream, its normal equations updated with every batch of samples.
+
+    :meth:`add` takes samples in time order (any batch size); each complete window centre
+    (the batch fit's grid, at the stream's first median step) adds its rows to per-joint sums
+    A_j = sum y y^T, b_j = sum y tau, sum tau^2, so memory and the cost of :meth:`result` do not
+    grow with the stream. A step over gap_factor median steps starts a new segment (nothing is
+    differentiated across). :meth:`result` solves as the batch fit does (least squares for each
+    joint's residual scale, then weighted), with the covariance (sum w_j A_j)^-1 times the
+    smoother's variance inflation at the decimation step (exact for white torque noise and
+    regressors slow over a window; the batch fit's sandwich makes no such assumption).
+    """
+
+    def __init__(self, model: Optional[pin.Model] = None, *, window: float = SG_WINDOW,
+                 order: int = SG_ORDER, gap_factor: float = GAP_FACTOR) -> None:
+        self.regressor = Regressor(model or arm_model())
+        self.base = base_parameters(self.regressor)
+        self.joint_names = self.regressor.joint_names
+        self.window, self.order, self.gap_factor = window, order, gap_factor
+        joints, count = len(self.joint_names), self.base.count
+        self.normal = np.zeros((joints, count, count))
+        self.rhs = np.zeros((joints, count))
+        self.squares, self.sums, self.rows = (np.zeros(joints) for _ in range(3))
+        self.samples = 0
+        self._segment: Optional[Segment] = None
+        self._smoother: Optional[np.ndarray] = None
+        self._pending: list[np.ndarray] = []       # [times, position, effort(, velocity)]
+
+    def add(self, times: np.ndarray, position: np.ndarray, effort: np.ndarray,
+            velocity: Optional[np.ndarray] = None) -> None:
+        """Add samples: times [s] (n,), position [rad], effort [N m], velocity (n, J) or None."""
+        fields = [np.asarray(times, float), np.atleast_2d(np.asarray(position, float)),
+                  np.atleast_2d(np.asarray(effort, float))]
+        if velocity is not None:
+            fields.append(np.atleast_2d(np.asarray(velocity, float)))
+        if self._pending and len(self._pending) != len(fields):
+            self._pending = []                     # the velocity came or went: start again
+        if self._pending:
+            last = self._pending[0][-1]
+            if self._segment is not None and (
+                    fields[0][0] - last > self.gap_factor * self._segment.dt):
+                self._pending = []                 # a gap: a new segment
+            else:
+                fields = [np.concatenate((old, new)) for old, new in zip(self._pending, fields)]
+        self._pending = fields
+        self.samples += len(times)
+        self._consume()
+
+    def _consume(self) -> None:
+        times = self._pending[0]
+        if self._segment is None:
+            if len(times) < 2 * MIN_DEGREES_OF_FREEDOM:
+                return
+            self._segment = make_segment(times, slice(0, len(times)), self.window, self.order)
+            if self._segment is None:
+                return
+            self._smoother = savgol_kernel(self._segment.half, self.order, 0, self._segment.dt)
+        seg = self._segment
+        width, step = 2 * seg.half + 1, seg.step
+        if len(times) < width:
+            return
+        position, effort = self._pending[1], self._pending[2]
+        velocity = self._pending[3] if len(self._pending) > 3 else None
+        q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother,
+                                               full=False)
+        y = self.regressor(q, qd, qdd, sign)[:, :, self.base.independent]
+        weighted = y * known[:, :, None]
+        self.normal += np.einsum('njr,njs->jrs', weighted, y)
+        self.rhs += np.einsum('njr,nj->jr', weighted, tau)
+        self.squares += np.sum(known * tau ** 2, axis=0)
+        self.sums += np.sum(known * tau, axis=0)
+        self.rows += known.sum(axis=0)
+        keep = len(q) * step                       # the next centre's window starts here
+        self._pending = [field[keep:] for field in self._pending]
+
+    def result(self) -> Optional[RigidBodyFit]:
+        """Return the fit so far, or None while too few rows (MIN_DEGREES_OF_FREEDOM beyond)."""
+        count = self.base.count
+        if self.rows.sum() < count + MIN_DEGREES_OF_FREEDOM:
+            return None
+
+        def solve(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            normal = np.einsum('j,jrs->rs', weights, self.normal)
+            rhs = weights @ self.rhs
+            scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
+            theta = scale * np.linalg.lstsq(normal * np.outer(scale, scale), scale * rhs,
+                                            rcond=None)[0]
+            return theta, normal
+
+        def residual(theta: np.ndarray) -> np.ndarray:
+            return np.maximum(self.squares - 2.0 * self.rhs @ theta
+                              + np.einsum('r,jrs,s->j', theta, self.normal, theta), 0.0)
+
+        theta, _ = solve(np.ones(len(self.joint_names)))
+        dof = np.maximum(self.rows - count / len(self.joint_names), 1.0)
+        sigma = np.sqrt(residual(theta) / dof)
+        weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
+        theta, normal = solve(weights)
+        squares = residual(theta)
+        rows = np.maximum(self.rows, 1.0)
+        variance = self.squares / rows - (self.sums / rows) ** 2
+        inflation = self._inflation()
+        covariance = np.linalg.pinv(normal) * inflation * float(
+            np.sum(weights * squares) / max(np.sum(self.rows) - count, 1.0))
+        scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
+        condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
+        settings = {'window': self.window, 'order': self.order, 'gap_factor': self.gap_factor,
+                    'robust': False, 'segments': None, 'live': True}
+        return RigidBodyFit(self.joint_names, self.base, theta,
+                            np.sqrt(np.maximum(np.diag(covariance), 0.0)), covariance,
+                            condition, np.sqrt(squares / rows),
+                            1.0 - squares / rows / np.maximum(variance, np.finfo(float).tiny),
+                            sigma, self.samples, settings)
+
+    def _inflation(self) -> float:
+        """Sum over lags of the smoother's autocorrelation at the decimation step, over lag 0."""
+        weights, step = self._smoother, self._segment.step
+        full = np.correlate(weights, weights, mode='full')[len(weights) - 1:]
+        lags = full[::step]
+        return float((lags[0] + 2.0 * lags[1:].sum()) / lags[0])
