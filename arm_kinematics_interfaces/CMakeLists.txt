@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/FitDynamics.srv"
   "msg/JointEstimate.msg"
   "msg/DynamicsEstimates.msg"
+  "msg/RigidBodyEstimates.msg"
+  "msg/TorqueComparison.msg"
   "action/RunExperiments.action"
   DEPENDENCIES action_msgs geometry_msgs sensor_msgs std_msgs
 )

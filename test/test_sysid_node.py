@@ -394,9 +394,12 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     ("log_method:='fourier'", 'log_method must be one of ls, experiments'),
     ('window_samples:=0', 'window_samples out of range'),
     ('sample_timeout:=.nan', 'sample_timeout out of range'),
+    ("model:='spline'", 'model must be one of per-joint, rigid-body'),
+    ('urdf_path:=/no/such.urdf', 'urdf_path applies to model rigid-body only'),
+    ('model:=rigid-body -p urdf_path:=/no/such.urdf', 'urdf_path: cannot read the URDF'),
 ])
 def test_installed_node_refuses_a_bad_start(setting, words):
-    node = Child.node('sysid_node', '-p', setting)
+    node = Child.node('sysid_node', *[a for part in setting.split(' -p ') for a in ('-p', part)])
     try:
         node.process.wait(timeout=3 * DEADLINE_S)
     finally:

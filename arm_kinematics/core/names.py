@@ -29,6 +29,8 @@ CLICKED_POINT_TOPIC = 'clicked_point'
 
 # sysid_node.
 SYSID_ESTIMATES_TOPIC = 'sysid/estimates'
+SYSID_RIGID_BODY_TOPIC = 'sysid/rigid_body_estimates'
+SYSID_TORQUE_TOPIC = 'sysid/torque'
 SYSID_PHASE_TOPIC = 'sysid/phase'
 SYSID_FIT_SERVICE = 'sysid/fit'
 SYSID_RUN_ACTION = 'sysid/run_experiments'   # an action (RunExperiments)

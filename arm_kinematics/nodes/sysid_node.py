@@ -14,11 +14,20 @@ worker thread (one at a time, a period skipped while one runs); a fit that fails
 ValueError) is logged, throttled, and nothing is published. With ``log_path`` the node fits
 that log at start and publishes the result first; a log it cannot fit stops it (exit 1).
 
+With ``model`` rigid-body (read-only; ``urdf_path`` for a URDF's kinematics) the live fit is
+the whole arm's instead: every new sample goes into the rigid-body normal equations
+(:class:`~arm_kinematics.identification.rigid_body.LiveRigidBodyFit`, memory bounded), solved
+every ``publish_period`` s in the worker and published on ``sysid/rigid_body_estimates``
+(arm_kinematics_interfaces/RigidBodyEstimates, latched as the estimates). After each fit
+``sysid/torque`` (TorqueComparison) carries the measured beside the predicted torque, at most
+TORQUE_POINTS samples, for plots.
+
 A service and an action (their callbacks hand the work to worker threads and await it, so a
 long call never stops the single-threaded executor from taking in the joint states):
 
-* ``sysid/fit`` (service FitDynamics): fit the window or ``log_path`` now (``method`` 'ls'
-  when empty; ``topic`` in a bag); success=false with the reason for a bad log or option.
+* ``sysid/fit`` (service FitDynamics): fit the window or ``log_path`` now, by ``model``
+  per-joint (``method`` 'ls' when empty) or rigid-body (answered in ``rigid_body``); ``topic``
+  in a bag; success=false with the reason for a bad log or option.
 * ``sysid/run_experiments`` (action RunExperiments): drive the arm through the derivation's
   experiments (:mod:`arm_kinematics.identification.experiments`) from where it stands, over
   ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands`` and
@@ -63,12 +72,14 @@ from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
-    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
-    TRAJECTORY_TOPIC)
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC,
+    SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import load_dynamics
-from arm_kinematics.identification import experiments as ex
+from arm_kinematics.identification import experiments as ex, rigid_body as rb
+from arm_kinematics.identification.model_file import MODELS
 from arm_kinematics.identification.per_joint import (
-    DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow)
+    DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow,
+    torque_prediction)
 from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
 from arm_kinematics.ros.common import (
@@ -76,7 +87,8 @@ from arm_kinematics.ros.common import (
     resolve_path, run_node, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.action import RunExperiments
-from arm_kinematics_interfaces.msg import DynamicsEstimates, JointEstimate
+from arm_kinematics_interfaces.msg import (
+    DynamicsEstimates, JointEstimate, RigidBodyEstimates, TorqueComparison)
 from arm_kinematics_interfaces.srv import FitDynamics
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -96,6 +108,11 @@ from trajectory_msgs.msg import JointTrajectory
 ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The torque plot's latest stretch: reliable, the latest only.
+TORQUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE)
+TORQUE_POINTS = 500           # sysid/torque: at most this many samples (decimated)
+TORQUE_SECONDS = 10.0         # ... of the latest stretch of the window [s]
 SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
 STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
 REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
@@ -107,6 +124,11 @@ EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 # name: (default, description, read_only)
 PARAMETERS = {
     'window_samples': (DEFAULT_WINDOW_SAMPLES, 'live samples kept in the sliding window', True),
+    'model': ('per-joint', "the live fit and log_path's: 'per-joint' (each joint alone, on "
+              "sysid/estimates) or 'rigid-body' (the whole arm's base parameters, summed as the "
+              'samples come, on sysid/rigid_body_estimates)', True),
+    'urdf_path': ('', "rigid-body: this URDF's kinematics instead of the arm parameters' (an "
+                  'absolute path or package://<package>/<path>)', True),
     'min_samples': (1000, 'fewest samples in the window before it is fitted and published',
                     False),
     'publish_period': (1.0, 'wall seconds between fits of the window published on '
@@ -286,8 +308,18 @@ class SysIdNode(Node):
             max_workers=SERVICE_WORKERS, thread_name_prefix='sysid_service')
         self.pending: Optional[concurrent.futures.Future] = None
         self.timer = None
+        self.kinematics = self.live = None
+        self.live_batch: list[tuple] = []
+        if p['model'] == 'rigid-body':
+            self.kinematics = (rb.urdf_model(resolve_path(p['urdf_path'])) if p['urdf_path']
+                               else rb.arm_model(self.arm))
+            self.live = rb.LiveRigidBodyFit(self.kinematics, gap_factor=p['gap_factor'])
         self.estimates_publisher = self.create_publisher(DynamicsEstimates, SYSID_ESTIMATES_TOPIC,
                                                          ESTIMATES_QOS)
+        self.rigid_publisher = self.create_publisher(RigidBodyEstimates, SYSID_RIGID_BODY_TOPIC,
+                                                     ESTIMATES_QOS)
+        self.torque_publisher = self.create_publisher(TorqueComparison, SYSID_TORQUE_TOPIC,
+                                                      TORQUE_QOS)
         self.phase_publisher = self.create_publisher(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
         self.trajectory_publisher = self.create_publisher(JointTrajectory, TRAJECTORY_TOPIC,
                                                           COMMAND_QOS)
@@ -331,6 +363,19 @@ class SysIdNode(Node):
         if p['log_method'] not in METHODS:
             raise ConfigError(f'log_method must be one of {", ".join(METHODS)}, got '
                               f'{p["log_method"]!r}')
+        if p['model'] not in MODELS:
+            raise ConfigError(f'model must be one of {", ".join(MODELS)}, got {p["model"]!r}')
+        if p['urdf_path'] and p['model'] != 'rigid-body':
+            raise ConfigError('urdf_path applies to model rigid-body only')
+        if p['urdf_path']:
+            try:
+                model = rb.urdf_model(resolve_path(p['urdf_path']))
+            except ValueError as error:
+                raise ConfigError(f'urdf_path: {error}') from None
+            missing = [n for n in model.names[1:] if n not in self.names]
+            if missing:
+                raise ConfigError(f'urdf_path: its joints {", ".join(missing)} are not the '
+                                  f'arm\'s ({", ".join(self.names)})')
         result = self.check_parameters([Parameter(name, value=p[name]) for name in p])
         if not result.successful:
             raise ConfigError(result.reason)
@@ -422,6 +467,8 @@ class SysIdNode(Node):
                 return
             if self.recorder is not None:
                 self.recorder.append(time, q, qd, tau)
+            if self.live is not None:
+                self.live_batch.append((time, q, tau, qd))
             self.condition.notify_all()
 
     # --- estimates -----------------------------------------------------------------------------
@@ -448,17 +495,52 @@ class SysIdNode(Node):
             except LogError as error:
                 self.warn_fit(error)
                 return
-        self.pending = self.fitter.submit(self.fit_and_publish, log, self.fit_options('ls'))
+            batch, self.live_batch = self.live_batch, []
+        if self.live is not None:
+            self.pending = self.fitter.submit(self.fit_live_rigid_body, batch, log)
+        else:
+            self.pending = self.fitter.submit(self.fit_and_publish, log, self.fit_options('ls'))
 
     def fit_and_publish(self, log: JointLog, options: dict[str, Any]) -> None:
         """Fit the window's copy by least squares and publish it (worker thread)."""
         try:
             result = fit_log(log, 'ls', **options)
+            times, measured, predicted = torque_prediction(result, log)
         except (LogError, ValueError) as error:
             self.warn_fit(error)
             return
         if not self.stopping.is_set():
             self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
+            self.publish_torque('per-joint', result.joints, times, measured, predicted)
+
+    def fit_live_rigid_body(self, batch: list[tuple], log: JointLog) -> None:
+        """Add the samples since the last fit to the rigid-body sums and publish (worker)."""
+        if batch:
+            times = np.array([b[0] for b in batch])
+            velocity = None if any(b[3] is None for b in batch) else np.array(
+                [b[3] for b in batch])
+            self.live.add(times, np.array([b[1] for b in batch]), np.array([b[2] for b in batch]),
+                          velocity)
+        result = self.live.result()
+        if result is None or self.stopping.is_set():
+            return
+        recent = log.rows(log.times >= log.times[-1] - TORQUE_SECONDS)
+        predicted = rb.predict_log(result, recent, self.kinematics)
+        self.rigid_publisher.publish(rigid_body_message(result, log.times[-1]))
+        self.publish_torque('rigid-body', result.joint_names, recent.times,
+                            recent.select(result.joint_names).effort, predicted)
+
+    def publish_torque(self, model: str, joints: Sequence, times: np.ndarray,
+                       measured: np.ndarray, predicted: np.ndarray) -> None:
+        """Publish measured beside predicted torque, decimated to TORQUE_POINTS samples."""
+        names = [getattr(j, 'joint', j) for j in joints]
+        stride = max(1, -(-len(times) // TORQUE_POINTS))
+        message = TorqueComparison(model=model, joint_names=names,
+                                   times=times[::stride].tolist(),
+                                   measured=measured[::stride].ravel().tolist(),
+                                   predicted=predicted[::stride].ravel().tolist())
+        message.header.stamp = time_message(float(times[-1]) if len(times) else 0.0)
+        self.torque_publisher.publish(message)
 
     def warn_fit(self, error: Exception) -> None:
         """Log a failed fit of the window, throttled."""
@@ -469,6 +551,13 @@ class SysIdNode(Node):
         """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""
         try:
             log = read_log(resolve_path(p['log_path']), **self.log_options(p['log_topic']))
+            if self.kinematics is not None:
+                rigid = rb.fit_rigid_body(log, self.kinematics, gap_factor=p['gap_factor'],
+                                          robust=p['robust'])
+                self.rigid_publisher.publish(rigid_body_message(rigid, log.times[-1]))
+                self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted as a rigid '
+                                       f'body, published on {SYSID_RIGID_BODY_TOPIC}')
+                return
             result = fit_log(log, p['log_method'], **self.fit_options(p['log_method']))
         except (LogError, ValueError) as error:
             raise ConfigError(f'log_path: {error}') from None
@@ -513,13 +602,26 @@ class SysIdNode(Node):
                     response: FitDynamics.Response) -> FitDynamics.Response:
         """Fit the window or a log; success=false with the reason when it cannot."""
         method = request.method or 'ls'
+        model = request.model or 'per-joint'
         try:
+            if model not in MODELS:
+                raise ValueError(f'unknown model {model!r} (use one of {", ".join(MODELS)})')
+            if model == 'rigid-body' and request.method:
+                raise ValueError('method applies to the per-joint model only')
             if request.log_path:
                 log = read_log(resolve_path(request.log_path),
                                **self.log_options(request.topic))
             else:
                 with self.condition:
                     log = self.window.log()
+            if model == 'rigid-body':
+                rigid = rb.fit_rigid_body(log, self.kinematics or rb.arm_model(self.arm),
+                                          gap_factor=self.values['gap_factor'],
+                                          robust=request.robust)
+                response.success = True
+                response.message = '; '.join(rigid.warnings + log.notes)
+                response.rigid_body = rigid_body_message(rigid, log.times[-1])
+                return response
             # The arm's joints that the log has (all of them for the window), else the log's.
             joints = [name for name in self.names if name in log.joint_names] or None
             result = fit_log(log, method, joints=joints, **self.fit_options(
@@ -917,7 +1019,7 @@ def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
 
     A parameter not identified, or Coulomb when not fitted, is NaN with a NaN stderr.
     """
-    message = DynamicsEstimates(method=result.method)
+    message = DynamicsEstimates(model='per-joint', method=result.method)
     message.header.stamp = time_message(stamp)
     for fit in result.joints:
         joint = JointEstimate(joint_name=fit.joint, r2=float(fit.r2), rmse=float(fit.rmse),
@@ -927,6 +1029,19 @@ def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
             setattr(joint, name, estimate.value if estimate else math.nan)
             setattr(joint, name + '_stderr', estimate.stderr if estimate else math.nan)
         message.joints.append(joint)
+    return message
+
+
+def rigid_body_message(result: rb.RigidBodyFit, stamp: float) -> RigidBodyEstimates:
+    """Build RigidBodyEstimates from a fit, stamped ``stamp`` [s] (its last sample's time)."""
+    message = RigidBodyEstimates(
+        model=rb.MODEL_NAME, method=result.method, joint_names=list(result.joint_names),
+        parameter_names=[result.base.names[c] for c in result.base.independent],
+        combinations=result.base.describe(), values=result.values.tolist(),
+        stderr=result.stderr.tolist(), rmse=result.rmse.tolist(), r2=result.r2.tolist(),
+        condition=float(result.condition), samples=int(result.samples),
+        warnings=list(result.warnings))
+    message.header.stamp = time_message(stamp)
     return message
 
 
