@@ -10,7 +10,8 @@ What the page shows (every page connected sees the same; a reloaded page reconne
   change asks ``solve_ik`` (one call in flight); a reachable target shows the solution as a
   ghost arm and enables Move, an unreachable one shows the reason and commands nothing;
 * joint sliders that command positions directly;
-* the latest ``sysid/estimates`` as a table, when sysid_node runs.
+* the latest ``sysid/estimates`` as a table, when sysid_node runs, and ``sysid/torque`` as one
+  plot per joint of the measured and the predicted torque.
 
 The drawing runs in a thread of its own at the display rate (:class:`ViewApp`): each frame
 takes the newest of each stream from the ROS side and sends only what changed. viser's event
@@ -29,9 +30,11 @@ from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.kinematics import TOOL_DOWN_PITCH
 from arm_kinematics.view.scene import ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, Shape
-from arm_kinematics.view.state import estimates_table, IKAnswer, IKRequest, Ticker
+from arm_kinematics.view.state import (
+    estimates_table, IKAnswer, IKRequest, Ticker, torque_series)
 import numpy as np
 import viser
+from viser import uplot
 
 # Colours (RGB 0-255) and the ghost's opacity.
 LIVE_COLOUR = (235, 120, 20)
@@ -69,7 +72,8 @@ class ViewApp:
         self._serial = 0
         self._answer: Optional[IKAnswer] = None
         self._ik_times: list[float] = []
-        self._seen = {'joints': 0, 'pose': 0, 'answer': 0, 'estimates': 0, 'description': 0}
+        self._seen = {'joints': 0, 'pose': 0, 'answer': 0, 'estimates': 0, 'torque': 0,
+                      'description': 0}
         self._stale_drawn: Optional[bool] = None
         self._status_at = 0.0
         self._pose_text = ''
@@ -142,6 +146,10 @@ class ViewApp:
         with gui.add_folder('Identification (sysid/estimates)', expand_by_default=False):
             self.estimates = gui.add_markdown(
                 'waiting for sysid/estimates (is sysid_node running?)')
+        with gui.add_folder('Torque, measured and predicted (sysid/torque)',
+                            expand_by_default=False) as self.torque_folder:
+            self.torque_note = gui.add_markdown('waiting for sysid/torque')
+        self.torque_plots: dict = {}
 
     def _add_arm(self, root: str, colour, opacity) -> dict:
         """
@@ -237,6 +245,9 @@ class ViewApp:
             self._seen['estimates'], estimates = ros.estimates.newer(self._seen['estimates'])
             if estimates is not None:
                 self._draw_estimates(estimates)
+            self._seen['torque'], torque = ros.torque.newer(self._seen['torque'])
+            if torque is not None:
+                self._draw_torque(torque)
             self._seen['description'], text = ros.description.newer(self._seen['description'])
             if text is not None:
                 self._description_note = '' if text == self.urdf else (
@@ -313,6 +324,28 @@ class ViewApp:
                   'samples')
         rows = [{f: getattr(joint, f) for f in fields} for joint in message.joints]
         self.estimates.content = estimates_table(message.method, rows)
+
+    def _draw_torque(self, message) -> None:
+        """One plot per joint of measured and predicted torque [N m] against time [s]."""
+        series = torque_series(message)
+        if series is None:
+            return
+        times, columns = series
+        self.torque_note.content = (f'{message.model} model, {len(times)} samples over '
+                                    f'{times[-1] - times[0]:.1f} s')
+        for joint, (measured, predicted) in columns.items():
+            data = (times - times[0], measured, predicted)
+            plot = self.torque_plots.get(joint)
+            if plot is None:
+                with self.torque_folder:
+                    self.torque_plots[joint] = self.server.gui.add_uplot(
+                        data, (uplot.Series(label='t [s]'),
+                               uplot.Series(label=f'{joint} measured', stroke='#1f77b4',
+                                            width=1),
+                               uplot.Series(label='predicted', stroke='#d62728', width=1)),
+                        title=f'{joint} [N m]', aspect=2.5)
+            else:
+                plot.data = data
 
     def _draw_staleness(self, stale: bool) -> None:
         self._stale_drawn = stale

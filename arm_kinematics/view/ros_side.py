@@ -25,10 +25,10 @@ from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.names import (
     EE_POSE_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC, ROBOT_DESCRIPTION_TOPIC,
-    SOLVE_IK_SERVICE, SYSID_ESTIMATES_TOPIC, TRAJECTORY_TOPIC)
+    SOLVE_IK_SERVICE, SYSID_ESTIMATES_TOPIC, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.ros.common import COMMAND_QOS, SERVICE_CLIENT_QOS
 from arm_kinematics.view.state import Freshness, IKAnswer, IKRequest, Latest, OneInFlight
-from arm_kinematics_interfaces.msg import DynamicsEstimates
+from arm_kinematics_interfaces.msg import DynamicsEstimates, TorqueComparison
 from arm_kinematics_interfaces.srv import SolveIK
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point, PoseStamped
@@ -69,6 +69,7 @@ class ViewNode(Node):
         self.joint_states: Latest[tuple[float, JointState]] = Latest()
         self.ee_pose: Latest[tuple[float, PoseStamped]] = Latest()
         self.estimates: Latest[DynamicsEstimates] = Latest()
+        self.torque: Latest[TorqueComparison] = Latest()
         self.description: Latest[str] = Latest()
         self.ik_answers: Latest[IKAnswer] = Latest()
         self.joint_freshness = Freshness(JOINT_STATES_TOPIC, STALE_AFTER_S)
@@ -77,6 +78,8 @@ class ViewNode(Node):
         self.create_subscription(PoseStamped, EE_POSE_TOPIC, self.on_pose, LATEST_QOS)
         self.create_subscription(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, self.estimates.put,
                                  LATCHED_QOS)
+        self.create_subscription(TorqueComparison, SYSID_TORQUE_TOPIC, self.torque.put,
+                                 LATEST_QOS)
         self.create_subscription(String, ROBOT_DESCRIPTION_TOPIC,
                                  lambda message: self.description.put(message.data), LATCHED_QOS)
         self.ik_client = self.create_client(SolveIK, SOLVE_IK_SERVICE,

@@ -19,6 +19,8 @@ import dataclasses
 import threading
 from typing import Any, Generic, Optional, TypeVar
 
+import numpy as np
+
 T = TypeVar('T')
 
 
@@ -241,3 +243,20 @@ def estimates_table(method: str, rows: list[dict[str, Any]]) -> str:
             f'{number(row["gravity_cos"])} | {number(row["gravity_sin"])} | '
             f'{number(row["r2"], 3)} | {row["samples"]} |')
     return '\n'.join(lines)
+
+
+def torque_series(message: Any) -> Optional[tuple[np.ndarray, dict]]:
+    """
+    Return (times [s] (N,), {joint: (measured, predicted) [N m] (N,)}) of a TorqueComparison.
+
+    None when the arrays do not fit together (N x J each), so a bad message draws nothing.
+    """
+    times = np.asarray(message.times, dtype=float)
+    joints = list(message.joint_names)
+    size = len(times) * len(joints)
+    if not joints or not len(times) or len(message.measured) != size or len(
+            message.predicted) != size:
+        return None
+    measured = np.asarray(message.measured, dtype=float).reshape(len(times), len(joints))
+    predicted = np.asarray(message.predicted, dtype=float).reshape(len(times), len(joints))
+    return times, {joint: (measured[:, j], predicted[:, j]) for j, joint in enumerate(joints)}
