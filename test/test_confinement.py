@@ -1,11 +1,12 @@
 """
 Confinement: with the project's environment DDS stays on this machine; across hosts it works.
 
-Captures run tcpdump on every host interface that is up, except loopback (an interface that is
-down carries nothing), outbound only (``-Q out``), and count two things: every packet, for
-the figures, and those DDS could have sent, which must be zero: UDP (RTPS and its discovery),
-IGMP (multicast group joins) and any IPv4/IPv6 multicast. TCP is not among them: Fast DDS's
-transports here are UDPv4 and shared memory (TCP needs an XML profile the project never sets).
+Captures (test/packet_capture.py) run tcpdump on every host interface that is up, except
+loopback (an interface that is down carries nothing), outbound only (``-Q out``), and count two
+things: every packet, for the figures, and those DDS could have sent, which must be zero: UDP
+(RTPS and its discovery), IGMP (multicast group joins) and any IPv4/IPv6 multicast. TCP is not
+among them: Fast DDS's transports here are UDPv4 and shared memory (TCP needs an XML profile
+the project never sets).
 
 * One host: fk_node and ik_node as processes, this process as probe (a joint_states
   publisher, an ee_pose subscriber, a compute_fk call) and the CLI through the venv's
@@ -26,7 +27,6 @@ where this is not root or ``ip netns`` fails.
 
 import json
 import os
-import pathlib
 import shutil
 import signal
 import subprocess
@@ -39,6 +39,7 @@ from arm_kinematics.ros.session import RosSession
 from arm_kinematics_interfaces.srv import ComputeFK
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from packet_capture import Capture, DDS_FILTER, host_interfaces
 import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from sensor_msgs.msg import JointState
@@ -49,8 +50,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
-# What DDS can put on a wire (see the docstring); the rest is counted, not judged.
-DDS_FILTER = 'udp or igmp or ip multicast or ip6 multicast'
 # RTPS: every RTPS message starts with these four bytes ('RTPS') after the UDP header.
 RTPS_FILTER = 'udp and udp[8:4] = 0x52545053'
 TARGET = (0.25, 0.05, 0.05)
@@ -65,46 +64,6 @@ CROSS_TIMEOUT_S = 20.0
 def show(capsys, text: str) -> None:
     with capsys.disabled():
         print('\n' + text)
-
-
-def host_interfaces() -> tuple[list[str], list[str]]:
-    """Non-loopback interfaces of this namespace: (up, down), from /sys/class/net."""
-    up, down = [], []
-    for path in sorted(pathlib.Path('/sys/class/net').iterdir()):
-        if path.name == 'lo':
-            continue
-        flags = int((path / 'flags').read_text(), 16)
-        (up if flags & 0x1 else down).append(path.name)
-    return up, down
-
-
-class Capture:
-    """``tcpdump -Q out`` on some interfaces (optionally inside a netns), into pcap files."""
-
-    def __init__(self, interfaces, directory: pathlib.Path, prefix=(), direction='out'):
-        self.files = {}
-        self.dumps = []
-        for interface in interfaces:
-            pcap = directory / f'{interface}.pcap'
-            self.files[interface] = pcap
-            self.dumps.append(Child([*prefix, 'tcpdump', '-i', interface, '-n', '-U', '-Q',
-                                     direction, '-w', str(pcap)]))
-        for dump, interface in zip(self.dumps, self.files):
-            if not soak_load.wait_until(lambda: 'listening on' in dump.stderr() or (
-                    not dump.alive()), DEADLINE_S, 0.02) or not dump.alive():
-                self.stop()
-                raise RuntimeError(f'tcpdump on {interface} did not start: {dump.stderr()}')
-
-    def stop(self) -> None:
-        for dump in self.dumps:
-            dump.stop(signal.SIGINT)
-
-    def packets(self, interface: str, expression: str = '') -> list[str]:
-        """Return the captured packets of ``interface`` matching ``expression``, one a line."""
-        done = subprocess.run(['tcpdump', '-r', str(self.files[interface]), '-n', '-tt',
-                               *([expression] if expression else [])],
-                              capture_output=True, text=True, timeout=DEADLINE_S)
-        return done.stdout.splitlines()
 
 
 @pytest.fixture
