@@ -1,13 +1,14 @@
 """
 The browser view in a real browser (headless Chromium driven over its DevTools protocol).
 
-NOT collected by `make test` (the file name does not start with test_): with every flag and
-its resolver rules, Chromium still makes its IPv6 reachability probe (a UDP connect() to
-2001:4860:4860::8888), and the kernel then sends one IPv6 neighbour solicitation out of eth0
-(seen with tcpdump during these tests). Traffic off the machine is forbidden here, so these
-tests wait until Chromium runs in a network namespace of its own (loopback and a veth to the
-view's server, no route out). Run them by hand with `python -m pytest test/browser_view.py`
-where that one packet is acceptable.
+`make test` runs these through test/test_browser.py (this file's name does not start with
+test_, so the suite does not collect it itself): in a network namespace whose only interface
+is lo, with everything they start. With every flag and its resolver rules, Chromium still
+makes its IPv6 reachability probe (a UDP connect() to 2001:4860:4860::8888); on the host the
+kernel then sent one IPv6 neighbour solicitation out of eth0, in the namespace there is no
+interface to send it by. By hand, as root: `python -m pytest test/test_browser.py`, or these
+alone in such a namespace: `unshare --net --kill-child sh -c 'ip link set lo up && python -m
+pytest test/browser_view.py'`.
 """
 
 import base64
@@ -41,7 +42,7 @@ SCREENSHOT = REPO / 'log' / 'test_view.png'
 # Chromium renders WebGL in software and stays on loopback: no background requests, no
 # component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
 # (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
-# IPv6 reachability probe, a UDP connect() that sends nothing.
+# IPv6 reachability probe, a UDP connect(), which fails in test_browser.py's namespace.
 CHROMIUM_FLAGS = (
     '--headless=new', '--no-sandbox', '--disable-background-networking',
     '--disable-component-update', '--enable-unsafe-swiftshader', '--use-angle=swiftshader',

@@ -2,8 +2,8 @@
 The browser view (``arm-kinematics view``): its pure pieces and its command line.
 
 The scene from the URDF, the camera, freshness, decimation, one IK call in flight; a taken
-port exits 2, Ctrl-C exits 0. The tests in a real browser are in test/browser_view.py (see
-there why `make test` does not collect them yet).
+port exits 2, Ctrl-C exits 0. The tests in a real browser are in test/browser_view.py, run by
+test/test_browser.py in a network namespace with only loopback (see there why).
 """
 
 import math

@@ -7,6 +7,7 @@
 #                 redone when package.xml, setup.py/cfg, resource/, config/, msg_examples/, the
 #                 interface package or the venv change (edits to arm_kinematics/*.py need none);
 #   .venv/bin/arm-kinematics   a generated shim: tools/env.sh, then the installed console script;
+#   chromium      Debian's package, for the browser tests, when missing and run as root;
 #   bench         also pip install -r requirements/bench.txt (make bench).
 # Stamps under .stamps/ hold a hash of each step's inputs, so a re-run with nothing changed takes
 # well under a second. Needs python3 (3.11 or 3.12) with venv and headers, cmake, make, cc, c++;
@@ -107,6 +108,13 @@ if [ ! -x "$shim" ] || [ "$(cat "$shim")" != "$shim_text" ]; then
   printf '%s\n' "$shim_text" > "$shim"
   chmod +x "$shim"
   say "wrote .venv/bin/arm-kinematics"
+fi
+
+# (f) Headless Chromium for the browser tests (test/test_browser.py), Debian's package: installed
+# when missing, as root with apt-get; elsewhere those tests fail, naming it.
+if ! command -v chromium > /dev/null; then
+  debian_install chromium \
+    || say "chromium not found: test/test_browser.py will fail (Debian: apt-get install chromium)"
 fi
 
 # Optional: the bench-only peers, pinned in requirements/bench.txt.
