@@ -361,3 +361,18 @@ def test_the_live_fit_fed_in_batches_agrees_with_the_batch_fit(motions):
     print(f"\nlive fit: stderr / the batch sandwich's: {ratio.min():.2f} .. {ratio.max():.2f}")
     assert np.all((0.7 < ratio) & (ratio < 1.4))
     assert result.samples == len(log)
+
+
+def test_the_live_fit_starts_a_new_segment_at_a_dropped_sample(motions):
+    """Samples dropped inside batches (as over a loaded DDS): each gap restarts the segment."""
+    log, *_ = exact_log(motions[0], position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,
+                        seed=52, seconds=40.0)
+    batch = rb.fit_rigid_body(log)
+    keep = np.ones(len(log), dtype=bool)
+    keep[np.random.default_rng(1).choice(len(log), 40, replace=False)] = False   # 0.5 %
+    live = rb.LiveRigidBodyFit()
+    rows = np.flatnonzero(keep)
+    for piece in np.array_split(rows, 37):
+        live.add(log.times[piece], log.position[piece], log.effort[piece])
+    result = live.result()
+    assert np.all(np.abs(result.values - batch.values) <= 3.0 * batch.stderr)

@@ -59,6 +59,7 @@ BASE_SAMPLES = 400            # random states whose stacked regressor gives the 
 BASE_SEED = 0
 RANK_TOLERANCE = 1e-8         # |R_kk| / |R_00| below this: column k depends on the others
 BETA_ZERO = 1e-10             # |beta| below this is printed as no contribution
+LIVE_GAP_FACTOR = 1.5         # the live fit: a step over this many median steps is a gap
 CHUNK_CENTRES = 4096          # window centres per chunk of the normal equations
 HUBER_K = 1.345               # Huber threshold [residual scales]
 HUBER_ITERATIONS = 20
@@ -598,6 +599,7 @@ class LiveRigidBodyFit:
         self.base = base_parameters(self.regressor)
         self.joint_names = self.regressor.joint_names
         self.window, self.order, self.gap_factor = window, order, gap_factor
+        self._cut = min(gap_factor, LIVE_GAP_FACTOR)   # no filling here: a drop is a gap
         joints, count = len(self.joint_names), self.base.count
         self.normal = np.zeros((joints, count, count))
         self.rhs = np.zeros((joints, count))
@@ -609,22 +611,39 @@ class LiveRigidBodyFit:
 
     def add(self, times: np.ndarray, position: np.ndarray, effort: np.ndarray,
             velocity: Optional[np.ndarray] = None) -> None:
-        """Add samples: times [s] (n,), position [rad], effort [N m], velocity (n, J) or None."""
+        """
+        Add samples: times [s] (n,), position [rad], effort [N m], velocity (n, J) or None.
+
+        A step over min(gap_factor, LIVE_GAP_FACTOR) median steps inside the batch or before it
+        ends the segment there, and the samples after it start a new one: unlike the batch fit,
+        the live one does not fill dropped samples, so one dropped message is a gap.
+        """
         fields = [np.asarray(times, float), np.atleast_2d(np.asarray(position, float)),
                   np.atleast_2d(np.asarray(effort, float))]
         if velocity is not None:
             fields.append(np.atleast_2d(np.asarray(velocity, float)))
+        self.samples += len(fields[0])
+        steps = np.diff(fields[0])
+        if len(steps) == 0:
+            self._add_even(fields)
+            return
+        dt = self._segment.dt if self._segment is not None else float(np.median(steps))
+        cuts = np.flatnonzero(steps > self._cut * dt) + 1
+        for piece in np.split(np.arange(len(fields[0])), cuts):
+            self._add_even([field[piece] for field in fields])
+
+    def _add_even(self, fields: list[np.ndarray]) -> None:
+        """Add samples evenly spaced (no gap among them) to the pending ones, and consume."""
         if self._pending and len(self._pending) != len(fields):
             self._pending = []                     # the velocity came or went: start again
         if self._pending:
             last = self._pending[0][-1]
             if self._segment is not None and (
-                    fields[0][0] - last > self.gap_factor * self._segment.dt):
+                    fields[0][0] - last > self._cut * self._segment.dt):
                 self._pending = []                 # a gap: a new segment
             else:
                 fields = [np.concatenate((old, new)) for old, new in zip(self._pending, fields)]
         self._pending = fields
-        self.samples += len(times)
         self._consume()
 
     def _consume(self) -> None:
