@@ -50,6 +50,8 @@ class RosSession:
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=options)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.node = self.add_node(Node, f'{name}_{os.getpid()}')
+        # Destroying a node leaves its action clients, which would keep DDS running.
+        self.action_clients: list[ActionClient] = []
 
     def __enter__(self) -> 'RosSession':
         return self
@@ -64,7 +66,9 @@ class RosSession:
         return node
 
     def close(self) -> None:
-        """Destroy every node and shut the context down."""
+        """Destroy every action client and node, and shut the context down."""
+        for client in self.action_clients:
+            client.destroy()
         for node in list(self.executor.get_nodes()):
             self.executor.remove_node(node)
             node.destroy_node()
@@ -109,8 +113,10 @@ class RosSession:
     # --- actions -------------------------------------------------------------------------------
 
     def action_client(self, action_type: Any, name: str) -> ActionClient:
-        """Create a client of the action ``name``."""
-        return ActionClient(self.node, action_type, name)
+        """Create a client of the action ``name`` (destroyed by :meth:`close`)."""
+        client = ActionClient(self.node, action_type, name)
+        self.action_clients.append(client)
+        return client
 
     def send_goal(self, client: ActionClient, goal: Any,
                   feedback: Optional[Callable[[Any], None]] = None,
