@@ -81,22 +81,15 @@ def fourier_excitation(arm: Optional[ArmConfig] = None, dynamics: Optional[ArmDy
     """
     arm = arm or default_config()
     dynamics = dynamics or load_dynamics()
-    lower, upper = np.array(arm.lower), np.array(arm.upper)
-    shrink = (1.0 - margin) / 2.0 * (upper - lower)
-    low, high = lower + shrink, upper - shrink
-    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
-    if np.any(start < low) or np.any(start > high):
-        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
+    start, low, high = _band(np.array(arm.lower), np.array(arm.upper), start, margin)
     rng = np.random.default_rng(seed)
     harmonic = np.arange(1, harmonics + 1, dtype=float)
     omega = 2.0 * math.pi * base_frequency * harmonic
     t = np.linspace(0.0, 1.0 / base_frequency, EXCITATION_CHECK_SAMPLES, endpoint=False)
     best = [(math.inf, None)] * len(start)
     for _ in range(candidates):
-        a = rng.standard_normal((len(start), harmonics))
-        b = rng.standard_normal((len(start), harmonics))
-        a -= a.mean(axis=1, keepdims=True)
-        b -= np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic)
+        a, b = _at_rest(rng.standard_normal((len(start), harmonics)),
+                        rng.standard_normal((len(start), harmonics)))
         unit = FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
         scale = _excitation_scale(unit, start, t, low, high, arm, dynamics, acceleration_limit,
                                   margin)
@@ -122,18 +115,56 @@ def _scaled(unit: FourierExcitation, start: np.ndarray, scale: np.ndarray) -> Fo
                              unit.a * scale[:, None], b)
 
 
+def _band(lower: np.ndarray, upper: np.ndarray, start: Optional[Sequence[float]],
+          margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return (start, low, high) [rad]: the start pose and the range shrunk to its margin.
+
+    The start defaults to mid-range; the range keeps its centred ``margin`` share. ValueError
+    when the start is outside it.
+    """
+    shrink = (1.0 - margin) / 2.0 * (upper - lower)
+    low, high = lower + shrink, upper - shrink
+    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
+    if np.any(start < low) or np.any(start > high):
+        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
+    return start, low, high
+
+
+def _at_rest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return coefficients (J, H) projected to rest at t = 0: sum_l a_l = sum_l l b_l = 0."""
+    harmonic = np.arange(1, a.shape[1] + 1, dtype=float)
+    return (a - a.mean(axis=1, keepdims=True),
+            b - np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic))
+
+
+def _kinematic_scale(design: FourierExcitation, start: np.ndarray, t: np.ndarray,
+                     low: np.ndarray, high: np.ndarray, velocity_limit,
+                     acceleration_limit) -> np.ndarray:
+    """
+    Return the largest per-joint scale (J,) of the design within the kinematic limits.
+
+    In [low, high] [rad], within the velocity [rad/s] and acceleration [rad/s^2] limits, on
+    the samples t [s].
+    """
+    q, qd, qdd = design.evaluate(t)
+    deviation = q - start
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.minimum.reduce([
+            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
+            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
+            np.asarray(velocity_limit, dtype=float) / np.abs(qd).max(0),
+            np.asarray(acceleration_limit, dtype=float) / np.abs(qdd).max(0)])
+
+
 def _excitation_scale(unit: FourierExcitation, start: np.ndarray, t: np.ndarray,
                       low: np.ndarray, high: np.ndarray, arm: ArmConfig,
                       dynamics: ArmDynamics, acceleration_limit, margin: float) -> np.ndarray:
     """Largest per-joint scale (J,) of the unit design within every limit."""
     q, qd, qdd = unit.evaluate(t)
     deviation = q - start
-    with np.errstate(divide='ignore'):
-        scale = np.minimum.reduce([
-            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
-            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
-            margin * np.array(arm.velocity) / np.abs(qd).max(0),
-            np.asarray(acceleration_limit, dtype=float) / np.abs(qdd).max(0)])
+    scale = _kinematic_scale(unit, start, t, low, high, margin * np.array(arm.velocity),
+                             acceleration_limit)
     torque_limit = margin * np.array(arm.effort)
 
     def within(s: np.ndarray) -> np.ndarray:
@@ -228,8 +259,8 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
     if criterion not in CRITERIA:
         raise ValueError(f'criterion must be one of {", ".join(CRITERIA)}, got {criterion!r}')
     model = model or rb.arm_model()
-    lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
-    start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
+    start, low, high = _band(np.array(model.lowerPositionLimit),
+                             np.array(model.upperPositionLimit), start, margin)
     key = hashlib.sha256(repr((CACHE_VERSION, rb.standard_names(model), str(model),
                                rb.model_parameters(model).tolist(), seed, harmonics,
                                base_frequency, start.tolist(), acceleration_limit, margin,
@@ -243,10 +274,6 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
     base = rb.base_parameters(regressor)
     data = model.createData()
     joints = model.nv
-    shrink = (1.0 - margin) / 2.0 * (upper - lower)
-    low, high = lower + shrink, upper - shrink
-    if np.any(start < low) or np.any(start > high):
-        raise ValueError(f'start {start} is not within {margin:.0%} of the position range')
     rng = np.random.default_rng(seed)
     harmonic = np.arange(1, harmonics + 1, dtype=float)
     omega = 2.0 * math.pi * base_frequency * harmonic
@@ -263,15 +290,8 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
     def scaled(a: np.ndarray, b: np.ndarray) -> Optional[FourierExcitation]:
         """Return the design's largest version within every limit, or None."""
         unit = FourierExcitation(base_frequency, start + (b / omega).sum(axis=1), a, b)
-        q, qd, qdd = unit.evaluate(t)
-        deviation = q - start
-        with np.errstate(divide='ignore', invalid='ignore'):
-            scale = np.nanmin(np.vstack([
-                np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
-                np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
-                velocity_limit / np.abs(qd).max(0),
-                acceleration_limit / np.abs(qdd).max(0)]), axis=0)
-        scale = scale * (1.0 - EXCITATION_CHECK_MARGIN)
+        scale = _kinematic_scale(unit, start, t, low, high, velocity_limit,
+                                 acceleration_limit) * (1.0 - EXCITATION_CHECK_MARGIN)
         # The torques couple: shrink each joint over its effort limit, the others as far as
         # their own limits allow, until every joint is within its own.
         for _ in range(TORQUE_BISECTIONS):
@@ -294,15 +314,9 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
         norms = np.linalg.norm(y, axis=0)
         return float(np.linalg.cond(y / norms)) if np.all(norms > 0.0) else math.inf
 
-    def project(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rest at t = 0: sum_l a_jl = 0 and sum_l l b_jl = 0."""
-        a = a - a.mean(axis=1, keepdims=True)
-        b = b - np.outer(b @ harmonic, harmonic) / (harmonic @ harmonic)
-        return a, b
-
     best, best_condition = None, math.inf
     for _ in range(candidates):
-        a, b = project(*rng.standard_normal((2, joints, harmonics)))
+        a, b = _at_rest(*rng.standard_normal((2, joints, harmonics)))
         design = scaled(a, b)
         value = condition(design)
         if value < best_condition:
@@ -311,22 +325,15 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
         raise ValueError('no excitation fits the limits: the start pose needs more torque to '
                          'hold than the effort limits allow')
     for _ in range(refinements):
-        a, b = project(*(u + WHOLE_ARM_STEP * np.sqrt(np.mean(u ** 2))
-                         * rng.standard_normal(u.shape) for u in unit))
+        a, b = _at_rest(*(u + WHOLE_ARM_STEP * np.sqrt(np.mean(u ** 2))
+                          * rng.standard_normal(u.shape) for u in unit))
         design = scaled(a, b)
         value = condition(design)
         if value < best_condition:
             best, best_condition, unit = design, value, (a, b)
     # Peaks between the coarse samples: shrink to the fine grid's (scaling keeps rest at 0).
     fine = np.linspace(0.0, 1.0 / base_frequency, EXCITATION_CHECK_SAMPLES, endpoint=False)
-    q, qd, qdd = best.evaluate(fine)
-    deviation = q - start
-    with np.errstate(divide='ignore', invalid='ignore'):
-        ratio = np.nanmin(np.vstack([
-            np.where(deviation.max(0) > 0, (high - start) / deviation.max(0), np.inf),
-            np.where(deviation.min(0) < 0, (low - start) / deviation.min(0), np.inf),
-            velocity_limit / np.abs(qd).max(0), acceleration_limit / np.abs(qdd).max(0)]),
-            axis=0)
+    ratio = _kinematic_scale(best, start, fine, low, high, velocity_limit, acceleration_limit)
     best = _scaled(best, start, np.minimum(ratio, 1.0) * (1.0 - EXCITATION_CHECK_MARGIN))
     for _ in range(TORQUE_BISECTIONS):
         peak = np.abs(torque(best, fine)).max(0)
