@@ -105,6 +105,25 @@ def errors(estimates: np.ndarray, truth: ArmDynamics) -> np.ndarray:
     return out
 
 
+def assert_within_tolerances(by_experiments: np.ndarray, by_ls: np.ndarray, stderr: np.ndarray,
+                             truth: ArmDynamics, case: str) -> None:
+    """
+    Assert both tables' errors (:func:`errors`) within the tolerances of ``case``.
+
+    ``stderr``: the experiments' standard errors as :func:`errors_scale`; their I is allowed its
+    predicted bias (B/I x window/2) within BIAS_SPREAD. Also test_runner's, for the runner alone.
+    """
+    bias = np.array(truth.damping) / np.array(truth.inertia) * INITIAL_WINDOW / 2.0
+    assert np.all(np.abs(by_experiments[:, 0] - bias) < BIAS_SPREAD * bias + Z * stderr[:, 0]), (
+        by_experiments[:, 0], bias, stderr[:, 0])
+    relative, absolute = EXPERIMENT_TOLERANCE[case]
+    limit = np.array([relative, relative, absolute, absolute]) + Z * stderr
+    assert np.all(np.abs(by_experiments[:, 1:]) < limit[:, 1:]), (by_experiments, limit)
+    relative, absolute = LS_TOLERANCE[case]
+    assert np.all(np.abs(by_ls[:, :2]) < relative), by_ls[:, :2]
+    assert np.all(np.abs(by_ls[:, 2:]) < absolute), by_ls[:, 2:]
+
+
 @pytest.mark.parametrize('case', ['noiseless', 'noisy'])
 def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case):
     """
@@ -150,21 +169,29 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     print('  experiments I stderr: ' + ' '.join(
         f'{j.inertia_stderr / i:.2%}' for j, i in zip(response.experiments.joints,
                                                       truth.inertia)))
-    stderr = errors_scale(response.experiments, truth)
-    bias = np.array(truth.damping) / np.array(truth.inertia) * INITIAL_WINDOW / 2.0
-    assert np.all(np.abs(by_experiments[:, 0] - bias) < BIAS_SPREAD * bias + Z * stderr[:, 0]), (
-        by_experiments[:, 0], bias, stderr[:, 0])
-    relative, absolute = EXPERIMENT_TOLERANCE[case]
-    limit = np.array([relative, relative, absolute, absolute]) + Z * stderr
-    assert np.all(np.abs(by_experiments[:, 1:]) < limit[:, 1:]), (by_experiments, limit)
-    relative, absolute = LS_TOLERANCE[case]
-    assert np.all(np.abs(by_ls[:, :2]) < relative), by_ls[:, :2]
-    assert np.all(np.abs(by_ls[:, 2:]) < absolute), by_ls[:, 2:]
+    assert_within_tolerances(by_experiments, by_ls, errors_scale(response.experiments, truth),
+                             truth, case)
     recorded = read_log(bag)
     assert {'hold', 'velocity', 'torque_step', 'excitation'} <= set(recorded.phase)
     again = fit_log(recorded, 'experiments', gap_factor=PARAMETERS['gap_factor'][0])
     np.testing.assert_allclose([[again[n][p].value for p in PARAMETER_NAMES[:4]]
                                 for n in NAMES], experiments, rtol=1e-9, atol=1e-12)
+
+
+def assert_the_derivations_shoulder(estimate: dict, truth: ArmDynamics) -> None:
+    """
+    Assert the shoulder's I, B, gc by the experiments (``estimate``) those of the derivation.
+
+    ``truth``: the rigid body's per-joint equivalent, which has the derivation's gc and I; the
+    experiments' I is allowed its predicted bias. Also test_runner's, for the runner alone.
+    """
+    index = NAMES.index('shoulder')
+    assert truth.gravity_cos[index] == pytest.approx(-0.882, rel=1e-8)
+    assert truth.inertia[index] == pytest.approx(0.052051, rel=1e-8)
+    assert estimate['gravity_cos'] == pytest.approx(truth.gravity_cos[index], abs=1e-3)
+    assert estimate['damping'] == pytest.approx(truth.damping[index], rel=1e-3)
+    bias = truth.damping[index] / truth.inertia[index] * INITIAL_WINDOW / 2.0
+    assert estimate['inertia'] / truth.inertia[index] - 1 == pytest.approx(bias, rel=BIAS_SPREAD)
 
 
 def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_shoulder(ros):
@@ -185,15 +212,9 @@ def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_should
     finally:
         mock.stop()
     (shoulder,) = response.experiments.joints
-    index = NAMES.index('shoulder')
     estimate = {name: getattr(shoulder, name) for name in PARAMETER_NAMES[:3]}
     print(f'\nrigid body, the shoulder alone: {estimate}')
-    assert truth.gravity_cos[index] == pytest.approx(-0.882, rel=1e-8)
-    assert truth.inertia[index] == pytest.approx(0.052051, rel=1e-8)
-    assert estimate['gravity_cos'] == pytest.approx(truth.gravity_cos[index], abs=1e-3)
-    assert estimate['damping'] == pytest.approx(truth.damping[index], rel=1e-3)
-    bias = truth.damping[index] / truth.inertia[index] * INITIAL_WINDOW / 2.0
-    assert estimate['inertia'] / truth.inertia[index] - 1 == pytest.approx(bias, rel=BIAS_SPREAD)
+    assert_the_derivations_shoulder(estimate, truth)
 
 
 def test_estimates_of_the_live_window_follow_an_excitation(ros):

@@ -1,8 +1,9 @@
 """
 The schedule of the identification experiments: what to command when, and the phase labels.
 
-Plain numpy, no ROS: :mod:`arm_kinematics.nodes.sysid_node` sends what this module plans over
-ros2_control's command topics and labels what it records with these windows. The derivation's
+Plain numpy, no ROS: :mod:`arm_kinematics.identification.runner` runs what this module plans
+(sysid_node sends its commands over ros2_control's topics) and labels what it records with
+these windows. The derivation's
 three experiments, on every moving joint at once (the model is per joint), from rest at a
 centre pose c [rad] (J,):
 
@@ -16,7 +17,7 @@ centre pose c [rad] (J,):
 (1) and (2) are one joint trajectory (:func:`motion_plan`): cubic Hermite knots with
 velocities, so holds are constant, ramps have constant acceleration and cruises constant speed,
 timed from an absolute start; the phase windows are exact in the stream's time. (3) is an
-effort command whose start shows in the stream (:func:`step_torques`; the node labels from
+effort command whose start shows in the stream (:func:`step_torques`; the runner labels from
 the first sample carrying the step torque). Optionally a Fourier excitation follows
 (:func:`design_excitation`, :func:`excitation_plan`, label ``excitation``), for least
 squares. Joints that are not moving hold c (and their holding torque during the steps).

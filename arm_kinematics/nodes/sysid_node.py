@@ -22,50 +22,50 @@ every ``publish_period`` s in the worker and published on ``sysid/rigid_body_est
 ``sysid/torque`` (TorqueComparison) carries the measured beside the predicted torque, at most
 TORQUE_POINTS samples, for plots.
 
-A service and an action (their callbacks hand the work to worker threads and await it, so a
-long call never stops the single-threaded executor from taking in the joint states):
+A service and an action:
 
 * ``sysid/fit`` (service FitDynamics): fit the window or ``log_path`` now, by ``model``
   per-joint (``method`` 'ls' when empty) or rigid-body (answered in ``rigid_body``); ``topic``
-  in a bag; success=false with the reason for a bad log or option.
-* ``sysid/run_experiments`` (action RunExperiments): drive the arm through the derivation's
-  experiments (:mod:`arm_kinematics.identification.experiments`) from where it stands, over
-  ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands`` and
-  ``forward_position_controller/commands``, announcing each phase on ``sysid/phase``
-  (std_msgs/String, '' between phases), optionally a Fourier excitation; it records the joint
-  states, fits by 'experiments' and by 'ls' and answers both tables (and writes the whole
-  recording as a rosbag2 mcap at ``record_path``). Least squares leaves out each torque step
-  and its braking (from the effort command to the end of ``experiment.return_time``): the
-  arm takes a command when it arrives, between two joint states, and a torque jump that the
-  samples cannot place in time biases I by about 10 % at 100 Hz. Waits are on the stream's own
-  stamps, so it works in real and simulated time alike, and the arm rests while the
-  excitation is designed (from a fit of the holds and velocity runs, in a worker during the
-  steps). One goal at a time: a second one while a run goes on is rejected. Feedback: the
-  phase at each change and every FEEDBACK_PERIOD_S wall seconds, with the share of the
-  planned schedule done (in stream time). Cancelled, or stopped by the node's shutdown (the
-  goal is then aborted), the arm is told to hold where it is and the result (success=false,
-  the message saying why) has the fits of what was recorded so far, written to record_path
-  as a whole bag. Aborted with the reason (success=false): unknown joints,
-  ``effort_from_command`` (the holds and runs are under position control, whose torque only
-  JointState.effort carries), an existing record_path, a plan outside the limits, no joint
-  states for ``sample_timeout`` s (then too the arm is told to hold where it is). The window
-  is not fitted on the timer during a run.
+  in a bag; success=false with the reason for a bad log or option. In a worker thread, awaited,
+  so the single-threaded executor goes on taking in the joint states.
+* ``sysid/run_experiments`` (action RunExperiments): the derivation's experiments, optionally
+  a Fourier excitation, run by an
+  :class:`~arm_kinematics.identification.runner.ExperimentRunner` (which says what to command
+  when, records, and fits both ways: see it). This node only wires it up: each joint state
+  goes to ``runner.on_sample`` and the commands it answers go out on
+  ``joint_trajectory_controller/joint_trajectory``, ``forward_effort_controller/commands``
+  and ``forward_position_controller/commands``, its claims of effort joints to
+  ``experiment.effort_joints_node``'s ``effort_joints`` (SetParameters), its phases on
+  ``sysid/phase`` (std_msgs/String, '' between phases) and in the goal's feedback (also every
+  FEEDBACK_PERIOD_S wall seconds, with the share of the planned schedule done, in stream
+  time); the result has both tables, and the recording is written whole as a rosbag2 mcap at
+  ``record_path``. The run lives in the executor's thread (the runner is never shared); only
+  the excitation's design and the final fits go to the worker threads. What only wall time
+  shows ends a run here: no joint state for
+  ``sample_timeout`` s, a claim not answered within it (the arm is then told to hold). One
+  goal at a time: a second one while a run goes on is rejected. Cancelled, or stopped by the
+  node's shutdown (the goal is then aborted), the arm is told to hold where it is and the
+  result (success=false, the message saying why) has the fits of what was recorded so far.
+  Aborted with the reason (success=false): unknown joints, ``effort_from_command`` (the holds
+  and runs are under position control, whose torque only JointState.effort carries), an
+  existing record_path, and whatever the runner fails on (a plan outside the limits, an arm
+  that does not take the effort command or come to rest). The window is not fitted on the
+  timer during a run.
 
 Every fit treats a step between joint states longer than ``gap_factor`` median steps as a gap
 (a dropped message makes two steps): nothing is differentiated across it. Parameters are
 declared with descriptors (``PARAMETERS``); run-time changes are validated and refused with a
-reason. :func:`comparison_rows` puts a run's two tables beside the truth and the derivation's
-figures (for the demo).
+reason.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import math
 import pathlib
 import sys
 import threading
+import time
 from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.core.config import ConfigError
@@ -74,14 +74,15 @@ from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
     SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC,
     SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
-from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.identification import experiments as ex, rigid_body as rb
 from arm_kinematics.identification.model_file import MODELS
 from arm_kinematics.identification.per_joint import (
     DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow,
     torque_prediction)
+from arm_kinematics.identification.runner import (
+    ClaimEffortJoints, EffortCommand, ExperimentRunner, Step, TrajectoryCommand)
 from arm_kinematics.logs.joint_log import (
-    DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log, write_bag)
+    DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     resolve_path, run_node, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
@@ -113,12 +114,9 @@ TORQUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE)
 TORQUE_POINTS = 500           # sysid/torque: at most this many samples (decimated)
 TORQUE_SECONDS = 10.0         # ... of the latest stretch of the window [s]
-SERVICE_WORKERS = 2           # a fit and a run of the experiments at once
-STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
-REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
-REST_LIMIT_S = 10.0           # stream time allowed past settle_time to come to rest [s]
-STOP_TIMEOUT_S = 5.0          # destroy_node waits this long for a run to put the arm on hold
+SERVICE_WORKERS = 2           # a fit and a run's excitation design or answer at once
 FEEDBACK_PERIOD_S = 0.5       # wall seconds between a run's progress feedbacks
+WATCHDOG_PERIOD_S = 0.1       # wall seconds between a run's checks for overdue samples, claims
 
 EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 # name: (default, description, read_only)
@@ -195,91 +193,6 @@ LIMITS = {
 }
 
 
-class RunAborted(Exception):
-    """The experiments cannot go on; the message says why."""
-
-
-class RunStopped(RunAborted):
-    """The run was cancelled or the node stops: what was recorded so far is still answered."""
-
-
-@dataclasses.dataclass
-class Progress:
-    """A run's phase and how far it is through its planned schedule, in stream time [s]."""
-
-    phase: str = ex.PHASE_NONE
-    start: float = math.nan       # the stamp the schedule starts at
-    planned: float = math.nan     # its planned length: estimated, then exact once known
-    done: float = 0.0             # the share of it done, 0..1 (it never goes back)
-    elapsed: float = 0.0          # since start
-    samples: int = 0              # recorded
-
-    def update(self, recorder: Optional[Recorder]) -> None:
-        """Take a recording's latest stamp and size (the last ones stay once it is over)."""
-        if recorder is None or not len(recorder) or math.isnan(self.start):
-            return
-        self.samples, self.elapsed = len(recorder), recorder.latest_time - self.start
-        if self.planned > 0.0:
-            self.done = max(self.done, min(1.0, self.elapsed / self.planned))
-
-    def feedback(self) -> RunExperiments.Feedback:
-        """Return the action's feedback message."""
-        return RunExperiments.Feedback(phase=self.phase, progress=self.done,
-                                       elapsed=self.elapsed, samples=self.samples)
-
-
-def planned_seconds(motion: ex.TrajectoryPlan, settings: ex.ExperimentSettings,
-                    excitation: bool) -> float:
-    """
-    Return the planned length [s] of a run whose holds and velocity runs are ``motion``.
-
-    Each torque step: settle_time at rest, the step, braking and return; the excitation:
-    its lead, excitation_seconds (before they are rounded up to whole periods), settling.
-    """
-    steps = 2.0 * (settings.settle_time + settings.step_time + settings.return_time)
-    tail = (settings.lead_time + settings.excitation_seconds + settings.settle_time
-            if excitation else 0.0)
-    return motion.end - motion.start + steps + tail
-
-
-class Recorder:
-    """The samples received during a run, in arrival order (strictly increasing stamps)."""
-
-    def __init__(self) -> None:
-        self.times: list[float] = []
-        self.positions: list[np.ndarray] = []
-        self.velocities: list[Optional[np.ndarray]] = []
-        self.efforts: list[np.ndarray] = []
-
-    def __len__(self) -> int:
-        return len(self.times)
-
-    def append(self, time: float, position: np.ndarray, velocity: Optional[np.ndarray],
-               effort: np.ndarray) -> None:
-        """Add one sample (the caller checked that it is newer than the last)."""
-        self.times.append(time)
-        self.positions.append(position)
-        self.velocities.append(velocity)
-        self.efforts.append(effort)
-
-    @property
-    def latest_time(self) -> float:
-        """Return the stamp of the latest sample [s] (-inf when none)."""
-        return self.times[-1] if self.times else -math.inf
-
-    def mean_effort(self, since: float) -> np.ndarray:
-        """Return the mean effort [N m] (J,) of the samples stamped at or after ``since``."""
-        start = int(np.searchsorted(self.times, since))
-        return np.mean(self.efforts[min(start, len(self.times) - 1):], axis=0)
-
-    def log(self, joint_names: Sequence[str], windows: Sequence[ex.PhaseWindow]) -> JointLog:
-        """Return the recording as a JointLog labelled by ``windows`` (LogError if unusable)."""
-        velocity = (np.array(self.velocities) if self.velocities
-                    and all(v is not None for v in self.velocities) else None)
-        return JointLog(np.array(self.times), tuple(joint_names), np.array(self.positions),
-                        velocity, np.array(self.efforts), ex.label_samples(self.times, windows))
-
-
 class SysIdNode(Node):
     """Joint states in; dynamics estimates out, on a timer and on request; experiments."""
 
@@ -293,15 +206,19 @@ class SysIdNode(Node):
              for name, (default, text, read_only) in PARAMETERS.items()}
         self.values = dict(p)
         self.check_startup(p)
-        self.condition = threading.Condition()
+        self.lock = threading.Lock()            # the window, between executor and workers
         self.window = SampleWindow(self.names, p['window_samples'])
-        self.recorder: Optional[Recorder] = None
         self.commanded: Optional[np.ndarray] = None
         self.stopping = threading.Event()
-        self.cancelled = threading.Event()
-        self.run_lock = threading.Lock()        # taken by an accepted goal, until its run ends
+        # A run of the experiments (all in the executor's thread but for its workers' parts).
+        self.busy = False                       # a goal is accepted, until it has ended
+        self.runner: Optional[ExperimentRunner] = None
         self.goal: Optional[ServerGoalHandle] = None
-        self.progress = Progress()
+        self.ended: Optional[Future] = None     # done when the runner has finished
+        self.last_sample = -math.inf            # monotonic time of the run's latest sample [s]
+        self.claiming: Optional[list[str]] = None   # the effort joints asked for, till answered
+        self.claim_future: Optional[Future] = None
+        self.claim_deadline = math.inf
         self.fitter = concurrent.futures.ThreadPoolExecutor(
             max_workers=1, thread_name_prefix='sysid_fit')
         self.workers = concurrent.futures.ThreadPoolExecutor(
@@ -343,6 +260,7 @@ class SysIdNode(Node):
             self, RunExperiments, SYSID_RUN_ACTION, self.on_execute, callback_group=services,
             goal_callback=self.on_goal, cancel_callback=self.on_cancel)
         self.create_timer(FEEDBACK_PERIOD_S, self.send_feedback, clock=steady_clock())
+        self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog, clock=steady_clock())
         self.add_on_set_parameters_callback(self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         if p['log_path']:
@@ -432,7 +350,7 @@ class SysIdNode(Node):
         self.commanded = values
 
     def on_joint_state(self, message: JointState) -> None:
-        """Add one sample to the window (and to a run's recording), or warn why not."""
+        """Add one sample to the window (and give it to a run going on), or warn why not."""
         try:
             q = select_positions(message.name, message.position, self.names)
             qd = None
@@ -456,20 +374,20 @@ class SysIdNode(Node):
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         stamp = message.header.stamp
-        time = stamp.sec + stamp.nanosec / NS_PER_S
-        if time == 0.0:
-            time = self.get_clock().now().nanoseconds / NS_PER_S
-        with self.condition:
-            if not self.window.append(time, q, tau, qd):
+        t = stamp.sec + stamp.nanosec / NS_PER_S
+        if t == 0.0:
+            t = self.get_clock().now().nanoseconds / NS_PER_S
+        with self.lock:
+            if not self.window.append(t, q, tau, qd):
                 self.get_logger().warning(
-                    f'joint_states: stamp {time:.9f} s is not after the last one; sample '
+                    f'joint_states: stamp {t:.9f} s is not after the last one; sample '
                     'ignored', throttle_duration_sec=WARN_THROTTLE_S)
                 return
-            if self.recorder is not None:
-                self.recorder.append(time, q, qd, tau)
             if self.live is not None:
-                self.live_batch.append((time, q, tau, qd))
-            self.condition.notify_all()
+                self.live_batch.append((t, q, tau, qd))
+        if self.runner is not None and not self.runner.finished:
+            self.last_sample = time.monotonic()
+            self.on_run_step(self.runner.on_sample(t, q, qd, tau))
 
     # --- estimates -----------------------------------------------------------------------------
 
@@ -485,9 +403,9 @@ class SysIdNode(Node):
 
     def on_timer(self) -> None:
         """Hand a copy of the window to the worker, unless a fit or a run goes on, or too few."""
-        if self.pending is not None and not self.pending.done() or self.run_lock.locked():
+        if self.pending is not None and not self.pending.done() or self.busy:
             return
-        with self.condition:
+        with self.lock:
             if len(self.window) < self.values['min_samples']:
                 return
             try:
@@ -612,7 +530,7 @@ class SysIdNode(Node):
                 log = read_log(resolve_path(request.log_path),
                                **self.log_options(request.topic))
             else:
-                with self.condition:
+                with self.lock:
                     log = self.window.log()
             if model == 'rigid-body':
                 rigid = rb.fit_rigid_body(log, self.kinematics or rb.arm_model(self.arm),
@@ -637,334 +555,152 @@ class SysIdNode(Node):
     # --- experiments ---------------------------------------------------------------------------
 
     def on_goal(self, _goal: RunExperiments.Goal) -> GoalResponse:
-        """Accept a goal unless a run goes on (its run lock is released when the run ends)."""
-        if not self.run_lock.acquire(blocking=False):
+        """Accept a goal unless a run goes on (busy until its goal has ended)."""
+        if self.busy:
             self.get_logger().warning('run_experiments: goal rejected, a run is going on')
             return GoalResponse.REJECT
-        self.cancelled.clear()
+        self.busy = True
         return GoalResponse.ACCEPT
 
     def on_cancel(self, _goal: ServerGoalHandle) -> CancelResponse:
-        """Accept: the run stops at the next sample, the arm holds, the result has the rest."""
-        self.cancelled.set()
-        with self.condition:
-            self.condition.notify_all()
+        """Accept: the arm is told to hold at once, the result has what was recorded."""
+        self.stop_run('cancelled')
         return CancelResponse.ACCEPT
 
     async def on_execute(self, goal: ServerGoalHandle) -> RunExperiments.Result:
-        """Run the experiments in a worker thread; end the goal as the run ended."""
-        with self.condition:
-            self.progress = Progress()
-        self.goal = goal
-        result = await self.in_worker(self.run_and_release, goal.request,
-                                      RunExperiments.Result())
+        """Run the goal's experiments on the joint states; end the goal as the run ended."""
+        try:
+            runner = self.new_runner(goal.request)
+        except ValueError as error:
+            result = RunExperiments.Result(success=False, message=str(error))
+        else:
+            self.ended = Future(executor=self.executor)
+            self.ended.add_done_callback(_wake)   # wakes the executor to resume us
+            self.runner, self.goal, self.last_sample = runner, goal, time.monotonic()
+            self.send_feedback()
+            if self.stopping.is_set() or goal.is_cancel_requested:
+                self.stop_run('the node is shutting down' if self.stopping.is_set()
+                              else 'cancelled')
+            await self.ended                # on_run_step: the runner has finished
+            result = await self.in_worker(self.answer, goal.request, RunExperiments.Result())
+        self.runner = self.goal = None
+        self.busy = False
         if result.success:
             goal.succeed()
         elif goal.is_cancel_requested:
             goal.canceled()
         else:
             goal.abort()
-        self.goal = None
         return result
 
-    def run_and_release(self, request: RunExperiments.Goal,
-                        result: RunExperiments.Result) -> RunExperiments.Result:
-        """Run the experiments, then release the run lock (taken by the goal callback)."""
+    def new_runner(self, request: RunExperiments.Goal) -> ExperimentRunner:
+        """Return the runner of a goal; ValueError saying why it cannot run."""
         try:
-            return self.run_experiments(request, result)
-        finally:
-            self.run_lock.release()
+            settings = experiment_settings(self.values)
+        except ValueError as error:
+            raise ValueError(f'experiment.{error}') from None
+        runner = ExperimentRunner(
+            self.arm, settings, list(request.joints), request.excitation,
+            fit_options={method: self.fit_options(method) for method in METHODS},
+            claims=self.effort_joints_client is not None, submit=self.workers.submit)
+        if self.values['effort_from_command']:
+            raise ValueError('effort_from_command is set: the experiments need JointState.effort')
+        if request.record_path and pathlib.Path(request.record_path).exists():
+            raise ValueError(f'record_path {request.record_path} exists already')
+        return runner
 
-    def send_feedback(self) -> None:
-        """Publish the goal's feedback (on the timer and at each phase); nothing without one."""
-        goal = self.goal
-        if goal is None:
-            return
-        with self.condition:
-            self.progress.update(self.recorder)
-            feedback = self.progress.feedback()
-        goal.publish_feedback(feedback)
+    def on_run_step(self, step: Step) -> None:
+        """Send a runner's step: its commands, its phases; the goal goes on once it finished."""
+        for command in step.commands:
+            if isinstance(command, TrajectoryCommand):
+                self.trajectory_publisher.publish(trajectory_message(command.plan, self.names))
+            elif isinstance(command, ClaimEffortJoints):
+                self.claim(list(command.joints))
+            else:
+                publisher = (self.effort_publisher if isinstance(command, EffortCommand)
+                             else self.position_publisher)
+                publisher.publish(Float64MultiArray(data=command.values.tolist()))
+        for phase in step.phases:
+            self.phase_publisher.publish(String(data=phase))
+            self.send_feedback(phase)
+        if self.runner.finished:
+            self.claiming = self.claim_future = None
+            self.send_feedback()
+            self.ended.set_result(None)
 
-    def plan_progress(self, start: float, planned: float) -> None:
-        """Take the schedule's start and planned length [s] (stream time), and report them."""
-        with self.condition:
-            self.progress.start, self.progress.planned = start, planned
-        self.send_feedback()
+    def stop_run(self, reason: str) -> None:
+        """Stop a run going on: the arm is told to hold, the goal answers what was recorded."""
+        if self.runner is not None and not self.runner.finished:
+            self.on_run_step(self.runner.stop(reason))
 
-    def run_experiments(self, request: RunExperiments.Goal,
-                        response: RunExperiments.Result) -> RunExperiments.Result:
-        """Check the goal, drive the arm, fit, record; see the module docstring."""
-        joints = list(request.joints) or self.names
-        unknown = [name for name in joints if name not in self.names]
-        problem = (f'unknown joint(s) {", ".join(unknown)} (the arm has '
-                   f'{", ".join(self.names)})' if unknown else
-                   'effort_from_command is set: the experiments need JointState.effort'
-                   if self.values['effort_from_command'] else
-                   f'record_path {request.record_path} exists already'
-                   if request.record_path and pathlib.Path(request.record_path).exists()
-                   else None)
-        if problem is None:
-            try:
-                settings = experiment_settings(self.values)
-            except ValueError as error:
-                problem = f'experiment.{error}'
-        if problem:
-            response.success, response.message = False, problem
-            return response
-        moving = np.array([name in joints for name in self.names])
-        windows: list[ex.PhaseWindow] = []
-        excluded: list[ex.PhaseWindow] = []
-        with self.condition:
-            self.recorder = Recorder()
-        self.send_feedback()
-        stopped = ''
-        try:
-            try:
-                self.drive(settings, moving, request.excitation, windows, excluded)
-            except RunStopped as error:     # cancelled, or the node stops: answer what came
-                stopped = f'experiments stopped: {error}; '
-            with self.condition:
-                recording, self.recorder = self.recorder, None
-            log = recording.log(self.names, windows)
-        except (RunAborted, ValueError) as error:
-            with self.condition:
-                self.recorder = None
-            response.success = False
-            response.message = f'{stopped or "experiments stopped: "}{error}'
-            return response
-        self.answer(log, excluded, joints, request.record_path, response)
-        if stopped:
-            response.success, response.message = False, stopped + response.message
-        return response
+    def claim(self, joints: list[str]) -> None:
+        """Ask experiment.effort_joints_node to drive ``joints`` (once its service is up)."""
+        self.claiming, self.claim_future = joints, None
+        self.claim_deadline = time.monotonic() + self.values['sample_timeout']
+        self.send_claim()
 
-    def drive(self, settings: ex.ExperimentSettings, moving: np.ndarray, excitation: bool,
-              windows: list[ex.PhaseWindow], excluded: list[ex.PhaseWindow]) -> None:
+    def send_claim(self) -> None:
         """
-        Command the experiments, following them in the stream.
+        Send the claim once its service is up (answer: on_claim_answer), or fail the run.
 
-        Fills ``windows`` with each phase window as it ends and ``excluded`` with the stretches
-        least squares leaves out (the torque steps and their braking). The excitation is
-        designed, in a worker, while the steps run: from a least-squares fit of the holds and
-        velocity runs (the packaged model where it has no value) to stay within the torque
-        limits.
+        Each of the two waits, for the service and for its answer, may take sample_timeout.
         """
-        self.wait_until(lambda r: len(r) > 0, 'waiting for a first joint state')
-        start, centre = self.latest()
-        joints = [name for name, m in zip(self.names, moving) if m]
-        designer = concurrent.futures.ThreadPoolExecutor(max_workers=1)
-        try:
-            plan = ex.motion_plan(self.arm, centre, moving, settings, start)
-            self.plan_progress(start, planned_seconds(plan, settings, excitation))
-            self.follow(plan, windows, 'holds and velocity runs')
-            if excitation:
-                design = designer.submit(self.design_excitation, self.recorder_log(windows),
-                                         joints, centre, moving, settings)
-            for direction in (1.0, -1.0):
-                self.torque_step(settings, moving, direction, centre, windows, excluded)
-            if excitation:
-                plan = ex.excitation_plan(design.result(), settings, self.latest()[0])
-                self.plan_progress(start, plan.end - start)
-                self.follow(plan, windows, 'the excitation')
-            self.command_positions(centre)
-            self.plan_progress(start, self.latest()[0] - start)     # done: all of it
-        except BaseException:
-            self.announce(ex.PHASE_NONE)
-            with self.condition:
-                latest = self.recorder.positions[-1]
-            self.command_positions(np.clip(latest, self.arm.lower, self.arm.upper))
-            raise
-        finally:
-            designer.shutdown(wait=False, cancel_futures=True)
-
-    def design_excitation(self, log: JointLog, joints: list[str], centre: np.ndarray,
-                          moving: np.ndarray, settings: ex.ExperimentSettings
-                          ) -> ex.FourierExcitation:
-        """Design the excitation with a model fitted to ``log`` (the packaged one as fallback)."""
-        try:
-            fit = fit_log(log, 'ls', joints=joints, **self.fit_options('ls'))
-        except (LogError, ValueError):
-            fit = None
-        model = ex.model_for_excitation(fit, load_dynamics(), self.names)
-        return ex.design_excitation(self.arm, model, centre, moving, settings)
-
-    def recorder_log(self, windows: Sequence[ex.PhaseWindow]) -> JointLog:
-        """Return the recording so far as a labelled log."""
-        with self.condition:
-            return self.recorder.log(self.names, windows)
-
-    def torque_step(self, settings: ex.ExperimentSettings, moving: np.ndarray,
-                    direction: float, centre: np.ndarray, windows: list[ex.PhaseWindow],
-                    excluded: list[ex.PhaseWindow]) -> None:
-        """
-        From rest at the centre, step the torque, brake, come back.
-
-        Its stretch goes into ``excluded`` from the command on: to the end of the recording
-        while it runs (a step cut short is left out whole), then to the end of its return.
-        """
-        rest = self.wait_at_rest(centre, settings, 'settling before a torque step')
-        with self.condition:
-            holding = self.recorder.mean_effort(rest)
-            first = len(self.recorder)
-        command = ex.step_torques(self.arm, holding, moving, settings, direction)
-        claimed = self.claim_effort_joints([n for n, m in zip(self.names, moving) if m])
-        sent = self.latest()[0]
-        excluded.append(ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, math.inf))
-        self.effort_publisher.publish(Float64MultiArray(
-            data=(command[moving] if claimed else command).tolist()))
-
-        def stepped(r: Recorder) -> bool:
-            if r.latest_time > sent + STEP_RESPONSE_TIMEOUT_S and not any(
-                    ex.step_started(e, holding, command, moving) for e in r.efforts[first:]):
-                raise RunAborted(f'the arm did not take the effort command on '
-                                 f'{EFFORT_COMMAND_TOPIC} within {STEP_RESPONSE_TIMEOUT_S} s '
-                                 '(is an effort controller active?)')
-            return any(ex.step_started(e, holding, command, moving) for e in r.efforts[first:])
-
-        self.wait_until(stepped, 'waiting for the torque step')
-        with self.condition:
-            index = next(i for i in range(first, len(self.recorder))
-                         if ex.step_started(self.recorder.efforts[i], holding, command, moving))
-            begin = self.recorder.times[index]
-        window = ex.step_window(begin, settings)
-        self.announce(window.label)
-        self.wait_until(lambda r: r.latest_time >= window.end, 'the torque step')
-        self.command_positions(centre)
-        if claimed:
-            self.claim_effort_joints(['all'])
-        self.announce(ex.PHASE_NONE)
-        windows.append(window)
-        back = window.end + settings.return_time
-        self.wait_until(lambda r: r.latest_time >= back, 'braking after a torque step')
-        excluded[-1] = ex.PhaseWindow(ex.PHASE_TORQUE_STEP, sent, back)
-
-    def wait_at_rest(self, centre: np.ndarray, settings: ex.ExperimentSettings,
-                     what: str) -> float:
-        """
-        Wait (in stream time) until the arm has stood at ``centre`` for half a settle_time.
-
-        At least settle_time from now; a torque step's holding torque is measured over that
-        last half. Returns the stamp [s] the still stretch starts at. RunAborted when the arm is
-        not at rest within REST_LIMIT_S more.
-        """
-        start = self.latest()[0]
-        still = settings.settle_time / 2.0
-        deadline = start + settings.settle_time + REST_LIMIT_S
-
-        def rested(r: Recorder) -> bool:
-            if r.latest_time > deadline:
-                raise RunAborted(f'the arm did not come to rest at its centre within '
-                                 f'{settings.settle_time + REST_LIMIT_S:g} s ({what})')
-            if r.latest_time < start + settings.settle_time:
-                return False
-            since = int(np.searchsorted(r.times, r.latest_time - still))
-            return float(np.max(np.abs(np.array(r.positions[since:]) - centre))) < REST_RAD
-
-        self.wait_until(rested, what)
-        return self.latest()[0] - still
-
-    def claim_effort_joints(self, joints: list[str]) -> bool:
-        """
-        Point the effort controller at ``joints`` (``experiment.effort_joints_node``).
-
-        Returns False when no node is set (every joint then takes effort commands). RunAborted
-        when the node does not answer within sample_timeout or refuses.
-        """
-        if self.effort_joints_client is None:
-            return False
         client, timeout = self.effort_joints_client, self.values['sample_timeout']
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise RunAborted(f'{client.srv_name} is not available within {timeout:g} s: is the '
-                             'mock running? (for another arm, set experiment.effort_joints_node '
-                             'to an empty string)')
-        done = threading.Event()
-        future = client.call_async(SetParameters.Request(parameters=[
-            Parameter('effort_joints', value=joints).to_parameter_msg()]))
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout) or future.result() is None:
-            client.remove_pending_request(future)
-            raise RunAborted(f'no answer from {client.srv_name} within {timeout:g} s')
-        result = future.result().results[0]
-        if not result.successful:
-            raise RunAborted(f'{client.srv_name} refused effort_joints {joints}: {result.reason}')
-        return True
+        if self.claim_future is None and client.service_is_ready():
+            self.claim_future = client.call_async(SetParameters.Request(parameters=[
+                Parameter('effort_joints', value=self.claiming).to_parameter_msg()]))
+            self.claim_future.add_done_callback(self.on_claim_answer)
+            self.claim_deadline = time.monotonic() + timeout
+        elif time.monotonic() > self.claim_deadline:
+            if self.claim_future is None:
+                reason = (f'{client.srv_name} is not available within {timeout:g} s: is the '
+                          'mock running? (for another arm, set experiment.effort_joints_node '
+                          'to an empty string)')
+            else:
+                client.remove_pending_request(self.claim_future)
+                reason = f'no answer from {client.srv_name} within {timeout:g} s'
+            self.on_run_step(self.runner.fail(reason))
 
-    def follow(self, plan: ex.TrajectoryPlan, windows: list[ex.PhaseWindow],
-               what: str) -> None:
-        """Send a trajectory plan and follow it to its end, announcing its phases."""
-        self.trajectory_publisher.publish(trajectory_message(plan, self.names))
-        for window in plan.phases:
-            self.wait_until(lambda r: r.latest_time >= window.begin, what)
-            self.announce(window.label)
-            self.wait_until(lambda r: r.latest_time >= window.end, what)
-            self.announce(ex.PHASE_NONE)
-            windows.append(window)
-        self.wait_until(lambda r: r.latest_time >= plan.end, what)
+    def on_claim_answer(self, future: Future) -> None:
+        """Tell the runner the claim is done, or fail it with the refusal."""
+        if future is not self.claim_future:
+            return                      # given up on (on_watchdog), or the run has ended
+        joints, self.claiming, self.claim_future = self.claiming, None, None
+        answer = future.result().results[0]
+        self.on_run_step(self.runner.claimed() if answer.successful else self.runner.fail(
+            f'{self.effort_joints_client.srv_name} refused effort_joints {joints}: '
+            f'{answer.reason}'))
 
-    def latest(self) -> tuple[float, np.ndarray]:
-        """Return the latest recorded sample's stamp [s] and positions [rad]."""
-        with self.condition:
-            return self.recorder.times[-1], self.recorder.positions[-1]
-
-    def wait_until(self, predicate: Callable[[Recorder], bool], what: str) -> None:
-        """
-        Wait until ``predicate(recording)`` holds, re-checked at each new sample.
-
-        RunAborted when no sample comes for sample_timeout wall seconds; RunStopped when the
-        goal is cancelled or the node stops.
-        """
+    def on_watchdog(self) -> None:
+        """Fail a run whose joint states are overdue (sample_timeout, wall); push its claim."""
+        if self.runner is None or self.runner.finished:
+            return
         timeout = self.values['sample_timeout']
-        with self.condition:
-            while not predicate(self.recorder):
-                count = len(self.recorder)
-                self.condition.wait_for(
-                    lambda: len(self.recorder) > count or self.stop_reason(), timeout)
-                if self.stop_reason():
-                    raise RunStopped(self.stop_reason())
-                if len(self.recorder) == count:
-                    raise RunAborted(f'no joint_states for {timeout:g} s ({what}); is the arm '
-                                     'running?')
+        if time.monotonic() - self.last_sample > timeout:
+            self.on_run_step(self.runner.fail(
+                f'no joint_states for {timeout:g} s ({self.runner.waiting}); is the arm '
+                'running?'))
+        elif self.claiming is not None:
+            self.send_claim()
 
-    def stop_reason(self) -> str:
-        """Return why a run must stop now ('' when it need not)."""
-        return ('the node is shutting down' if self.stopping.is_set() else
-                'cancelled' if self.cancelled.is_set() else '')
+    def send_feedback(self, phase: Optional[str] = None) -> None:
+        """Publish the goal's feedback: the run's progress (its latest phase, or ``phase``)."""
+        if self.goal is None:
+            return
+        progress = self.runner.progress
+        self.goal.publish_feedback(RunExperiments.Feedback(
+            phase=progress.phase if phase is None else phase, progress=progress.done,
+            elapsed=progress.elapsed, samples=progress.samples))
 
-    def announce(self, label: str) -> None:
-        """Publish the phase label of the samples from now on (also as the goal's feedback)."""
-        self.phase_publisher.publish(String(data=label))
-        with self.condition:
-            self.progress.phase = label
-        self.send_feedback()
-
-    def command_positions(self, positions: np.ndarray) -> None:
-        """Send a position command (hold there)."""
-        self.position_publisher.publish(Float64MultiArray(data=np.asarray(positions).tolist()))
-
-    def answer(self, log: JointLog, excluded: Sequence[ex.PhaseWindow], joints: list[str],
-               record_path: str, response: RunExperiments.Result) -> RunExperiments.Result:
-        """Fit the recording both ways, write it if asked, and fill the result."""
-        problems = []
-        notes = [f'{len(log)} samples over {log.times[-1] - log.times[0]:.3g} s; least squares '
-                 f'leaves out the {len(excluded)} torque steps and their braking (a torque '
-                 'jump between two samples cannot be placed in time)']
-        rest = log.rows(ex.outside(log.times, excluded))
-        for method, field in (('experiments', 'experiments'), ('ls', 'least_squares')):
-            try:
-                result = fit_log(log if method == 'experiments' else rest, method,
-                                 joints=joints, **self.fit_options(method))
-            except (LogError, ValueError) as error:
-                problems.append(f'{method}: {error}')
-                continue
-            setattr(response, field, estimates_message(result, log.times[-1]))
-            notes += [f'{method}: {warning}' for warning in result.warnings]
-        if record_path:
-            try:
-                write_bag(log, record_path)
-                notes.append(f'recorded to {record_path}')
-            except LogError as error:
-                problems.append(str(error))
-        response.success = not problems
-        response.message = '; '.join(problems + notes)
+    def answer(self, request: RunExperiments.Goal,
+               response: RunExperiments.Result) -> RunExperiments.Result:
+        """Fill the result from the finished run: both fits, record_path written (worker)."""
+        result = self.runner.result(request.record_path)
+        response.success, response.message = result.success, result.message
+        if result.experiments is not None:
+            response.experiments = estimates_message(result.experiments, result.stamp)
+        if result.least_squares is not None:
+            response.least_squares = estimates_message(result.least_squares, result.stamp)
         return response
 
     # --- shutdown ------------------------------------------------------------------------------
@@ -976,20 +712,14 @@ class SysIdNode(Node):
         :func:`~arm_kinematics.ros.common.run_node` calls it on a stop signal and spins until
         then, so that the goal is aborted with what was recorded, its result sent.
         """
-        self.stop_run()
-        return lambda: self.goal is None and not self.run_lock.locked()
-
-    def stop_run(self) -> None:
-        """Ask a run to stop at its next wait."""
         self.stopping.set()
-        with self.condition:
-            self.condition.notify_all()
+        self.stop_run('the node is shutting down')
+        return lambda: not self.busy
 
     def destroy_node(self) -> None:
-        """Stop a run (the arm is told to hold) and the fitting worker, then the node."""
-        self.stop_run()
-        if self.run_lock.acquire(timeout=STOP_TIMEOUT_S):
-            self.run_lock.release()
+        """Stop a run (the arm is told to hold) and the fitting workers, then the node."""
+        self.stopping.set()
+        self.stop_run('the node is shutting down')
         self.fitter.shutdown(wait=True, cancel_futures=True)
         self.workers.shutdown(wait=False, cancel_futures=True)
         self.action_server.destroy()
