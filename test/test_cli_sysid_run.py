@@ -57,8 +57,13 @@ def test_sysid_run_prints_its_feedback_and_both_tables(children, tmp_path):
 
 
 def test_sysid_run_is_rejected_during_a_run_and_ctrl_c_cancels_it(ros, children):
-    """The first run is cancelled by Ctrl-C in its velocity runs: the arm holds, and it prints."""
-    mock = start_mock(ros, real_time_factor=5.0)
+    """
+    The first run is cancelled by Ctrl-C in its velocity runs: the arm holds, and it prints.
+
+    In real time, so that the rest of the first run (10 s and more) outlasts the second
+    client's start and discovery even on a loaded machine: at 5x it sometimes ended first.
+    """
+    mock = start_mock(ros, real_time_factor=1.0)
     children.append(Child.node('sysid_node', '-p', 'use_sim_time:=true'))
     first = sysid_run(children)
     assert ros.spin_until(lambda: 'velocity' in first.stderr(), RUN_DEADLINE_S), first.stderr()

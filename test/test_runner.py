@@ -222,7 +222,7 @@ def test_an_arm_that_never_takes_an_effort_command_fails_in_stream_time():
     mock.run(runner)
     assert runner.status is Status.FAILED
     assert runner.reason == ('the arm did not take the effort command on '
-                             'forward_effort_controller/commands within 1.0 s (is an effort '
+                             'forward_effort_controller/commands within 5.0 s (is an effort '
                              'controller active?)')
     (sent, _), = mock.sent(EffortCommand)
     assert sent + STEP_RESPONSE_TIMEOUT_S < runner.latest <= sent + STEP_RESPONSE_TIMEOUT_S + 0.01

@@ -55,7 +55,9 @@ from arm_kinematics.identification.per_joint import fit_log, FitResult
 from arm_kinematics.logs.joint_log import JointLog, LogError, write_bag
 import numpy as np
 
-STEP_RESPONSE_TIMEOUT_S = 1.0  # stream time for the arm to show an effort command [s]
+# Stream time for the arm to show an effort command [s]: a real arm answers in milliseconds;
+# the mock in simulated time at 10x gets 0.5 s of wall time for the command to cross DDS.
+STEP_RESPONSE_TIMEOUT_S = 5.0
 REST_RAD = 2e-3               # at rest: within this of the centre for half a settle_time [rad]
 REST_LIMIT_S = 10.0           # stream time allowed past settle_time to come to rest [s]
 ALL_JOINTS = ('all',)         # ClaimEffortJoints: give the effort controller every joint back
