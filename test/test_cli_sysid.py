@@ -6,6 +6,7 @@ from arm_kinematics.cli import main as cli
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
 from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
 from arm_kinematics.logs.joint_log import JointLog, write_bag, write_csv
+import numpy as np
 import pytest
 from rigid_logs import exact_log, TRUE
 
@@ -165,3 +166,25 @@ def test_predict_refuses_a_model_of_another_arm(capsys, tmp_path, rigid_logs):
     assert code == 2 and 'shoulder' in err
     code, _, err = run(capsys, 'sysid', 'predict', train, train, '--csv', tmp_path / 'o.csv')
     assert code == 2 and 'train.csv' in err
+
+
+def test_robust_and_plot_work_with_the_rigid_body_too(capsys, tmp_path, rigid_logs):
+    """--robust (Huber weights) ignores torque spikes; --plot draws per-sample predictions."""
+    log = rigid_logs[0]
+    spiked = log.effort.copy()
+    spiked[::97, 1] += 5.0                               # 1 % of the shoulder's samples
+    train = tmp_path / 'spiked.csv'
+    write_csv(JointLog(log.times, log.joint_names, log.position, None, spiked), train)
+    clean = tmp_path / 'clean.csv'
+    write_csv(log, clean)
+    picture = tmp_path / 'rigid.png'
+    answers = {}
+    for name, path, options in (('clean', clean, []), ('plain', train, []),
+                                ('robust', train, ['--robust', '--plot', picture])):
+        code, out, err = run(capsys, 'sysid', 'fit', path, '--model', 'rigid-body', '--json',
+                             *options)
+        assert code == 0, err
+        answers[name] = np.array([p['value'] for p in json.loads(out)['base_parameters']])
+    off = {name: np.max(np.abs(answers[name] - answers['clean'])) for name in ('plain', 'robust')}
+    assert off['robust'] < 0.2 * off['plain'], off
+    assert picture.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

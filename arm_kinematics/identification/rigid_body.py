@@ -24,10 +24,12 @@ q, qd and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) fro
 tau and sign(qd) (the log's velocity or the central difference) are smoothed by the same
 window's order-0 kernel, so every term sees one filter. Then weighted least squares, each
 joint's rows weighted by the inverse of its residual variance (two passes); optionally Huber
-weights (robust=True). The filtered residuals are correlated over a window, so the covariance is
-the sandwich A^-1 S A^-1 with S summed over the lags the window spans (exact support, nothing
-beyond). The normal equations are accumulated chunk by chunk: memory does not grow with the
-log. Units: rad, rad/s, rad/s^2, N m, s; frames as in the URDF (base_link, z up).
+(robust=True) on the raw torque samples: each clipped to the model's torque +- HUBER_K robust
+scales before the filter spreads it, and the fit repeated. The filtered residuals are
+correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S summed over
+the lags the window spans (exact support, nothing beyond). The normal equations are
+accumulated chunk by chunk: memory does not grow with the log. Units: rad, rad/s, rad/s^2,
+N m, s; frames as in the URDF (base_link, z up).
 """
 
 from __future__ import annotations
@@ -436,25 +438,28 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
 
     # Pass 1: ordinary least squares, for each joint's residual scale.
     ones = np.ones(len(names))
-    theta, _ = _solve(log, segments, regressor, base, order, ones, None)
+    theta, _ = _solve(log, segments, regressor, base, order, ones)
     tick()
-    sigma = _residual_scale(log, segments, regressor, base, order, theta, None)
+    sigma = _residual_scale(log, segments, regressor, base, order, theta)
     tick()
     weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
-    huber = None
-    theta, normal = _solve(log, segments, regressor, base, order, weights, huber)
-    if robust:
+    theta, normal = _solve(log, segments, regressor, base, order, weights)
+    if robust:      # Huber on the raw samples: outliers clipped before the filter spreads them
+        raw = log
         for _ in range(HUBER_ITERATIONS):
-            huber = (theta, sigma)
-            new, normal = _solve(log, segments, regressor, base, order, weights, huber)
+            log, clipped = _clip_outliers(raw, regressor, base, theta, window, order,
+                                          gap_factor)
+            new, normal = _solve(log, segments, regressor, base, order, weights)
             stderr = np.sqrt(np.maximum(np.diag(np.linalg.pinv(normal)), 0.0))
             moved = np.max(np.abs(new - theta) / np.maximum(stderr, np.finfo(float).tiny))
             theta = new
             tick()
             if moved < HUBER_TOLERANCE:
                 break
+        warnings.append(f'robust: {clipped} raw torque samples beyond {HUBER_K} robust scales '
+                        'clipped (Huber)')
     covariance, rmse, r2, samples = _covariance(log, segments, regressor, base, order, theta,
-                                                weights, huber, normal)
+                                                weights, normal)
     tick()
     if progress:
         progress(1.0)
@@ -472,22 +477,34 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
                         tuple(warnings), standard)
 
 
-def _row_weights(chunk: _Chunk, weights: np.ndarray, huber) -> np.ndarray:
-    """(n, J) weights: each joint's, times the Huber weight of its residual."""
-    w = weights * chunk.known
-    if huber is None:
-        return w
-    theta, sigma = huber
-    residual = (chunk.tau - chunk.y @ theta) / sigma
-    return w * np.minimum(1.0, HUBER_K / np.maximum(np.abs(residual), np.finfo(float).tiny))
+def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
+                   theta: np.ndarray, window: float, order: int,
+                   gap_factor: float) -> tuple[JointLog, int]:
+    """
+    Return the log with each raw torque clipped to the model's +- HUBER_K robust scales.
+
+    The model's torque at every sample (the fit's Savitzky-Golay states) gives raw residuals;
+    their scale is each joint's MAD; samples without a prediction stay as they are. Also the
+    number of samples clipped.
+    """
+    q, qd, qdd = sample_states(log, window, order, gap_factor)
+    rows = np.all(np.isfinite(q), axis=1)
+    predicted = regressor(q[rows], qd[rows], qdd[rows])[:, :, base.independent] @ theta
+    residual = log.effort[rows] - predicted
+    scale = MAD_SCALE * np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
+    bound = HUBER_K * np.maximum(scale, np.finfo(float).tiny)
+    clipped = np.clip(residual, -bound, bound)
+    effort = log.effort.copy()
+    effort[rows] = predicted + clipped
+    return dataclasses.replace(log, effort=effort), int(np.sum(clipped != residual))
 
 
-def _solve(log, segments, regressor, base, order, weights, huber):
+def _solve(log, segments, regressor, base, order, weights):
     """Weighted least squares over every chunk: theta (r,), the normal matrix A (r, r)."""
     normal = np.zeros((base.count, base.count))
     rhs = np.zeros(base.count)
     for chunk in _chunks(log, segments, regressor, base, order):
-        w = _row_weights(chunk, weights, huber)
+        w = weights * chunk.known
         weighted = chunk.y * w[:, :, None]
         normal += np.einsum('njr,njs->rs', weighted, chunk.y)
         rhs += np.einsum('njr,nj->r', weighted, chunk.tau)
@@ -497,7 +514,7 @@ def _solve(log, segments, regressor, base, order, weights, huber):
     return theta, normal
 
 
-def _residual_scale(log, segments, regressor, base, order, theta, huber) -> np.ndarray:
+def _residual_scale(log, segments, regressor, base, order, theta) -> np.ndarray:
     """Each joint's residual standard deviation (J,) of the filtered equation [N m]."""
     total, count = np.zeros(len(regressor.joint_names)), np.zeros(len(regressor.joint_names))
     for chunk in _chunks(log, segments, regressor, base, order):
@@ -506,7 +523,7 @@ def _residual_scale(log, segments, regressor, base, order, theta, huber) -> np.n
     return np.sqrt(total / np.maximum(count - base.count / len(total), 1.0))
 
 
-def _covariance(log, segments, regressor, base, order, theta, weights, huber, normal):
+def _covariance(log, segments, regressor, base, order, theta, weights, normal):
     """
     Sandwich covariance A^-1 S A^-1 over the window's lags; rmse, r2 per joint; samples.
 
@@ -521,7 +538,7 @@ def _covariance(log, segments, regressor, base, order, theta, weights, huber, no
     tail, tail_segment = None, None
     for chunk in _chunks(log, segments, regressor, base, order):
         residual = chunk.tau - chunk.y @ theta
-        w = _row_weights(chunk, weights, huber)
+        w = weights * chunk.known
         g = np.einsum('njr,nj->nr', chunk.y, w * residual)
         if tail is not None and tail_segment == chunk.segment:
             g_all, first = np.vstack((tail, g)), len(tail)
