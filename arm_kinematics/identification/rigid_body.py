@@ -279,8 +279,8 @@ class _Chunk:
 
 
 def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Optional[np.ndarray],
-            seg: Segment, smoother: np.ndarray, full: bool):
-    """q, qd, qdd, S[sign qd], S[tau] (each (n, J)) at the segment's centres (or every row)."""
+            seg: Segment, smoother: np.ndarray):
+    """q, qd, qdd, S[sign qd], S[tau], known (each (n, J)) at the segment's window centres."""
     if velocity is None:    # the SG velocity where it exists, the central difference at ends
         velocity = np.gradient(position, seg.dt, axis=0)
         velocity[seg.half:len(position) - seg.half] = np.column_stack(
@@ -289,8 +289,6 @@ def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Option
     slow = (np.abs(velocity) < SIGN_VELOCITY).astype(float)
 
     def apply(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        if full:
-            return np.column_stack([filter_full(np.ascontiguousarray(c), weights) for c in x.T])
         return np.column_stack([filter_decimate(np.ascontiguousarray(c), weights, seg.step)
                                 for c in x.T])
     q = apply(position, smoother)
@@ -314,7 +312,7 @@ def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: 
             rows = slice(start, end)
             q, qd, qdd, sign, tau, known = _states(
                 log.position[rows], None if log.velocity is None else log.velocity[rows],
-                log.effort[rows], seg, smoother, full=False)
+                log.effort[rows], seg, smoother)
             centres = start + seg.half + seg.step * np.arange(len(q))
             y = regressor(q, qd, qdd, sign)[:, :, base.independent]
             yield _Chunk(log.times[centres], y, tau, number, known)
@@ -678,8 +676,7 @@ class LiveRigidBodyFit:
             return
         position, effort = self._pending[1], self._pending[2]
         velocity = self._pending[3] if len(self._pending) > 3 else None
-        q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother,
-                                               full=False)
+        q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother)
         y = self.regressor(q, qd, qdd, sign)[:, :, self.base.independent]
         weighted = y * known[:, :, None]
         self.normal += np.einsum('njr,njs->jrs', weighted, y)
