@@ -5,16 +5,20 @@ Figures, not asserts. Every node under test runs in its own process, started fro
 entry point (``<prefix of arm_kinematics>/lib/arm_kinematics/{ik_node,fk_node}``); the client and
 the load generator run in this process. Each exchange is measured beside a bare rclpy process
 doing the same exchange with no work, in the same run, so the ratio shows what the node adds.
-The bare processes are this file run with ``--role trigger|relay|canned``, spun by
-``ros_common.run_node`` exactly as the real nodes are.
+The bare processes are this file run with ``--role trigger|relay``: bare rclpy as its examples
+write it, ``rclpy.spin(node)`` on the default executor (rclpy's SingleThreadedExecutor). The
+goals compare the nodes with these. Two more servers, ``--role trigger-events|canned``, are spun
+by ``ros.common.run_node`` on the executor ik_node uses (rclpy's EventsExecutor): an empty
+Trigger there shows what the executor alone gains, and the canned SolveIK (below) what the
+interface costs on it.
 
 * Service round trip: one client makes sequential calls, each one ``call_async`` then
   ``executor.spin_once(timeout_sec=SPIN_STEP_S)`` until the future is done (never
   ``spin_until_future_complete`` over and over: it slows down call after call with this
   rclpy); the time from just before ``call_async`` to the future being done is one round trip.
   ``/solve_ik`` gets IK_TARGETS reachable tool-down targets in turn (each checked solvable here
-  first) with no seed; the bare server is an empty ``std_srvs/Trigger`` in its own process. A
-  third server, ``--role canned``, answers the same SolveIK requests with one prebuilt typical
+  first) with no seed; the bare server is an empty ``std_srvs/Trigger`` in its own process.
+  ``--role canned`` answers the same SolveIK requests with one prebuilt typical
   answer (the solution, no alternatives: the common request; no math): it separates what the
   interface costs (messages with JointStates, converted to and from Python on both sides) from
   what ik_node's own work adds. After SERVICE_WARMUP calls each, the servers take turns in
@@ -77,6 +81,7 @@ from typing import Callable, NamedTuple, Optional
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import BASE_FRAME
+from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.ros.child import Child, node_executable
 from arm_kinematics.ros.common import JOINT_STATE_QOS, overridable, POSE_QOS, run_node
 import numpy as np
@@ -114,20 +119,22 @@ GOAL_RATIO = 1.2             # node p50 / bare p50 at most
 LOSSLESS_FROM_HZ = 1000      # goal: nothing lost at this rate and above
 
 TRIGGER_SERVICE = 'bare/trigger'
+EVENTS_TRIGGER_SERVICE = 'bare/trigger_events'
 CANNED_SERVICE = 'bare/solve_ik'
 RELAY_INPUT = 'bare/joint_states'
 RELAY_OUTPUT = 'bare/ee_pose'
 WARMUP_TAG = 1               # header.stamp.sec of unmeasured messages; segments count from 2
 SERVICE_EXCHANGE = '/solve_ik round trip'
-BARE, NODE, EXTRA = 'bare', 'node', 'extra'
+BARE, NODE, EXTRA, EVENTS = 'bare', 'node', 'extra', 'events'
 
 
 # ---------------------------------------------------------------------------------------------
 # The bare processes (--role trigger | relay)
 # ---------------------------------------------------------------------------------------------
 
-def bare_trigger_node(**node_options):
-    """Make an empty std_srvs/Trigger server on TRIGGER_SERVICE."""
+def bare_trigger_node(name: str = 'bare_trigger', service: str = TRIGGER_SERVICE,
+                      **node_options):
+    """Make an empty std_srvs/Trigger server on ``service``."""
     from rclpy.node import Node
     from std_srvs.srv import Trigger
 
@@ -135,9 +142,14 @@ def bare_trigger_node(**node_options):
         response.success = True
         return response
 
-    node = Node('bare_trigger', **node_options)
-    node.create_service(Trigger, TRIGGER_SERVICE, on_trigger)
+    node = Node(name, **node_options)
+    node.create_service(Trigger, service, on_trigger)
     return node
+
+
+def events_trigger_node(**node_options):
+    """Make the empty Trigger server that run_node spins on ik_node's executor."""
+    return bare_trigger_node('bare_trigger_events', EVENTS_TRIGGER_SERVICE, **node_options)
 
 
 def bare_relay_node(**node_options):
@@ -175,19 +187,37 @@ def canned_solve_ik_node(**node_options):
     result = next(result for result in results if len(result.solutions) == branches)
     answer = SolveIK.Response(success=True, error_code=int(result.status),
                               message=result.message)
-    stamp = node.get_clock().now().to_msg()
-
-    def joint_state(q):
-        message = JointState(name=list(arm.joint_names), position=q.tolist())
-        message.header.stamp = stamp
-        return message
-
-    answer.solution = joint_state(result.best)   # the common request: no alternatives
+    answer.solution = JointState(name=list(arm.joint_names), position=result.best.tolist())
+    answer.solution.header.stamp = node.get_clock().now().to_msg()
     node.create_service(SolveIK, CANNED_SERVICE, lambda request, response: answer)
     return node
 
 
-ROLES = {'trigger': bare_trigger_node, 'relay': bare_relay_node, 'canned': canned_solve_ik_node}
+def bare_rclpy_main(make_node: Callable, args: list) -> int:
+    """
+    Spin a bare node the way rclpy's examples do: ``rclpy.spin`` on the default executor.
+
+    rclpy's signal handlers: SIGINT ends the spin with KeyboardInterrupt (SIGTERM, with
+    ExternalShutdownException), and the process exits 0.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = make_node()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+# Bare rclpy processes (rclpy.spin), and those spun by run_node on ik_node's executor.
+BARE_ROLES = {'trigger': bare_trigger_node, 'relay': bare_relay_node}
+RUN_NODE_ROLES = {'trigger-events': events_trigger_node, 'canned': canned_solve_ik_node}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -520,17 +550,20 @@ def service_blocks(ros, servers: dict, children: Children, redo: Redo) -> dict:
 
 
 def service_rows(notes: list, start: float) -> list[Row]:
-    """Measure the bare Trigger, canned SolveIK and ik_node /solve_ik rows."""
+    """Measure the bare Trigger rows (rclpy.spin, EventsExecutor), canned SolveIK and ik_node."""
     from arm_kinematics_interfaces.srv import SolveIK
     from std_srvs.srv import Trigger
 
     ik_calls = ik_requests(IK_TARGETS)
-    labels = {BARE: 'bare std_srvs/Trigger', EXTRA: 'bare SolveIK, canned',
-              NODE: 'ik_node SolveIK'}
+    labels = {BARE: 'bare std_srvs/Trigger', EVENTS: 'Trigger, EventsExecutor',
+              EXTRA: 'SolveIK canned, Events', NODE: 'ik_node SolveIK'}
     with Children() as children, ros_session('nodes_bench_client') as ros:
         servers = {
             BARE: (children.bare('trigger'), ros.node.create_client(Trigger, TRIGGER_SERVICE),
                    [Trigger.Request()]),
+            EVENTS: (children.bare('trigger-events'),
+                     ros.node.create_client(Trigger, EVENTS_TRIGGER_SERVICE),
+                     [Trigger.Request()]),
             EXTRA: (children.bare('canned'), ros.node.create_client(SolveIK, CANNED_SERVICE),
                     ik_calls),
             NODE: (children.node('ik_node'), ros.node.create_client(SolveIK, 'solve_ik'),
@@ -538,7 +571,7 @@ def service_rows(notes: list, start: float) -> list[Row]:
         }
         for process, client, _ in servers.values():
             spin_until(ros, client.service_is_ready, (process,), f'{client.srv_name} ready')
-        check_alone(ros, ('ik_node', 'bare_trigger', 'bare_solve_ik'))
+        check_alone(ros, ('ik_node', 'bare_trigger', 'bare_trigger_events', 'bare_solve_ik'))
         for process, client, requests in servers.values():
             _, _, failed = call_block(ros, client, requests, SERVICE_WARMUP, 0)
             if failed:
@@ -549,7 +582,7 @@ def service_rows(notes: list, start: float) -> list[Row]:
         notes.append(redo.note())
     notes.extend(children.notes)
     rows = []
-    for kind in (BARE, EXTRA, NODE):
+    for kind in (BARE, EVENTS, EXTRA, NODE):
         times, elapsed, failed, usage = results[kind]
         if failed:
             notes.append(f'{labels[kind]}: {failed} of {len(times)} answers without success')
@@ -963,12 +996,15 @@ def main() -> None:
 def role_main(argv: Optional[list] = None) -> int:
     """Run the benchmark, or with ``--role ROLE`` one of its bare processes."""
     parser = argparse.ArgumentParser(description='Node benchmark, or one of its bare processes.')
-    parser.add_argument('--role', choices=sorted(ROLES))
+    parser.add_argument('--role', choices=sorted({**BARE_ROLES, **RUN_NODE_ROLES}))
     args, ros_args = parser.parse_known_args(argv)
     if args.role is None:
         main()
         return 0
-    return run_node(ROLES[args.role], ros_args)
+    if args.role in BARE_ROLES:
+        return bare_rclpy_main(BARE_ROLES[args.role], ros_args)
+    return run_node(RUN_NODE_ROLES[args.role], ros_args,
+                    events_executor=IKNode.EVENTS_EXECUTOR)
 
 
 if __name__ == '__main__':

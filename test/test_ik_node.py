@@ -1,6 +1,7 @@
 """ik_node over real DDS: solutions, error codes, seeds, pose targets and click-to-move."""
 
 import math
+import os
 import time
 
 from arm_kinematics.core.config import default_config
@@ -9,6 +10,7 @@ from arm_kinematics.core.kinematics import (
 from arm_kinematics.core.names import POSITION_COMMAND_TOPIC
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.common import EXECUTOR_VARIABLE
 from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
@@ -255,8 +257,10 @@ def test_calls_stay_fast_over_thousands_of_calls(ros):
     assert last < 3 * first, f'median per call grew from {first * 1e3:.3f} to {last * 1e3:.3f} ms'
 
 
-def test_installed_ik_node_answers_from_its_own_process(ros):
-    node = Child.node('ik_node')
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_installed_ik_node_answers_from_its_own_process(ros, executor):
+    """Spun by run_node on rclpy's EventsExecutor, or SingleThreadedExecutor when asked."""
+    node = Child.node('ik_node', env={**os.environ, EXECUTOR_VARIABLE: executor})
     try:
         client = ros.node.create_client(SolveIK, 'solve_ik')
         response = ros.call(client, request(0.25, 0.05, 0.05))
@@ -268,6 +272,13 @@ def test_installed_ik_node_answers_from_its_own_process(ros):
         err = node.stderr()
     assert code == 0, err
     assert 'Traceback' not in err
+
+
+def test_an_unknown_executor_is_refused_by_name():
+    node = Child.node('ik_node', env={**os.environ, EXECUTOR_VARIABLE: 'multi'})
+    assert node.wait(3 * DEADLINE_S)
+    code, err = node.stop(), node.stderr()
+    assert code == 1 and f"{EXECUTOR_VARIABLE}='multi'" in err and 'Traceback' not in err
 
 
 @pytest.mark.parametrize('executable, setting', [

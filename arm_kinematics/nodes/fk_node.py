@@ -45,6 +45,8 @@ class FKNode(Node):
     """Joint states in, tool poses out."""
 
     NODE_NAME = 'fk_node'
+    # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
+    EVENTS_EXECUTOR = True
 
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)

@@ -45,6 +45,8 @@ class IKNode(Node):
     """IK services and click-to-move."""
 
     NODE_NAME = 'ik_node'
+    # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
+    EVENTS_EXECUTOR = True
 
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)
@@ -60,6 +62,7 @@ class IKNode(Node):
                           limits=(-TURN, TURN))
         declare_parameter(self, 'click_roll', 0.0, 'wrist roll for clicked points [rad]',
                           limits=(-TURN, TURN))
+        self.joint_names = list(self.arm.joint_names)   # shared by every answer, never changed
         self.latest_joints: Optional[np.ndarray] = None
         self.command_publisher = self.create_publisher(
             Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
@@ -149,9 +152,10 @@ class IKNode(Node):
         if not result.ok:
             return
         stamp = self.get_clock().now().to_msg()
-        response.solution = self.joint_state(result.best, stamp)
+        self.fill_joint_state(response.solution, result.best, stamp)
         if all_solutions:
-            response.alternatives = [self.joint_state(s.q, stamp) for s in result.solutions]
+            response.alternatives = [self.fill_joint_state(JointState(), s.q, stamp)
+                                     for s in result.solutions]
 
     @staticmethod
     def fail(response, code: int, message: str):
@@ -161,11 +165,10 @@ class IKNode(Node):
         response.message = message
         return response
 
-    def joint_state(self, q: np.ndarray, stamp) -> JointState:
-        """Build a JointState with the arm's joint names and positions q [rad]."""
-        message = JointState()
+    def fill_joint_state(self, message: JointState, q: np.ndarray, stamp) -> JointState:
+        """Set ``message`` to the arm's joint names and positions q [rad] at ``stamp``."""
         message.header.stamp = stamp
-        message.name = list(self.arm.joint_names)
+        message.name = self.joint_names
         message.position = q.tolist()
         return message
 

@@ -8,6 +8,7 @@ The math lives in the pure modules; this module only turns ROS parameters into a
 from __future__ import annotations
 
 import copy
+import os
 import pathlib
 import signal
 import sys
@@ -20,7 +21,7 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
@@ -50,6 +51,8 @@ SPIN_STEP_S = 0.1
 FINISH_TIMEOUT_S = 5.0
 FINISH_LINGER_S = 0.2         # and spins this long after it, for its last answers to leave [s]
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# ARM_KINEMATICS_EXECUTOR=single puts every node on rclpy's SingleThreadedExecutor.
+EXECUTOR_VARIABLE = 'ARM_KINEMATICS_EXECUTOR'
 # Seconds between repeats of the same warning about bad input.
 WARN_THROTTLE_S = 5.0
 
@@ -148,7 +151,30 @@ def resolve_path(path: str) -> pathlib.Path:
     return pathlib.Path(path)
 
 
-def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def make_executor(events: bool) -> Executor:
+    """
+    Return rclpy's ``EventsExecutor`` if ``events``, else its ``SingleThreadedExecutor``.
+
+    Nodes whose class sets ``EVENTS_EXECUTOR = True`` (fk_node, ik_node: subscriptions,
+    services, publishers and steady timers only) are spun by the EventsExecutor. It dispatches
+    each message as it arrives in C++, where SingleThreadedExecutor rebuilds and scans a wait
+    set of every entity in Python on each ``spin_once``: a third of the CPU per message here,
+    and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1: it hosts no
+    guard conditions (sysid_node's action server and workers need them), and its ``spin()``
+    does not return on its own, so :func:`run_node` drives ``spin_once(timeout)`` for both.
+    ``ARM_KINEMATICS_EXECUTOR=single`` puts every node on SingleThreadedExecutor.
+    """
+    choice = os.environ.get(EXECUTOR_VARIABLE, 'events')
+    if choice not in ('events', 'single'):
+        raise ConfigError(f'{EXECUTOR_VARIABLE}={choice!r}: use events (the default) or single')
+    if events and choice == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None,
+             events_executor: Optional[bool] = None) -> int:
     """
     Spin one node until SIGINT or SIGTERM, then tear it down; return the exit code.
 
@@ -164,9 +190,11 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
     the node and shuts the context down, in that order. The handlers stay installed until the
     process exits, so a repeated signal during the teardown is harmless.
 
-    A node with work in progress (an action's goal) ends it first, still spun, so that its
-    client gets an answer: its ``finish_work()`` stops the work and returns whether it has
-    ended, and the executor spins until then (FINISH_TIMEOUT_S at most).
+    The executor is :func:`make_executor`'s, events-driven if ``events_executor`` (default:
+    the class's ``EVENTS_EXECUTOR``, else false). A node with work in progress (an action's goal)
+    ends it first, still spun, so that its client gets an answer: its ``finish_work()`` stops
+    the work and returns whether it has ended, and the executor spins until then
+    (FINISH_TIMEOUT_S at most).
     """
     stop_requests: list[int] = []
 
@@ -176,9 +204,11 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
     for signum in STOP_SIGNALS:
         signal.signal(signum, request_stop)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor()
-    node = None
+    executor = node = None
     try:
+        if events_executor is None:
+            events_executor = getattr(node_class, 'EVENTS_EXECUTOR', False)
+        executor = make_executor(events_executor)
         node = node_class()
         executor.add_node(node)
         while not stop_requests and executor.context.ok():
@@ -194,7 +224,8 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None) 
             finish_work(executor, node)
             executor.remove_node(node)
             node.destroy_node()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return 0
 
