@@ -2,6 +2,7 @@
 
 import copy
 import math
+import time
 
 from arm_kinematics.core.config import ConfigError, default_config, load_parameter_file
 from arm_kinematics.core.names import (
@@ -18,8 +19,8 @@ from arm_kinematics.ros.session import RosSession
 from builtin_interfaces.msg import Duration, Time
 import numpy as np
 import pytest
-from rcl_interfaces.msg import Log
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.msg import Log, Parameter as ParameterMessage, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
 from ros_harness import DEADLINE_S
@@ -217,6 +218,59 @@ def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
         expected = path.sample(stamp_ns(message) / NS)[0]
         np.testing.assert_allclose(message.position, expected, atol=2e-3)
     np.testing.assert_allclose(states[-1].position, positions[-1], atol=SETTLED_RAD)
+
+
+def test_a_trajectory_arriving_after_its_start_is_joined_with_a_warning(ros):
+    """Warned about only when joined past its first segment (the reference then jumps)."""
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    logs = ros.collect(Log, '/rosout', 100)
+    mock(ros, real_time_factor=1.0)
+    trajectories = ros.node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    ros.wait_for_subscribers(trajectories)
+    assert ros.spin_until(lambda: bool(states))
+
+    def late_warnings():
+        return [log.msg for log in logs if log.name == MockHardware.NODE_NAME
+                and log.level == Log.WARN and 'joined in progress' in log.msg]
+
+    now_ns = stamp_ns(states[-1])
+    trajectories.publish(trajectory_message(now_ns + NS, [(1.0, [0.1] * 5, [])]))  # on time
+    trajectories.publish(trajectory_message(                # late within its first segment
+        now_ns - NS // 10, [(0.0, [0.1] * 5, []), (5.0, [0.2] * 5, [])]))
+    late = trajectory_message(
+        now_ns - NS // 2, [(0.0, [0.0] * 5, []), (0.2, [0.1] * 5, []), (5.0, [0.2] * 5, [])])
+    trajectories.publish(late)
+    assert ros.spin_until(lambda: late_warnings()), 'no warning for the late trajectory'
+    ros.spin_for(0.3)
+    (warning,) = late_warnings()
+    arrived_after = float(warning.split('arrived ')[1].split(' s')[0])
+    assert 0.5 <= arrived_after < 0.5 + 2.0                 # half a second late, plus delivery
+
+
+def test_the_installed_mock_follows_a_real_time_factor_set_at_run_time(ros):
+    """Its timer (on the EventsExecutor) takes a new period: sim time runs 1x, then 4x."""
+    states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
+    node = Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p', 'real_time_factor:=1.0')
+    client = ros.node.create_client(SetParameters, '/mock_hardware/set_parameters')
+
+    def speed(seconds=1.5):
+        """Return the simulated seconds per wall second over the next ``seconds``."""
+        ros.spin_for(0.3)
+        first, began = stamp_ns(states[-1]), time.monotonic()
+        ros.spin_for(seconds)
+        return (stamp_ns(states[-1]) - first) / NS / (time.monotonic() - began)
+
+    try:
+        assert ros.spin_until(lambda: bool(states)), 'no joint_states from the installed mock'
+        assert 0.7 < speed() < 1.3
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=4.0)
+        answer = ros.call(client, SetParameters.Request(
+            parameters=[ParameterMessage(name='real_time_factor', value=value)]))
+        assert answer.results[0].successful
+        assert 2.5 < speed() < 4.4
+    finally:
+        code, err = node.stop(), node.stderr()
+    assert code == 0 and 'Traceback' not in err, err
 
 
 BAD = [

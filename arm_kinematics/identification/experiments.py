@@ -62,7 +62,11 @@ class ExperimentSettings:
     runs, reached in ramp_time [s] and kept for cruise_time [s]; step_torque_fraction (0..1] of
     each effort limit, applied for step_time [s]; return_time [s] to brake and come back after
     a step; excitation_seconds [s] of Fourier excitation (rounded up to whole periods) from
-    excitation_seed; lead_time [s]: trajectories start this long after the latest sample.
+    excitation_seed; lead_time [s]: trajectories start this long after the latest sample, in
+    stream time. It must cover the command's way to the arm: the 20 s excitation is a
+    JointTrajectory of 1000 points (120 kB), 10-40 ms of Python to build, send and receive on
+    a quiet machine, and a simulation at real_time_factor 10 runs 0.1-0.4 s meanwhile; at
+    0.3 s, 3 of 16 runs on a busy machine started the excitation late (the mock warns).
     """
 
     hold_offsets: tuple[float, ...] = (0.0, 0.5, -0.5)
@@ -76,7 +80,7 @@ class ExperimentSettings:
     return_time: float = 1.0
     excitation_seconds: float = 20.0
     excitation_seed: int = 0
-    lead_time: float = 0.3
+    lead_time: float = 1.0
 
     def __post_init__(self) -> None:
         offsets = tuple(float(v) for v in self.hold_offsets)

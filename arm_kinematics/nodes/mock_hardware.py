@@ -127,6 +127,8 @@ class MockHardware(Node):
     """The simulated arm: commands in, joint states (and, in sim time, /clock) out."""
 
     NODE_NAME = 'mock_hardware'
+    # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
+    EVENTS_EXECUTOR = True
 
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)
@@ -263,20 +265,31 @@ class MockHardware(Node):
         stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
         start = None if stamp_ns == 0 else (stamp_ns - self.origin_ns) / NS_PER_S
         points = message.points
-        self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
-                     [p.time_from_start.sec + p.time_from_start.nanosec / NS_PER_S
-                      for p in points],
-                     [p.positions for p in points], [p.velocities for p in points], start)
+        times = [p.time_from_start.sec + p.time_from_start.nanosec / NS_PER_S for p in points]
+        taken = self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
+                             times, [p.positions for p in points], [p.velocities for p in points],
+                             start)
+        # Joined past its first segment: part of the motion is skipped, the reference jumps.
+        if taken and start is not None and len(times) > 1 and self.sim.time > start + times[1]:
+            self.warn(TRAJECTORY_TOPIC, 'late', f'{TRAJECTORY_TOPIC}: the trajectory arrived '
+                      f'{self.sim.time - start - times[0]:.3g} s after its first point, past '
+                      'its first segment (sim time): joined in progress, the reference jumps')
 
-    def command(self, topic: str, apply, *args: Any) -> None:
-        """Apply a command, or refuse it with a warning throttled per topic and problem kind."""
+    def command(self, topic: str, apply, *args: Any) -> bool:
+        """Return True after applying a command, False after refusing it with a warning."""
         try:
             apply(*args)
         except CommandError as error:
-            now, key = time.monotonic(), (topic, error.kind)
-            if now - self.warned.get(key, -math.inf) >= WARN_THROTTLE_S:
-                self.warned[key] = now
-                self.get_logger().warning(f'{topic}: command refused: {error}')
+            self.warn(topic, error.kind, f'{topic}: command refused: {error}')
+            return False
+        return True
+
+    def warn(self, topic: str, kind: str, text: str) -> None:
+        """Log a warning, at most once per WARN_THROTTLE_S per topic and kind of problem."""
+        now, key = time.monotonic(), (topic, kind)
+        if now - self.warned.get(key, -math.inf) >= WARN_THROTTLE_S:
+            self.warned[key] = now
+            self.get_logger().warning(text)
 
     # --- stepping and publishing ---------------------------------------------------------------
 

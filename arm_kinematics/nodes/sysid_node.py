@@ -167,7 +167,9 @@ PARAMETERS = {
     'experiment.excitation_seed': (EXPERIMENT_DEFAULTS.excitation_seed, 'seed of the '
                                    'excitation design', False),
     'experiment.lead_time': (EXPERIMENT_DEFAULTS.lead_time, 'trajectories start this long '
-                             'after the latest joint state [s]', False),
+                             'after the latest joint state [s] (stream time: enough for the '
+                             'trajectory to reach the arm, x the real-time factor in sim)',
+                             False),
     'experiment.initial_window': (INITIAL_WINDOW, 'torque step: I from a quadratic over this '
                                   'long after the step [s]', False),
     'experiment.effort_joints_node': ('mock_hardware', "torque steps: set this node's "

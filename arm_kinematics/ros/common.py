@@ -155,11 +155,11 @@ def make_executor(events: bool) -> Executor:
     """
     Return rclpy's ``EventsExecutor`` if ``events``, else its ``SingleThreadedExecutor``.
 
-    Nodes whose class sets ``EVENTS_EXECUTOR = True`` (fk_node, ik_node: subscriptions,
-    services, publishers and steady timers only) are spun by the EventsExecutor. It dispatches
-    each message as it arrives in C++, where SingleThreadedExecutor rebuilds and scans a wait
-    set of every entity in Python on each ``spin_once``: a third of the CPU per message here,
-    and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1: it hosts no
+    Nodes whose class sets ``EVENTS_EXECUTOR = True`` (fk_node, ik_node, mock_hardware:
+    subscriptions, services, publishers and steady timers only) are spun by the EventsExecutor.
+    It dispatches each message as it arrives in C++, where SingleThreadedExecutor rebuilds and
+    scans a wait set of every entity in Python on each ``spin_once``: half the CPU per message
+    here, and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1: it hosts no
     guard conditions (sysid_node's action server and workers need them), and its ``spin()``
     does not return on its own, so :func:`run_node` drives ``spin_once(timeout)`` for both.
     ``ARM_KINEMATICS_EXECUTOR=single`` puts every node on SingleThreadedExecutor.
