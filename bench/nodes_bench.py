@@ -4,7 +4,8 @@ Node benchmark: ik_node's ``/solve_ik`` and fk_node's ``joint_states -> ee_pose`
 Figures, not asserts. Every node under test runs in its own process, started from its installed
 entry point (``<prefix of arm_kinematics>/lib/arm_kinematics/{ik_node,fk_node}``); the client and
 the load generator run in this process. Each exchange is measured beside a bare rclpy process
-doing the same exchange with no work, in the same run, so the ratio shows what the node adds.
+doing the same exchange with no work, in the same run: the ratio compares the node with what a
+plain rclpy program does (the node may spin on a cheaper executor, so it can be below 1).
 The bare processes are this file run with ``--role trigger|relay``: bare rclpy as its examples
 write it, ``rclpy.spin(node)`` on the default executor (rclpy's SingleThreadedExecutor). The
 goals compare the nodes with these. Two more servers, ``--role trigger-events|canned``, are spun
@@ -83,7 +84,8 @@ from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import BASE_FRAME
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.ros.child import Child, node_executable
-from arm_kinematics.ros.common import JOINT_STATE_QOS, overridable, POSE_QOS, run_node
+from arm_kinematics.ros.common import (
+    EXECUTOR_VARIABLE, JOINT_STATE_QOS, overridable, POSE_QOS, run_node)
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -250,8 +252,9 @@ def machine_cpu() -> tuple[float, float]:
 
 
 def child_env() -> dict:
-    """Environment of the children: our domain, the repo's source first on the path."""
+    """Environment of the children: our domain, the repo's source first, default executors."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), PYTHONUNBUFFERED='1')
+    env.pop(EXECUTOR_VARIABLE, None)    # the rows' labels say which executor spins what
     env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(REPO), env.get('PYTHONPATH'))))
     return env
 

@@ -681,6 +681,11 @@ def stop_trial(ros: RosSession, executable: str, signum: int,
     wheels can busy-wait forever destroying a participant while a discovery callback runs
     (eProsima/Fast-DDS#6513), and a session per trial destroyed one a trial.
     """
+    # The graph may still list the last trial's node for a moment: a new one "seen" then may
+    # still be importing, with no handler for the signal yet (once: exit -15, no output).
+    gone = ros.spin_until(lambda: executable not in ros.node.get_node_names(), DEADLINE_S)
+    if not gone:
+        return f'the last {executable} is still in the ROS graph {DEADLINE_S:g} s later'
     ros_args, load = node_load(executable)
     node = Child.node(executable, *ros_args)
     try:

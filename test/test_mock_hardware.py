@@ -221,7 +221,7 @@ def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
 
 
 def test_a_trajectory_arriving_after_its_start_is_joined_with_a_warning(ros):
-    """Warned about only when joined past its first segment (the reference then jumps)."""
+    """Warned about when joined in progress with a jump of the reference, not otherwise."""
     states = ros.collect(JointState, 'joint_states', JOINT_STATE_QOS)
     logs = ros.collect(Log, '/rosout', 100)
     mock(ros, real_time_factor=1.0)
@@ -233,12 +233,14 @@ def test_a_trajectory_arriving_after_its_start_is_joined_with_a_warning(ros):
         return [log.msg for log in logs if log.name == MockHardware.NODE_NAME
                 and log.level == Log.WARN and 'joined in progress' in log.msg]
 
-    now_ns = stamp_ns(states[-1])
-    trajectories.publish(trajectory_message(now_ns + NS, [(1.0, [0.1] * 5, [])]))  # on time
-    trajectories.publish(trajectory_message(                # late within its first segment
-        now_ns - NS // 10, [(0.0, [0.1] * 5, []), (5.0, [0.2] * 5, [])]))
-    late = trajectory_message(
-        now_ns - NS // 2, [(0.0, [0.0] * 5, []), (0.2, [0.1] * 5, []), (5.0, [0.2] * 5, [])])
+    now_ns, here = stamp_ns(states[-1]), list(states[-1].position)
+    trajectories.publish(trajectory_message(now_ns + NS, [(1.0, here, [])]))   # on time
+    trajectories.publish(trajectory_message(    # late, but its first second holds the pose
+        now_ns - NS // 10, [(0.0, here, []), (1.0, here, []), (5.0, [0.2] * 5, [])]))
+    late = trajectory_message(   # late into a move: the reference jumps
+        now_ns + NS - NS // 2, [(0.0, here, []), (0.2, [0.1] * 5, []), (5.0, [0.2] * 5, [])])
+    ros.spin_for(1.2)            # the second, on time, has taken over (no warning so far)
+    assert not late_warnings()
     trajectories.publish(late)
     assert ros.spin_until(lambda: late_warnings()), 'no warning for the late trajectory'
     ros.spin_for(0.3)

@@ -8,7 +8,15 @@ is a node that hangs or dies with a traceback (both seen before run_node's one s
 
 import signal
 
+from arm_kinematics.core.config import ConfigError
+from arm_kinematics.nodes.fk_node import FKNode
+from arm_kinematics.nodes.ik_node import IKNode
+from arm_kinematics.nodes.mock_hardware import MockHardware
+from arm_kinematics.nodes.sysid_node import SysIdNode
+from arm_kinematics.ros.common import EXECUTOR_VARIABLE, make_executor
 import pytest
+import rclpy
+from rclpy.signals import SignalHandlerOptions
 import soak_load
 
 # Real nodes over DDS (make test-fast skips them).
@@ -24,3 +32,25 @@ def test_a_node_under_load_stops_cleanly(ros, executable, signum):
     trials = (soak_load.stop_trial(ros, executable, signum, DEADLINE_S) for _ in range(TRIES))
     problems = [p for p in trials if p]
     assert not problems, problems
+
+
+@pytest.mark.parametrize('choice', [None, 'events', 'single'])
+def test_each_node_is_spun_by_the_executor_it_declares(monkeypatch, choice):
+    """The events executor for fk_node, ik_node, mock_hardware; for sysid_node or if asked not."""
+    if choice is None:
+        monkeypatch.delenv(EXECUTOR_VARIABLE, raising=False)
+    else:
+        monkeypatch.setenv(EXECUTOR_VARIABLE, choice)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        for node_class in (FKNode, IKNode, MockHardware, SysIdNode):
+            executor = make_executor(getattr(node_class, 'EVENTS_EXECUTOR', False))
+            expected = ('EventsExecutor' if node_class is not SysIdNode and choice != 'single'
+                        else 'SingleThreadedExecutor')
+            assert type(executor).__name__ == expected, node_class.NODE_NAME
+            executor.shutdown()
+    finally:
+        rclpy.try_shutdown()
+    monkeypatch.setenv(EXECUTOR_VARIABLE, 'multi')
+    with pytest.raises(ConfigError, match=EXECUTOR_VARIABLE):
+        make_executor(True)

@@ -20,9 +20,9 @@ time: stamps are simulated time from 0 and each sample also goes out on ``/clock
 then ticks TICKS_PER_SAMPLE times per sample at the requested pace (period: sample period /
 real_time_factor / 2; 0, always ready, for a factor of 0 or inf: as fast as possible) and each
 tick integrates ``real_time_factor`` times the wall time since the last one, but never past the
-next sample. So a tick publishes at most one sample and returns: an executor shared with other
-nodes hands each of their subscriptions one message per round, so they keep up at any factor;
-when the executor cannot keep up, simulated time runs slower than asked (no catch-up bursts).
+next sample. So a tick publishes at most one sample and returns, and commands arriving meanwhile
+are taken between ticks at any factor; when the node cannot keep up, simulated time runs slower
+than asked (no catch-up bursts).
 The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml):
 ``dynamics.model`` picks the plant, ``rigid_body`` (``dynamics.inertial.*`` and
 ``dynamics.joint_dynamics.*``) or the derivation's ``per_joint`` model (``dynamics.inertia``,
@@ -53,6 +53,7 @@ from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
 from builtin_interfaces.msg import Time
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,6 +70,7 @@ PUBLISH_RATE_HZ = 100.0
 MIN_TICK_S = 0.001        # real time: shortest wall timer period [s]
 TICKS_PER_SAMPLE = 2      # sim time: wall ticks per sample period at the requested factor
 MAX_LAG_S = 0.5           # real time: further behind than this, the simulation skips ahead [s]
+LATE_JUMP_RAD = 1e-3      # a trajectory joined in progress: a reference jump worth a warning
 
 # name: (default, description, read_only)
 PARAMETERS = {
@@ -266,14 +268,17 @@ class MockHardware(Node):
         start = None if stamp_ns == 0 else (stamp_ns - self.origin_ns) / NS_PER_S
         points = message.points
         times = [p.time_from_start.sec + p.time_from_start.nanosec / NS_PER_S for p in points]
+        reference = self.sim.q_ref.copy()
         taken = self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
                              times, [p.positions for p in points], [p.velocities for p in points],
                              start)
-        # Joined past its first segment: part of the motion is skipped, the reference jumps.
-        if taken and start is not None and len(times) > 1 and self.sim.time > start + times[1]:
-            self.warn(TRAJECTORY_TOPIC, 'late', f'{TRAJECTORY_TOPIC}: the trajectory arrived '
-                      f'{self.sim.time - start - times[0]:.3g} s after its first point, past '
-                      'its first segment (sim time): joined in progress, the reference jumps')
+        late = self.sim.time - (start + times[0]) if taken and start is not None else 0.0
+        if late > 0.0:      # joined in progress: from where it is now, not from the reference
+            jump = float(np.max(np.abs(self.sim.trajectory.sample(self.sim.time)[0] - reference)))
+            if jump > LATE_JUMP_RAD:
+                self.warn(TRAJECTORY_TOPIC, 'late', f'{TRAJECTORY_TOPIC}: the trajectory arrived '
+                          f'{late:.3g} s after its first point (sim time): joined in progress, '
+                          f'the reference jumps {jump:.3g} rad')
 
     def command(self, topic: str, apply, *args: Any) -> bool:
         """Return True after applying a command, False after refusing it with a warning."""

@@ -159,9 +159,10 @@ def make_executor(events: bool) -> Executor:
     subscriptions, services, publishers and steady timers only) are spun by the EventsExecutor.
     It dispatches each message as it arrives in C++, where SingleThreadedExecutor rebuilds and
     scans a wait set of every entity in Python on each ``spin_once``: half the CPU per message
-    here, and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1: it hosts no
-    guard conditions (sysid_node's action server and workers need them), and its ``spin()``
-    does not return on its own, so :func:`run_node` drives ``spin_once(timeout)`` for both.
+    here, and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1 (no guard
+    conditions; sysid_node, with its action server and worker threads completing rclpy futures,
+    is not proven on it and stays on SingleThreadedExecutor), and its ``spin()`` does not return
+    on its own, so :func:`run_node` drives ``spin_once(timeout)`` for both.
     ``ARM_KINEMATICS_EXECUTOR=single`` puts every node on SingleThreadedExecutor.
     """
     choice = os.environ.get(EXECUTOR_VARIABLE, 'events')
