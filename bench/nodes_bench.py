@@ -21,7 +21,7 @@ interface costs on it.
   first) with no seed; the bare server is an empty ``std_srvs/Trigger`` in its own process.
   ``--role canned`` answers the same SolveIK requests with one prebuilt typical
   answer (the solution, no alternatives: the common request; no math): it separates what the
-  interface costs (messages with JointStates, converted to and from Python on both sides) from
+  interface costs (its messages, converted to and from Python on both sides) from
   what ik_node's own work adds. After SERVICE_WARMUP calls each, the servers take turns in
   SERVICE_BLOCKS blocks of SERVICE_BLOCK calls each (a b c, c b a, ...), so drift on a shared
   machine hits all alike;
@@ -178,7 +178,6 @@ def canned_solve_ik_node(**node_options):
     """Make a SolveIK server on CANNED_SERVICE answering every call with one canned answer."""
     from arm_kinematics_interfaces.srv import SolveIK
     from rclpy.node import Node
-    from sensor_msgs.msg import JointState
 
     node = Node('bare_solve_ik', **node_options)
     arm = default_config()
@@ -189,8 +188,8 @@ def canned_solve_ik_node(**node_options):
     result = next(result for result in results if len(result.solutions) == branches)
     answer = SolveIK.Response(success=True, error_code=int(result.status),
                               message=result.message)
-    answer.solution = JointState(name=list(arm.joint_names), position=result.best.tolist())
-    answer.solution.header.stamp = node.get_clock().now().to_msg()
+    answer.joint_names = list(arm.joint_names)
+    answer.positions = result.best.tolist()
     node.create_service(SolveIK, CANNED_SERVICE, lambda request, response: answer)
     return node
 

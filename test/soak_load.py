@@ -457,7 +457,7 @@ def check_ik_answer(kind: str, code_name: str, target, response) -> Optional[str
     if kind == 'good':
         if not response.success:
             return f'good target {target} failed: {response.message!r}'
-        error = float(np.max(np.abs(fk_position(response.solution.position, ARM) - target)))
+        error = float(np.max(np.abs(fk_position(response.positions, ARM) - target)))
         if error > IK_POSITION_TOLERANCE_M:
             return f'good target {target}: the solution misses it by {error:.3g} m'
         return None

@@ -129,7 +129,7 @@ def check_failed_answer(response, codes):
     assert response.error_code in codes, response
     assert response.error_code != response.INTERNAL_ERROR, f'a caught bug: {response.message}'
     assert not response.success and response.message, response
-    assert list(response.solution.position) == []
+    assert list(response.positions) == []
 
 
 # --- fk_node ------------------------------------------------------------------------------------
@@ -197,10 +197,10 @@ def test_ik_on_solve_ik(nodes, x, y, z, pitch, roll, seed, every):
         check_failed_answer(response, {Response.NOT_FINITE})
     elif response.success:
         assert response.error_code == Response.SUCCESS and response.message == ''
-        assert list(response.solution.name) == NAMES
-        assert finite(*response.solution.position)
+        assert list(response.joint_names) == NAMES
+        assert finite(*response.positions)
         assert len(response.alternatives) >= 1 if every else not response.alternatives
-        reached = fk_position(response.solution.position, ARM)
+        reached = fk_position(response.positions, ARM)
         np.testing.assert_allclose(reached, (x, y, z), rtol=0, atol=POSITION_TOLERANCE_M)
     else:
         check_failed_answer(response, {Response.OUT_OF_REACH, Response.INSIDE_OFFSET_CYLINDER,
@@ -230,7 +230,7 @@ def test_ik_on_solve_pose(nodes, frame, position, orientation, seed):
     elif not finite(*orientation, *position):   # a zero quaternion is refused first
         check_failed_answer(response, {Response.NOT_FINITE, Response.INVALID_TARGET})
     elif response.success:
-        reached = fk_position(response.solution.position, ARM)
+        reached = fk_position(response.positions, ARM)
         np.testing.assert_allclose(reached, position, rtol=0, atol=POSITION_TOLERANCE_M)
         assert 0.0 <= response.orientation_error <= math.pi + 1e-12
         r = response.reached.pose.position
@@ -364,7 +364,7 @@ def test_a_huge_pitch_is_solved_exactly_or_refused(nodes, pitch):
     request = SolveIK.Request(target=Point(x=0.25, y=0.05, z=0.05), pitch=pitch)
     response = ik.on_solve_ik(request, SolveIK.Response())
     if response.success:
-        reached = fk_position(response.solution.position, ARM)
+        reached = fk_position(response.positions, ARM)
         np.testing.assert_allclose(reached, (0.25, 0.05, 0.05), rtol=0,
                                    atol=POSITION_TOLERANCE_M)
     else:

@@ -51,13 +51,13 @@ def test_a_thousand_reachable_targets_are_solved(ros):
         response = ros.call(client, request(*target, all_solutions=every))
         assert response.success, response.message
         assert response.error_code == Response.SUCCESS
-        assert list(response.solution.name) == NAMES
-        np.testing.assert_allclose(fk_position(response.solution.position, ARM), target,
+        assert list(response.joint_names) == NAMES
+        np.testing.assert_allclose(fk_position(response.positions, ARM), target,
                                    rtol=0, atol=1e-9)
         if not every:
             assert list(response.alternatives) == []     # only the chosen one unless asked
             continue
-        assert list(response.alternatives[0].position) == list(response.solution.position)
+        assert list(response.alternatives[0].position) == list(response.positions)
         for alternative in response.alternatives:
             np.testing.assert_allclose(fk_position(alternative.position, ARM), target, atol=1e-9)
 
@@ -80,7 +80,7 @@ def test_bad_requests_get_their_error_code_and_the_node_answers_on(ros, message,
     response = ros.call(client, message)
     assert not response.success and response.error_code == code
     assert words in response.message
-    assert list(response.solution.position) == [] and list(response.alternatives) == []
+    assert list(response.positions) == [] and list(response.alternatives) == []
     assert ros.call(client, request(0.25, 0.0, 0.05)).success
 
 
@@ -101,7 +101,7 @@ def test_the_seed_picks_the_nearest_branch(ros):
         seed_q = np.array(branch.position) + 0.05
         seed = JointState(name=NAMES[::-1], position=seed_q[::-1].tolist())   # any order
         answer = ros.call(client, request(0.22, -0.08, 0.12, seed=seed))
-        np.testing.assert_allclose(answer.solution.position, branch.position, atol=1e-12)
+        np.testing.assert_allclose(answer.positions, branch.position, atol=1e-12)
 
 
 def pose_request(matrix, frame='base_link'):
@@ -148,7 +148,7 @@ def test_reachable_poses_come_back_exactly(ros):
         response = ros.call(client, pose_request(target))
         assert response.success, response.message
         assert response.orientation_error < 1e-12
-        np.testing.assert_allclose(fk_base_to_tool(response.solution.position, ARM), target,
+        np.testing.assert_allclose(fk_base_to_tool(response.positions, ARM), target,
                                    atol=1e-9)
         np.testing.assert_allclose(reached_matrix(response), target, atol=1e-9)
 
@@ -265,7 +265,7 @@ def test_installed_ik_node_answers_from_its_own_process(ros, executor):
         client = ros.node.create_client(SolveIK, 'solve_ik')
         response = ros.call(client, request(0.25, 0.05, 0.05))
         assert response.success
-        np.testing.assert_allclose(fk_position(response.solution.position, ARM),
+        np.testing.assert_allclose(fk_position(response.positions, ARM),
                                    [0.25, 0.05, 0.05], atol=1e-9)
     finally:
         code = node.stop()

@@ -22,7 +22,7 @@ from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import JOINT_STATE_QOS
 from arm_kinematics.ros.session import ClientTimeout, RosSession
-from arm_kinematics_interfaces.srv import ComputeFK, SolveIK
+from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PoseStamped
@@ -242,7 +242,11 @@ def test_sim_time_reset_keeps_both_nodes_answering(ros, children):
     reports = ros.collect(DiagnosticArray, '/diagnostics', DEEP_QOS)
     fk_client = ros.node.create_client(ComputeFK, 'compute_fk')
     ik_client = ros.node.create_client(SolveIK, 'solve_ik')
+    pose_client = ros.node.create_client(SolvePoseIK, 'solve_ik_pose')
     fk_request = ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5)
+    pose_request = SolvePoseIK.Request()
+    pose_request.target.pose.position = Point(x=GOOD[0], y=GOOD[1], z=GOOD[2])
+    pose_request.target.pose.orientation.w = 1.0
 
     def tick_until(seconds: int, predicate: Callable[[], bool]) -> None:
         assert ros.publish_until(clock, Clock(clock=Time(sec=seconds)), predicate, period=0.05)
@@ -251,8 +255,9 @@ def test_sim_time_reset_keeps_both_nodes_answering(ros, children):
         tick_until(seconds, lambda: reports and reports[-1].header.stamp.sec == seconds)
         tick_until(seconds, lambda: ros.call(fk_client, fk_request).pose.header.stamp.sec == (
             seconds))
-        tick_until(seconds, lambda: ros.call(ik_client, ik_request(*GOOD)).solution.header.stamp
-                   .sec == seconds)    # each node hears /clock on its own: wait for ik_node too
+        # Each node hears /clock on its own: wait for ik_node too (its reached pose's stamp).
+        tick_until(seconds, lambda: ros.call(pose_client, pose_request).reached.header.stamp
+                   .sec == seconds)
         assert ros.call(ik_client, ik_request(*GOOD)).success
     count = len(reports)
     assert ros.spin_until(lambda: len(reports) > count + 3), 'diagnostics stopped'

@@ -92,8 +92,10 @@ if ! stamp_ok build "$build_key" || [ ! -f install/setup.sh ] || [ ! -f "$exe" ]
   rm -f "$stamps/build"
   # --symlink-install leaves links to files since removed or renamed, on which colcon fails.
   find build install -xtype l -delete 2> /dev/null || true
+  # Release: the interfaces' generated C (message conversion, typesupport) is otherwise -O0.
   quiet colcon env AMENT_PREFIX_PATH="$venv" CMAKE_PREFIX_PATH="$venv" \
-    colcon build --symlink-install --paths . arm_kinematics_interfaces
+    colcon build --symlink-install --paths . arm_kinematics_interfaces \
+    --cmake-args -DCMAKE_BUILD_TYPE=Release
   [ -f "$exe" ] || die "colcon build did not install $exe"
   echo "$build_key" > "$stamps/build"
 fi

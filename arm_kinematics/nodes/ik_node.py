@@ -17,7 +17,9 @@ from typing import Optional
 
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
-from arm_kinematics.core.names import BASE_FRAME, POSITION_COMMAND_TOPIC
+from arm_kinematics.core.names import (
+    BASE_FRAME, CLICKED_POINT_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC,
+    SOLVE_IK_POSE_SERVICE, SOLVE_IK_SERVICE)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, WARN_THROTTLE_S)
@@ -66,11 +68,11 @@ class IKNode(Node):
         self.latest_joints: Optional[np.ndarray] = None
         self.command_publisher = self.create_publisher(
             Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
-        self.create_service(SolveIK, 'solve_ik', self.on_solve_ik)
-        self.create_service(SolvePoseIK, 'solve_ik_pose', self.on_solve_pose)
-        self.create_subscription(PointStamped, 'clicked_point', self.on_clicked_point,
+        self.create_service(SolveIK, SOLVE_IK_SERVICE, self.on_solve_ik)
+        self.create_service(SolvePoseIK, SOLVE_IK_POSE_SERVICE, self.on_solve_pose)
+        self.create_subscription(PointStamped, CLICKED_POINT_TOPIC, self.on_clicked_point,
                                  COMMAND_QOS)
-        self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joint_state,
                                  **overridable(JOINT_STATE_QOS))
 
     # --- services ------------------------------------------------------------------------------
@@ -78,12 +80,12 @@ class IKNode(Node):
     def on_solve_ik(self, request: SolveIK.Request,
                     response: SolveIK.Response) -> SolveIK.Response:
         """Solve a position target; every failure is an error code and a reason."""
-        return self.guarded('solve_ik', self.solve_position, request, response)
+        return self.guarded(SOLVE_IK_SERVICE, self.solve_position, request, response)
 
     def on_solve_pose(self, request: SolvePoseIK.Request,
                       response: SolvePoseIK.Response) -> SolvePoseIK.Response:
         """Solve a pose target: position exactly, orientation as near as the arm allows."""
-        return self.guarded('solve_ik_pose', self.solve_pose, request, response)
+        return self.guarded(SOLVE_IK_POSE_SERVICE, self.solve_pose, request, response)
 
     def guarded(self, service: str, solve, request, response):
         """Run ``solve(request, response)``: a bad seed or a bug becomes an answer, not a crash."""
@@ -151,11 +153,11 @@ class IKNode(Node):
         response.message = result.message
         if not result.ok:
             return
-        stamp = self.get_clock().now().to_msg()
-        self.fill_joint_state(response.solution, result.best, stamp)
+        response.joint_names = self.joint_names
+        response.positions = result.best.tolist()
         if all_solutions:
-            response.alternatives = [self.fill_joint_state(JointState(), s.q, stamp)
-                                     for s in result.solutions]
+            stamp = self.get_clock().now().to_msg()
+            response.alternatives = [self.joint_state(s.q, stamp) for s in result.solutions]
 
     @staticmethod
     def fail(response, code: int, message: str):
@@ -165,8 +167,9 @@ class IKNode(Node):
         response.message = message
         return response
 
-    def fill_joint_state(self, message: JointState, q: np.ndarray, stamp) -> JointState:
-        """Set ``message`` to the arm's joint names and positions q [rad] at ``stamp``."""
+    def joint_state(self, q: np.ndarray, stamp) -> JointState:
+        """Return a JointState of the arm's joint names and positions q [rad] at ``stamp``."""
+        message = JointState()
         message.header.stamp = stamp
         message.name = self.joint_names
         message.position = q.tolist()
