@@ -141,7 +141,7 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
 
 def rigid_truth():
     """Return the benchmark's arm: the nominal one, masses, COMs, inertias, friction changed."""
-    from arm_kinematics.dynamics.rigid_body import nominal_inertials
+    from arm_kinematics.core.inertials import nominal_inertials
 
     nominal = nominal_inertials()
     return nominal.replace(

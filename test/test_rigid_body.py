@@ -10,10 +10,11 @@ angular velocities (central differences of those frames along the motion).
 import math
 
 from arm_kinematics.core.config import ConfigError, default_config, load_parameter_file
+from arm_kinematics.core.inertials import ArmInertials, load_inertials, nominal_inertials
 from arm_kinematics.core.kinematics import fk_base_to_tool
 from arm_kinematics.dynamics.rigid_body import (
-    ArmInertials, build_model, default_truth_path, format_inertials, GRAVITY_M_S2,
-    load_inertials, load_true_inertials, nominal_inertials, RigidBodyArm, TRUTH_PREFIX)
+    build_model, default_truth_path, format_inertials, GRAVITY_M_S2, load_true_inertials,
+    RigidBodyArm, TRUTH_PREFIX)
 from arm_kinematics.dynamics.simulation import ArmSimulation
 import numpy as np
 import pinocchio as pin

@@ -3,8 +3,9 @@
 import math
 
 from arm_kinematics.core.config import ConfigError, default_config
+from arm_kinematics.core.inertials import nominal_inertials
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
-from arm_kinematics.dynamics.rigid_body import load_true_inertials, nominal_inertials
+from arm_kinematics.dynamics.rigid_body import load_true_inertials
 from arm_kinematics.dynamics.simulation import (
     ArmSimulation, CommandError, computed_torque_gains, ControlMode, DEFAULT_PLANT_MODEL,
     format_ground_truth, load_plant_model, NATURAL_FREQUENCY_RAD_S, Noise, PER_JOINT,

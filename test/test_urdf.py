@@ -8,10 +8,11 @@ which URDF cannot carry) it gives the rigid-body model's gravity and mass matrix
 import xml.etree.ElementTree as ElementTree
 
 from arm_kinematics.core.config import default_config
+from arm_kinematics.core.inertials import ArmInertials, nominal_inertials
 from arm_kinematics.core.kinematics import fk_base_to_tool
 from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
 from arm_kinematics.core.urdf import arm_urdf
-from arm_kinematics.dynamics.rigid_body import ArmInertials, nominal_inertials, RigidBodyArm
+from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 import numpy as np
 import pinocchio as pin
 import pytest

@@ -292,7 +292,7 @@ def run_mock_params(args: argparse.Namespace, arm: ArmConfig) -> int:
 
 def run_urdf(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print (or write) the URDF: --config's arm, with its inertials (default: the packaged)."""
-    from arm_kinematics.dynamics.rigid_body import load_inertials
+    from arm_kinematics.core.inertials import load_inertials
 
     text = arm_urdf(arm, load_inertials(args.config) if args.config else None)
     if args.output:

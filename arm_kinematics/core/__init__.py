@@ -1,1 +1,1 @@
-"""The pure core: configuration, names, kinematics, joint-state parsing, URDF. No ROS import."""
+"""The pure core: configuration, names, kinematics, joint states, inertials, URDF (no ROS)."""

@@ -8,7 +8,7 @@ the rotation's axis; the fixed frame ``tool0`` sits on the tool point. Lengths i
 Every moving link carries its ``<inertial>`` (mass [kg], origin = centre of mass in the link
 frame [m], inertia about it [kg m^2]) and every joint its ``<dynamics damping friction>``
 (viscous [N m s/rad], Coulomb [N m]), from
-:class:`~arm_kinematics.dynamics.rigid_body.ArmInertials`. base_link has none (KDL and
+:class:`~arm_kinematics.core.inertials.ArmInertials`. base_link has none (KDL and
 robot_state_publisher warn about a root link with an inertia). URDF has no element for the
 rotor's armature: a comment on each joint states it (add it to ``model.armature`` when loading
 the URDF into Pinocchio).
@@ -16,10 +16,11 @@ the URDF into Pinocchio).
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Optional
 from xml.sax.saxutils import quoteattr
 
 from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
 from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
 
 # Radius of the drawn links [m]; visual only.
@@ -37,24 +38,16 @@ def joint_origins(arm: ArmConfig) -> list[tuple[tuple[float, float, float], tupl
     ]
 
 
-def link_name(joint: str) -> str:
-    """Name of the link a joint moves."""
-    return f'{joint}_link'
-
-
-def arm_urdf(arm: ArmConfig, inertials: Optional[Any] = None,
+def arm_urdf(arm: ArmConfig, inertials: Optional[ArmInertials] = None,
              robot_name: str = 'arm_kinematics') -> str:
     """
     URDF text of the arm: base_link, one revolute joint per configured joint, tool0.
 
-    ``inertials``: an :class:`~arm_kinematics.dynamics.rigid_body.ArmInertials` for this arm's
+    ``inertials``: an :class:`~arm_kinematics.core.inertials.ArmInertials` for this arm's
     joints; None takes the nominal ones of the packaged ``config/arm.yaml``, given this arm's
     joint names.
     """
     if inertials is None:
-        # Imported here: dynamics builds on core (rigid_body uses joint_origins below).
-        from arm_kinematics.dynamics.rigid_body import nominal_inertials
-
         inertials = nominal_inertials().replace(joint_names=arm.joint_names)
     origins = joint_origins(arm)
     lines = ['<?xml version="1.0"?>', f'<robot name={quoteattr(robot_name)}>',
@@ -94,7 +87,7 @@ def arm_urdf(arm: ArmConfig, inertials: Optional[Any] = None,
     return '\n'.join(lines)
 
 
-def _inertial(inertials: Any, index: int) -> list[str]:
+def _inertial(inertials: ArmInertials, index: int) -> list[str]:
     """Return the ``<inertial>`` element of link ``index``: mass, COM, inertia about the COM."""
     ixx, ixy, ixz, iyy, iyz, izz = inertials.inertia[index]
     return [

@@ -5,7 +5,7 @@ The plant (``model``):
 
 * ``rigid_body`` (default): the arm as linked rigid bodies on Pinocchio
   (:class:`~arm_kinematics.dynamics.rigid_body.RigidBodyArm`), from its inertials
-  (:class:`~arm_kinematics.dynamics.rigid_body.ArmInertials`)::
+  (:class:`~arm_kinematics.core.inertials.ArmInertials`)::
 
       (M(q) + armature) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
 
@@ -85,10 +85,10 @@ import pathlib
 from typing import Any, Deque, NamedTuple, Optional, Sequence, Union
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, load_parameter_file
+from arm_kinematics.core.inertials import ArmInertials
 from arm_kinematics.dynamics.per_joint import (
     ArmDynamics, default_dynamics_path, load_dynamics, PARAMETER_NAMES, PerJointArm)
-from arm_kinematics.dynamics.rigid_body import (
-    ArmInertials, format_inertials, load_true_inertials, RigidBodyArm)
+from arm_kinematics.dynamics.rigid_body import format_inertials, load_true_inertials, RigidBodyArm
 import numpy as np
 
 PHYSICS_RATE_HZ = 1000.0

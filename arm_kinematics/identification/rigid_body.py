@@ -40,9 +40,8 @@ import pathlib
 from typing import Callable, Iterator, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, default_config
-from arm_kinematics.core.urdf import link_name
-from arm_kinematics.dynamics.rigid_body import (
-    ArmInertials, build_model, GRAVITY_M_S2, nominal_inertials)
+from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
+from arm_kinematics.dynamics.rigid_body import build_model, GRAVITY_M_S2
 from arm_kinematics.identification.consistent import consistent_parameters
 from arm_kinematics.identification.filters import (
     fill_dropped_samples, filter_decimate, filter_full, GAP_FACTOR, make_segment,

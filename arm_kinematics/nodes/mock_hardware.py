@@ -39,13 +39,13 @@ import time
 from typing import Any
 
 from arm_kinematics.core.config import ConfigError
+from arm_kinematics.core.inertials import (
+    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX)
 from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
     TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
-from arm_kinematics.dynamics.rigid_body import (
-    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX, load_true_inertials,
-    TRUTH_PREFIX)
+from arm_kinematics.dynamics.rigid_body import load_true_inertials, TRUTH_PREFIX
 from arm_kinematics.dynamics.simulation import (
     ArmSimulation, CommandError, load_plant_model, MODEL_PARAMETER, Noise, PHYSICS_RATE_HZ,
     PLANT_MODELS, PublishFaults, Sample)

@@ -5,9 +5,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from arm_kinematics.core.config import ArmConfig, ConfigError
+from arm_kinematics.core.inertials import (
+    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
-from arm_kinematics.dynamics.rigid_body import (
-    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX, RigidBodyArm, TRUTH_PREFIX)
+from arm_kinematics.dynamics.rigid_body import RigidBodyArm, TRUTH_PREFIX
 from arm_kinematics.dynamics.simulation import MODEL_PARAMETER, PLANT_MODELS, RIGID_BODY
 from arm_kinematics.ros.session import ClientTimeout, RosSession
 
