@@ -12,7 +12,7 @@ import math
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification import filters, per_joint as idf
+from arm_kinematics.identification import experiments as ex, filters, per_joint as idf
 from arm_kinematics.identification.excitation import (
     EXCITATION_ACCELERATION_LIMIT, excitation_log, EXCITATION_MARGIN, fourier_excitation)
 from arm_kinematics.logs.joint_log import JointLog, LogError, read_bag, write_bag
@@ -536,3 +536,38 @@ def test_dropped_samples_are_filled_exactly_enough():
     np.testing.assert_allclose(filled.times, truth_log.times[kept], rtol=0, atol=1e-12)
     np.testing.assert_allclose(filled.position, truth_log.position[kept], rtol=0, atol=1e-9)
     np.testing.assert_allclose(filled.effort, truth_log.effort[kept], rtol=0, atol=1e-6)
+
+
+EXPERIMENT_NUMBERS = ('hold_time', 'settle_time', 'speed_fraction', 'ramp_time', 'cruise_time',
+                      'step_torque_fraction', 'step_time', 'return_time', 'excitation_seconds',
+                      'lead_time')
+
+
+@pytest.mark.parametrize('name', EXPERIMENT_NUMBERS)
+@pytest.mark.parametrize('bad', [True, np.bool_(False), '0.5', None],
+                         ids=['bool', 'numpy bool', 'string', 'None'])
+def test_experiment_settings_refuse_a_bool_or_a_string_naming_the_field(name, bad):
+    with pytest.raises(ValueError, match=f'^{name} must be a number, got '):
+        ex.ExperimentSettings(**{name: bad})
+
+
+def test_experiment_settings_refuse_bad_offsets_and_seeds():
+    for offsets in ([0.0, True], ['0.5'], 0.5, (), [math.nan]):
+        with pytest.raises(ValueError, match='^hold_offsets must be one or more finite angles'):
+            ex.ExperimentSettings(hold_offsets=offsets)
+    for seed in (True, 1.0, '3'):
+        with pytest.raises(ValueError, match='^excitation_seed must be an integer'):
+            ex.ExperimentSettings(excitation_seed=seed)
+
+
+def test_experiment_settings_take_numpy_scalars_as_plain_floats():
+    settings = ex.ExperimentSettings(
+        hold_offsets=np.array([0.0, 0.25], dtype=np.float32), excitation_seed=np.int64(4),
+        **{name: np.float32(0.5) for name in EXPERIMENT_NUMBERS})
+    for name in EXPERIMENT_NUMBERS:
+        value = getattr(settings, name)
+        assert type(value) is float and value == 0.5, name
+    assert settings.hold_offsets == (0.0, 0.25) and all(
+        type(v) is float for v in settings.hold_offsets)
+    assert type(settings.excitation_seed) is int and settings.excitation_seed == 4
+    assert ex.ExperimentSettings(lead_time=2) == ex.ExperimentSettings(lead_time=2.0)

@@ -200,6 +200,25 @@ def test_a_stuck_joint_is_held_by_one_solve_exactly_as_the_sweeps_hold_it(model)
     assert checked > 100
 
 
+@pytest.mark.parametrize('bad', [True, np.bool_(True), '300', None],
+                         ids=['bool', 'numpy bool', 'string', 'None'])
+def test_gains_and_the_physics_rate_must_be_numbers_not_bools_or_strings(bad):
+    with pytest.raises(ValueError, match=r'natural frequency must be a number \[rad/s\]'):
+        computed_torque_gains(bad)
+    with pytest.raises(ValueError, match=r'physics_rate must be a number \[Hz\]'):
+        simulation(physics_rate=bad)
+    with pytest.raises(ValueError, match='natural frequency must be a number'):
+        simulation(natural_frequency=bad)
+
+
+def test_numpy_scalar_gains_and_physics_rate_are_taken_as_plain_floats():
+    kp, kd = computed_torque_gains(np.float32(WN))
+    assert (kp, kd) == (WN ** 2, 2 * WN) and type(kp) is float and type(kd) is float
+    assert computed_torque_gains(np.int64(30)) == (900.0, 60.0)
+    sim = simulation(physics_rate=np.float32(500.0))
+    assert type(sim.physics_rate) is float and sim.physics_rate == 500.0 and sim.dt == 0.002
+
+
 def test_gains_are_critically_damped():
     kp, kd = computed_torque_gains()
     assert kp == WN ** 2 and kd == 2 * WN

@@ -84,7 +84,7 @@ import math
 import pathlib
 from typing import Any, Deque, NamedTuple, Optional, Sequence, Union
 
-from arm_kinematics.core.config import ArmConfig, ConfigError, load_parameter_file
+from arm_kinematics.core.config import ArmConfig, ConfigError, is_real_number, load_parameter_file
 from arm_kinematics.core.inertials import ArmInertials
 from arm_kinematics.dynamics.per_joint import (
     ArmDynamics, default_dynamics_path, load_dynamics, PARAMETER_NAMES, PerJointArm)
@@ -154,12 +154,17 @@ def computed_torque_gains(natural_frequency: float = NATURAL_FREQUENCY_RAD_S
     Return the computed-torque gains (Kp [1/s^2], Kd [1/s]) for a double pole at -wn.
 
     ``Kp = wn^2``, ``Kd = 2 wn``: each joint's error then obeys ``e'' + Kd e' + Kp e = 0``,
-    critically damped whatever the inertia. ValueError unless wn is finite and > 0.
+    critically damped whatever the inertia. ValueError unless wn is a finite number > 0 (not a
+    bool).
     """
+    if not is_real_number(natural_frequency):
+        raise ValueError(f'natural frequency must be a number [rad/s], got '
+                         f'{natural_frequency!r}')
     if not (math.isfinite(natural_frequency) and natural_frequency > 0.0):
         raise ValueError(f'natural frequency must be finite and > 0 rad/s, got '
                          f'{natural_frequency}')
-    return natural_frequency ** 2, 2.0 * natural_frequency
+    wn = float(natural_frequency)
+    return wn ** 2, 2.0 * wn
 
 
 def make_plant(arm: ArmConfig, model: str = DEFAULT_PLANT_MODEL,
@@ -288,8 +293,11 @@ class ArmSimulation:
                  natural_frequency: float = NATURAL_FREQUENCY_RAD_S, *,
                  model: str = DEFAULT_PLANT_MODEL,
                  inertials: Optional[ArmInertials] = None) -> None:
+        if not is_real_number(physics_rate):
+            raise ValueError(f'physics_rate must be a number [Hz], got {physics_rate!r}')
         if not (math.isfinite(physics_rate) and physics_rate > 0.0):
             raise ValueError(f'physics_rate must be a finite rate > 0 Hz, got {physics_rate}')
+        physics_rate = float(physics_rate)
         self.arm = arm
         self.physics_rate, self.dt = float(physics_rate), 1.0 / physics_rate
         kp, kd = computed_torque_gains(natural_frequency)

@@ -28,9 +28,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Optional, Sequence
+import numbers
+from typing import Any, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.config import ArmConfig, is_real_number
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification.excitation import fourier_excitation, FourierExcitation
 from arm_kinematics.identification.per_joint import (
@@ -83,23 +84,39 @@ class ExperimentSettings:
     lead_time: float = 1.0
 
     def __post_init__(self) -> None:
-        offsets = tuple(float(v) for v in self.hold_offsets)
-        if not offsets or not all(math.isfinite(v) for v in offsets):
+        """Validate every field (ValueError naming it); store the numbers as plain floats."""
+        try:
+            offsets = tuple(self.hold_offsets)
+        except TypeError:
+            offsets = ()
+        if not offsets or not all(is_real_number(v) and math.isfinite(v) for v in offsets):
             raise ValueError(f'hold_offsets must be one or more finite angles [rad], got '
-                             f'{list(self.hold_offsets)}')
-        object.__setattr__(self, 'hold_offsets', offsets)
+                             f'{self.hold_offsets!r}')
+        object.__setattr__(self, 'hold_offsets', tuple(float(v) for v in offsets))
         for name in ('hold_time', 'settle_time', 'ramp_time', 'cruise_time', 'step_time',
                      'return_time', 'lead_time'):
-            value = getattr(self, name)
+            value = self._number(name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be finite and > 0 s, got {value}')
         for name in ('speed_fraction', 'step_torque_fraction'):
-            value = getattr(self, name)
+            value = self._number(name)
             if not 0.0 < value <= 1.0:
                 raise ValueError(f'{name} must be in (0, 1], got {value}')
-        if not (math.isfinite(self.excitation_seconds) and self.excitation_seconds >= 0.0):
-            raise ValueError(f'excitation_seconds must be finite and >= 0 s, got '
-                             f'{self.excitation_seconds}')
+        value = self._number('excitation_seconds')
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f'excitation_seconds must be finite and >= 0 s, got {value}')
+        seed = self.excitation_seed
+        if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)):
+            raise ValueError(f'excitation_seed must be an integer, got {seed!r}')
+        object.__setattr__(self, 'excitation_seed', int(seed))
+
+    def _number(self, name: str) -> float:
+        """Store field ``name`` as a plain float and return it; ValueError unless a number."""
+        value: Any = getattr(self, name)
+        if not is_real_number(value):
+            raise ValueError(f'{name} must be a number, got {value!r}')
+        object.__setattr__(self, name, float(value))
+        return float(value)
 
 
 @dataclasses.dataclass(frozen=True)
