@@ -12,6 +12,8 @@ import dataclasses
 import pathlib
 from typing import Optional
 
+from arm_kinematics.core.names import CLOCK_TOPIC
+
 PACKAGE = 'arm_kinematics'
 # The arm's parameter file, read by every node (the user's arm: pass another with arm_config).
 ARM_CONFIG = 'config/arm.yaml'
@@ -40,7 +42,7 @@ NODES = (
 
 # Launch arguments (and arm-kinematics up options), with their defaults and meaning.
 ARGUMENTS = {
-    'use_sim_time': ('false', 'nodes follow /clock (the mock publishes it when true)'),
+    'use_sim_time': ('false', f'nodes follow {CLOCK_TOPIC} (the mock publishes it when true)'),
     'namespace': ('', 'push every node into this namespace'),
     'use_mock': ('true', 'start mock_hardware, the simulated arm (false: a real arm)'),
     'arm_config': ('', f'the arm parameter file (empty: the packaged {ARM_CONFIG})'),

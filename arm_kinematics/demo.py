@@ -30,7 +30,9 @@ import time
 from typing import Optional, Sequence
 
 from arm_kinematics.core.config import ConfigError, default_config
-from arm_kinematics.core.names import POSITION_COMMAND_TOPIC, SYSID_RUN_ACTION
+from arm_kinematics.core.names import (
+    absolute, BASE_FRAME, CLICKED_POINT_TOPIC, EE_POSE_TOPIC, POSITION_COMMAND_TOPIC,
+    SOLVE_IK_SERVICE, SYSID_RUN_ACTION)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
@@ -83,20 +85,21 @@ class Demo:
 
     def __init__(self, ros: RosSession) -> None:
         self.ros = ros
-        self.solve = ros.client(SolveIK, 'solve_ik')
-        self.clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
-        self.poses = ros.collect(PoseStamped, 'ee_pose')
+        self.solve = ros.client(SolveIK, SOLVE_IK_SERVICE)
+        self.clicks = ros.node.create_publisher(PointStamped, CLICKED_POINT_TOPIC, 10)
+        self.poses = ros.collect(PoseStamped, EE_POSE_TOPIC)
         self.commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
 
     def wait_until_up(self) -> None:
         """Wait until poses flow (mock -> fk_node) and ik_node hears clicks and answers."""
         if not self.ros.spin_until(lambda: len(self.poses) > 0, START_TIMEOUT_S):
-            raise ClientTimeout('no /ee_pose: mock_hardware or fk_node did not come up')
+            raise ClientTimeout(
+                f'no {absolute(EE_POSE_TOPIC)}: mock_hardware or fk_node did not come up')
         if not self.ros.spin_until(lambda: self.clicks.get_subscription_count() > 0,
                                    START_TIMEOUT_S):
-            raise ClientTimeout('ik_node did not subscribe to /clicked_point')
+            raise ClientTimeout(f'ik_node did not subscribe to {absolute(CLICKED_POINT_TOPIC)}')
         if not self.ros.spin_until(self.solve.service_is_ready, START_TIMEOUT_S):
-            raise ClientTimeout('ik_node does not serve /solve_ik')
+            raise ClientTimeout(f'ik_node does not serve {absolute(SOLVE_IK_SERVICE)}')
 
     def settled_pose(self) -> Optional[PoseStamped]:
         """Wait until the tool stops moving; the last pose, or None at the deadline."""
@@ -118,7 +121,7 @@ class Demo:
             return f'{where}  no solution, the arm stays: {answer.message}', True
         commanded = len(self.commands)
         click = PointStamped(point=Point(x=target[0], y=target[1], z=target[2]))
-        click.header.frame_id = 'base_link'
+        click.header.frame_id = BASE_FRAME
         self.clicks.publish(click)
         if not self.ros.spin_until(lambda: len(self.commands) > commanded, START_TIMEOUT_S):
             return f'{where}  ik_node commanded nothing', False
@@ -212,7 +215,7 @@ def move_the_arm(ros: RosSession) -> int:
     demo = Demo(ros)
     demo.wait_until_up()
     print(f'{"target [m]":<20}  {"joints commanded [rad]":<34}  '
-          f'{"/ee_pose settled [m]":<20}  error')
+          f'{absolute(EE_POSE_TOPIC) + " settled [m]":<20}  error')
     failures = 0
     for target in TARGETS:
         line, reached = demo.click(target)

@@ -32,6 +32,7 @@ import time
 from typing import Callable, NamedTuple, Optional
 
 from arm_kinematics.core.config import default_config
+from arm_kinematics.core.names import JOINT_STATES_TOPIC, NS_PER_S
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
 from arm_kinematics.dynamics.rigid_body import load_true_inertials
 from arm_kinematics.dynamics.simulation import (
@@ -49,7 +50,6 @@ NODE_MEASURE_S = 5.0         # arrivals measured per row [s]
 STOP_S = 5.0                 # SIGINT, then this long before SIGKILL [s]
 SPIN_STEP_S = 0.01           # spin_once timeout of our subscriber [s]
 PUBLISH_RATES_HZ = (100.0, 1000.0)
-NS = 10 ** 9
 MS = 1e3
 
 
@@ -153,9 +153,9 @@ def measure_node(mode: str, ros_args: list[str]) -> NodeRow:
     arrivals: list[tuple[float, int]] = []
     with RosSession('mock_bench', domain_id=DOMAIN_ID, signal_handlers=False) as ros:
         ros.node.create_subscription(
-            JointState, 'joint_states',
+            JointState, JOINT_STATES_TOPIC,
             lambda m: arrivals.append((time.monotonic(),
-                                       m.header.stamp.sec * NS + m.header.stamp.nanosec)),
+                                       m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec)),
             JOINT_STATE_QOS)
         child = Child.node('mock_hardware', *ros_args,
                            env=dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID)))
@@ -164,7 +164,7 @@ def measure_node(mode: str, ros_args: list[str]) -> NodeRow:
             while not arrivals:
                 child.check_alive()
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f'no joint_states within {DISCOVERY_S:g} s')
+                    raise RuntimeError(f'no {JOINT_STATES_TOPIC} within {DISCOVERY_S:g} s')
                 ros.executor.spin_once(timeout_sec=SPIN_STEP_S)
             ros.spin_for(NODE_WARMUP_S)
             arrivals.clear()
@@ -177,12 +177,12 @@ def measure_node(mode: str, ros_args: list[str]) -> NodeRow:
             child.close()
     wall = np.array([a for a, _ in arrivals])
     stamps = np.array([s for _, s in arrivals])
-    stamp_steps = np.diff(stamps) / NS
-    expected = round((stamps[-1] - stamps[0]) / NS / np.median(stamp_steps)) + 1 if len(
+    stamp_steps = np.diff(stamps) / NS_PER_S
+    expected = round((stamps[-1] - stamps[0]) / NS_PER_S / np.median(stamp_steps)) + 1 if len(
         stamps) > 1 else len(stamps)
     return NodeRow(mode, len(arrivals), interval_stats(np.diff(wall)),
                    interval_stats(stamp_steps), expected - len(set(stamps.tolist())), cpu,
-                   (stamps[-1] - stamps[0]) / NS / (wall[-1] - wall[0]))
+                   (stamps[-1] - stamps[0]) / NS_PER_S / (wall[-1] - wall[0]))
 
 
 def node_rows() -> list[NodeRow]:
@@ -236,7 +236,7 @@ def main(argv: Optional[list[str]] = None) -> None:
         print('note: node rows skipped: source tools/env.sh (DDS discovery on localhost only)')
         return
     print(node_table(node_rows()))
-    print(f'arrival: interval between our callbacks for consecutive joint_states, over '
+    print(f'arrival: interval between our callbacks for consecutive {JOINT_STATES_TOPIC}, over '
           f'{NODE_MEASURE_S:g} s after {NODE_WARMUP_S:g} s of warm-up; stamp: interval of their '
           'header stamps.\nCPU: CPU time of the node process per wall second; sim s/s: '
           f'stamps per wall second (1 in real time). Took {time.perf_counter() - start:.0f} s.')

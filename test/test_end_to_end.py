@@ -9,6 +9,7 @@ the simulation runs as fast as it can, so seconds of motion take a fraction of t
 
 import math
 
+from arm_kinematics.core.names import NS_PER_S
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
@@ -27,7 +28,6 @@ HOLD_S = 1.0                      # simulated time the arm must then stay there 
 SIM_EPOCH_LIMIT_S = 1000.0        # sim time starts at 0: stamps below this are not wall time [s]
 CLICK_PERIOD_S = 0.5              # re-click until the arm arrives (discovery may drop one) [s]
 TARGETS = [(0.25, 0.05, 0.05), (0.2, -0.1, 0.12), (0.15, 0.2, 0.08)]
-NS = 10 ** 9
 
 
 def click(x, y, z):
@@ -42,7 +42,7 @@ def distance(pose, target):
 
 
 def stamp_s(pose):
-    return pose.header.stamp.sec + pose.header.stamp.nanosec / NS
+    return pose.header.stamp.sec + pose.header.stamp.nanosec / NS_PER_S
 
 
 def move_to(ros, clicks, poses, target):
@@ -72,7 +72,7 @@ def test_clicked_points_move_the_simulated_arm_there_in_one_process(ros):
     ros.wait_for_subscribers(clicks)
     for target in TARGETS:
         move_to(ros, clicks, poses, target)
-    assert ik_node.get_clock().now().nanoseconds < SIM_EPOCH_LIMIT_S * NS   # on /clock
+    assert ik_node.get_clock().now().nanoseconds < SIM_EPOCH_LIMIT_S * NS_PER_S  # on /clock
 
 
 def test_clicked_point_moves_the_arm_with_each_node_in_its_own_process(ros):

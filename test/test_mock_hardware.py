@@ -6,7 +6,7 @@ import time
 
 from arm_kinematics.core.config import ConfigError, default_config, load_parameter_file
 from arm_kinematics.core.names import (
-    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
+    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, default_dynamics_path, load_dynamics
 from arm_kinematics.dynamics.rigid_body import load_true_inertials, RigidBodyArm
 from arm_kinematics.dynamics.simulation import ControlMode, Trajectory
@@ -39,7 +39,6 @@ DYNAMICS = load_dynamics()            # the per_joint plant's truth
 INERTIALS = load_true_inertials()     # the rigid_body plant's (the default)
 RIGID = RigidBodyArm(ARM, INERTIALS)
 GC, GS = np.array(DYNAMICS.gravity_cos), np.array(DYNAMICS.gravity_sin)
-NS = 10 ** 9
 SETTLED_RAD = 1e-3
 HOLD = [0.1, 0.2, 0.3, 0.4, 0.5]
 FREE_JOINTS = {'joint_limits.lower': [-1e3] * 5, 'joint_limits.upper': [1e3] * 5}
@@ -54,7 +53,7 @@ def mock(ros, sim_time=True, **parameters):
 
 
 def stamp_ns(message):
-    return message.header.stamp.sec * NS + message.header.stamp.nanosec
+    return message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec
 
 
 def gravity(q, model='rigid_body'):
@@ -70,7 +69,7 @@ def reached(states, target, tolerance=SETTLED_RAD):
 
 def until_stamp(states, seconds):
     """Return a predicate: a joint state stamped at or after ``seconds`` [s] has arrived."""
-    return lambda: bool(states) and stamp_ns(states[-1]) >= seconds * NS
+    return lambda: bool(states) and stamp_ns(states[-1]) >= seconds * NS_PER_S
 
 
 def test_real_time_joint_states_hold_the_initial_pose_with_gravity_torque(ros):
@@ -83,9 +82,9 @@ def test_real_time_joint_states_hold_the_initial_pose_with_gravity_torque(ros):
         assert list(message.position) == HOLD
         assert list(message.velocity) == [0.0] * 5
         np.testing.assert_allclose(message.effort, gravity(np.array(HOLD)), atol=1e-12)
-        assert (stamp_ns(message) - start_ns) % (NS // 100) == 0   # on the 100 Hz grid
-    assert {stamp_ns(b) - stamp_ns(a) for a, b in zip(states, states[1:])} == {NS // 100}
-    assert stamp_ns(states[0]) > 1_000_000_000 * NS                 # ROS (system) time
+        assert (stamp_ns(message) - start_ns) % (NS_PER_S // 100) == 0  # on the 100 Hz grid
+    assert {stamp_ns(b) - stamp_ns(a) for a, b in zip(states, states[1:])} == {NS_PER_S // 100}
+    assert stamp_ns(states[0]) > 1_000_000_000 * NS_PER_S           # ROS (system) time
 
 
 def test_joint_states_are_best_effort_unless_overridden_to_reliable(ros):
@@ -142,13 +141,13 @@ def test_a_position_command_settles_in_sim_time_with_clock(ros):
     commands.publish(Float64MultiArray(data=target))
     assert ros.spin_until(reached(states, target))
     settled = stamp_ns(states[-1])
-    assert ros.spin_until(until_stamp(states, settled / NS + 1.0))
+    assert ros.spin_until(until_stamp(states, settled / NS_PER_S + 1.0))
     assert all(np.max(np.abs(np.subtract(m.position, target))) < SETTLED_RAD
                for m in states if stamp_ns(m) >= settled)
-    assert settled < 100 * NS                                        # simulated time from 0
-    clock_ns = {c.clock.sec * NS + c.clock.nanosec for c in clocks}
-    assert len(clock_ns) > 10 and max(clock_ns) <= stamp_ns(states[-1]) + NS
-    assert all(t % (NS // 100) == 0 for t in clock_ns)              # the samples' times
+    assert settled < 100 * NS_PER_S                                  # simulated time from 0
+    clock_ns = {c.clock.sec * NS_PER_S + c.clock.nanosec for c in clocks}
+    assert len(clock_ns) > 10 and max(clock_ns) <= stamp_ns(states[-1]) + NS_PER_S
+    assert all(t % (NS_PER_S // 100) == 0 for t in clock_ns)        # the samples' times
 
 
 def test_an_effort_command_reaches_the_terminal_velocity_per_joint_plant(ros):
@@ -188,11 +187,11 @@ def test_effort_on_some_joints_while_the_others_are_held_rigid_body(ros):
 
 def trajectory_message(start_ns, points, names=NAMES):
     message = JointTrajectory(joint_names=list(names))
-    message.header.stamp = Time(sec=start_ns // NS, nanosec=start_ns % NS)
+    message.header.stamp = Time(sec=start_ns // NS_PER_S, nanosec=start_ns % NS_PER_S)
     for t, positions, velocities in points:
         message.points.append(JointTrajectoryPoint(
             positions=list(positions), velocities=list(velocities),
-            time_from_start=Duration(sec=int(t), nanosec=round((t % 1) * NS))))
+            time_from_start=Duration(sec=int(t), nanosec=round((t % 1) * NS_PER_S))))
     return message
 
 
@@ -202,7 +201,7 @@ def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
     trajectories = ros.node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
     ros.wait_for_subscribers(trajectories)
     assert ros.spin_until(lambda: bool(states))
-    start_ns = stamp_ns(states[-1]) + 3 * NS          # 0.6 s of wall time to get there first
+    start_ns = stamp_ns(states[-1]) + 3 * NS_PER_S    # 0.6 s of wall time to get there first
     times = [0.0, 1.0, 2.0]
     positions = np.array([[0.0] * 5, [0.5, -0.4, 0.8, 0.3, -1.0], [1.0, 0.2, 0.4, -0.2, 0.5]])
     velocities = np.array([[0.0] * 5, [0.6, 0.1, -0.3, -0.4, 1.2], [0.0] * 5])
@@ -210,12 +209,12 @@ def test_a_stamped_trajectory_is_followed_by_name_in_sim_time(ros):
     trajectories.publish(trajectory_message(start_ns, [
         (t, p[order], v[order]) for t, p, v in zip(times, positions, velocities)],
         names=[NAMES[i] for i in order]))
-    assert ros.spin_until(until_stamp(states, start_ns / NS + 3.0))
-    path = Trajectory(start_ns / NS + np.array(times), positions, velocities)
-    followed = [m for m in states if stamp_ns(m) >= start_ns - NS]
+    assert ros.spin_until(until_stamp(states, start_ns / NS_PER_S + 3.0))
+    path = Trajectory(start_ns / NS_PER_S + np.array(times), positions, velocities)
+    followed = [m for m in states if stamp_ns(m) >= start_ns - NS_PER_S]
     assert len(followed) > 300
     for message in followed:
-        expected = path.sample(stamp_ns(message) / NS)[0]
+        expected = path.sample(stamp_ns(message) / NS_PER_S)[0]
         np.testing.assert_allclose(message.position, expected, atol=2e-3)
     np.testing.assert_allclose(states[-1].position, positions[-1], atol=SETTLED_RAD)
 
@@ -234,11 +233,11 @@ def test_a_trajectory_arriving_after_its_start_is_joined_with_a_warning(ros):
                 and log.level == Log.WARN and 'joined in progress' in log.msg]
 
     now_ns, here = stamp_ns(states[-1]), list(states[-1].position)
-    trajectories.publish(trajectory_message(now_ns + NS, [(1.0, here, [])]))   # on time
+    trajectories.publish(trajectory_message(now_ns + NS_PER_S, [(1.0, here, [])]))  # on time
     trajectories.publish(trajectory_message(    # late, but its first second holds the pose
-        now_ns - NS // 10, [(0.0, here, []), (1.0, here, []), (5.0, [0.2] * 5, [])]))
+        now_ns - NS_PER_S // 10, [(0.0, here, []), (1.0, here, []), (5.0, [0.2] * 5, [])]))
     late = trajectory_message(   # late into a move: the reference jumps
-        now_ns + NS - NS // 2, [(0.0, here, []), (0.2, [0.1] * 5, []), (5.0, [0.2] * 5, [])])
+        now_ns + NS_PER_S // 2, [(0.0, here, []), (0.2, [0.1] * 5, []), (5.0, [0.2] * 5, [])])
     ros.spin_for(1.2)            # the second, on time, has taken over (no warning so far)
     assert not late_warnings()
     trajectories.publish(late)
@@ -260,7 +259,7 @@ def test_the_installed_mock_follows_a_real_time_factor_set_at_run_time(ros):
         ros.spin_for(0.3)
         first, began = stamp_ns(states[-1]), time.monotonic()
         ros.spin_for(seconds)
-        return (stamp_ns(states[-1]) - first) / NS / (time.monotonic() - began)
+        return (stamp_ns(states[-1]) - first) / NS_PER_S / (time.monotonic() - began)
 
     try:
         assert ros.spin_until(lambda: bool(states)), 'no joint_states from the installed mock'
@@ -349,21 +348,21 @@ def test_dropped_frozen_and_resumed_joint_states(ros):
     clocks = ros.collect(Clock, CLOCK_TOPIC, CLOCK_QOS)
     node = mock(ros, fault_drop_fraction=0.5)
     assert ros.spin_until(until_stamp(states, 4.0))
-    span = (stamp_ns(states[-1]) - stamp_ns(states[0])) / (NS // 100)
+    span = (stamp_ns(states[-1]) - stamp_ns(states[0])) / (NS_PER_S // 100)
     assert 0.35 * span < len(states) < 0.65 * span
 
     node.set_parameters([Parameter('fault_drop_fraction', value=0.0),
                          Parameter('fault_freeze', value=True)])
     frozen_at = node.sim.time
     assert ros.spin_until(lambda: clocks and clocks[-1].clock.sec >= frozen_at + 1.0)
-    assert stamp_ns(states[-1]) <= (frozen_at + 0.01) * NS            # the clock went on
+    assert stamp_ns(states[-1]) <= (frozen_at + 0.01) * NS_PER_S      # the clock went on
     node.set_parameters([Parameter('fault_freeze', value=False)])
     assert ros.spin_until(until_stamp(states, frozen_at + 1.5))
 
     node.set_parameters([Parameter('fault_freeze_duration', value=0.5)])
     frozen_at = node.sim.time
     assert ros.spin_until(until_stamp(states, frozen_at + 1.0))
-    after = [stamp_ns(m) / NS for m in states if stamp_ns(m) > frozen_at * NS]
+    after = [stamp_ns(m) / NS_PER_S for m in states if stamp_ns(m) > frozen_at * NS_PER_S]
     assert after[0] == pytest.approx(frozen_at + 0.5, abs=0.011)
     assert np.allclose(np.diff(after), 0.01)                          # every one after it
 
@@ -377,8 +376,8 @@ def test_injected_latency_holds_each_joint_state_back(ros):
     mock(ros, sim_time=False, fault_latency=0.2)
     assert ros.spin_until(lambda: len(arrivals) >= 20)
     held_back_ns = [received - stamp for received, stamp in arrivals]
-    assert min(held_back_ns) >= 0.2 * NS
-    assert {b[1] - a[1] for a, b in zip(arrivals, arrivals[1:])} == {NS // 100}
+    assert min(held_back_ns) >= 0.2 * NS_PER_S
+    assert {b[1] - a[1] for a, b in zip(arrivals, arrivals[1:])} == {NS_PER_S // 100}
 
 
 def test_the_packaged_file_holds_the_nodes_defaults():
@@ -401,7 +400,7 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
         response = ros.call(client, GetParameters.Request(names=['publish_rate']))
         assert response.values[0].double_value == 50.0
         assert ros.spin_until(lambda: len(states) >= 3)
-        assert stamp_ns(states[-1]) - stamp_ns(states[-2]) == NS // 50
+        assert stamp_ns(states[-1]) - stamp_ns(states[-2]) == NS_PER_S // 50
     finally:
         code = node.stop()
         err = node.stderr()

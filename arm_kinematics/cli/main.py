@@ -24,6 +24,8 @@ from arm_kinematics.cli import sysid as cli_sysid, up as cli_up, view as cli_vie
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
+from arm_kinematics.core.names import (
+    absolute, BASE_FRAME, EE_POSE_TOPIC, NS_PER_S, SOLVE_IK_SERVICE)
 from arm_kinematics.core.urdf import arm_urdf
 
 # Default wait for a service and its answer [s].
@@ -49,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
         prog='arm-kinematics',
-        description='Kinematics of the 5-joint arm (metres, radians, frame base_link).')
+        description=f'Kinematics of the 5-joint arm (metres, radians, frame {BASE_FRAME}).')
     config_help = 'arm parameter file (default: the packaged config/arm.yaml)'
     parser.add_argument('--config', metavar='YAML', help=config_help)
     # Every command takes --config too, after its name; SUPPRESS keeps the top-level value
@@ -59,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     fk = commands.add_parser(
-        'fk', parents=[common], help='tool pose in base_link for joint angles [rad]')
+        'fk', parents=[common], help=f'tool pose in {BASE_FRAME} for joint angles [rad]')
     fk.add_argument('q', nargs=5, type=float, metavar='Q',
                     help='joint angles base_yaw shoulder elbow wrist_pitch wrist_roll [rad]')
     fk.add_argument('--json', action='store_true', help='machine-readable output')
@@ -78,14 +80,16 @@ def build_parser() -> argparse.ArgumentParser:
     ik.set_defaults(run=run_ik)
 
     call_ik = commands.add_parser(
-        'call-ik', parents=[common], help='call the running ik_node (/solve_ik)')
+        'call-ik', parents=[common],
+        help=f'call the running ik_node ({absolute(SOLVE_IK_SERVICE)})')
     call_ik.add_argument('xyz', nargs=3, type=float, metavar='XYZ', help='tool position [m]')
     call_ik.add_argument('--pitch', type=float, default=kinematics.TOOL_DOWN_PITCH,
                          help='approach pitch [rad] (default pi/2: tool down)')
     call_ik.add_argument('--roll', type=float, default=0.0, help='wrist roll [rad]')
     call_ik.add_argument('--all', action='store_true',
                          help='also print every other solution (all_solutions in the request)')
-    call_ik.add_argument('--service', default='solve_ik', help='service name (default solve_ik)')
+    call_ik.add_argument('--service', default=SOLVE_IK_SERVICE,
+                         help=f'service name (default {SOLVE_IK_SERVICE})')
     call_ik.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
                          help=f'seconds to wait for the service and its answer '
                               f'(default {DEFAULT_TIMEOUT_S:g})')
@@ -93,10 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
     call_ik.set_defaults(run=run_call_ik)
 
     echo = commands.add_parser(
-        'echo-pose', parents=[common], help='print tool poses from /ee_pose (fk_node)')
+        'echo-pose', parents=[common],
+        help=f'print tool poses from {absolute(EE_POSE_TOPIC)} (fk_node)')
     echo.add_argument('--count', type=int, default=0,
                       help='stop after N poses (default 0: until Ctrl-C)')
-    echo.add_argument('--topic', default='ee_pose', help='topic (default ee_pose)')
+    echo.add_argument('--topic', default=EE_POSE_TOPIC,
+                      help=f'topic (default {EE_POSE_TOPIC})')
     echo.add_argument('--timeout', type=float, default=None,
                       help='give up (exit 1) after this many seconds without a pose')
     echo.add_argument('--json', action='store_true', help='one JSON object per line')
@@ -133,7 +139,7 @@ def run_fk(args: argparse.Namespace, arm: ArmConfig) -> int:
     position, quat = kinematics.fk_position_quaternion(args.q, arm)
     if args.json:
         print(json.dumps({
-            'frame_id': 'base_link',
+            'frame_id': BASE_FRAME,
             'joint_names': list(arm.joint_names),
             'joint_positions': list(args.q),
             'position': dict(zip('xyz', position.tolist())),
@@ -141,7 +147,7 @@ def run_fk(args: argparse.Namespace, arm: ArmConfig) -> int:
             'matrix': pose.tolist(),
         }))
         return EXIT_OK
-    print('tool pose in base_link')
+    print(f'tool pose in {BASE_FRAME}')
     print('  position [m]:             ' + _numbers(position))
     print('  orientation (x y z w):    ' + _numbers(quat))
     print('  T_base_tool:')
@@ -233,7 +239,7 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
 
     def show(message: PoseStamped) -> None:
         p, o = message.pose.position, message.pose.orientation
-        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec / NS_PER_S
         if args.json:
             print(json.dumps({'stamp': stamp, 'frame_id': message.header.frame_id,
                               'position': {'x': p.x, 'y': p.y, 'z': p.z},

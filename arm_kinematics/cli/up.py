@@ -20,6 +20,7 @@ from typing import Sequence
 
 from arm_kinematics import bringup
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK
+from arm_kinematics.core.names import JOINT_STATES_TOPIC
 
 # How often the children are looked at [s]; how long they get to stop before SIGKILL [s].
 POLL_S = 0.1
@@ -37,7 +38,7 @@ def add_command(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> No
                     help=bringup.ARGUMENTS['use_sim_time'][1])
     up.add_argument('--namespace', default='', help=bringup.ARGUMENTS['namespace'][1])
     up.add_argument('--no-mock', action='store_true',
-                    help='do not start mock_hardware (a real arm provides joint_states)')
+                    help=f'do not start mock_hardware (a real arm provides {JOINT_STATES_TOPIC})')
     up.set_defaults(run=run_up)
 
 

@@ -21,7 +21,9 @@ import time
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.monitor import StreamMonitor, WARN
-from arm_kinematics.core.names import BASE_FRAME, ROBOT_DESCRIPTION_TOPIC
+from arm_kinematics.core.names import (
+    BASE_FRAME, COMPUTE_FK_SERVICE, DIAGNOSTICS_TOPIC, EE_POSE_TOPIC, JOINT_STATES_TOPIC,
+    ROBOT_DESCRIPTION_TOPIC)
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.common import (
     declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable, POSE_QOS, run_node,
@@ -55,20 +57,21 @@ class FKNode(Node):
             self, 'base_frame', BASE_FRAME, 'frame_id of the published poses', read_only=True)
         # QoS overridable at start-up, e.g. -p qos_overrides./joint_states.subscription.
         # reliability:=reliable for a lossless path from a reliable publisher.
-        self.pose_publisher = self.create_publisher(PoseStamped, 'ee_pose',
+        self.pose_publisher = self.create_publisher(PoseStamped, EE_POSE_TOPIC,
                                                     **overridable(POSE_QOS))
-        self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joint_state,
                                  **overridable(JOINT_STATE_QOS))
-        self.create_service(ComputeFK, 'compute_fk', self.on_compute_fk)
+        self.create_service(ComputeFK, COMPUTE_FK_SERVICE, self.on_compute_fk)
         stale_timeout = declare_parameter(
             self, 'stale_timeout', 0.5,
-            'seconds without a good joint state before /diagnostics warns', read_only=True,
+            f'seconds without a good joint state before {DIAGNOSTICS_TOPIC} warns', read_only=True,
             limits=(1e-3, 3600.0))
         period = declare_parameter(self, 'diagnostics_period', 1.0,
-                                   'seconds between /diagnostics reports', read_only=True,
+                                   f'seconds between {DIAGNOSTICS_TOPIC} reports', read_only=True,
                                    limits=(1e-3, 3600.0))
-        self.input_monitor = StreamMonitor('joint_states', stale_timeout)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.input_monitor = StreamMonitor(JOINT_STATES_TOPIC, stale_timeout)
+        self.diagnostics_publisher = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         # A steady clock: reports go on when sim time stops or jumps backwards.
         self.create_timer(period, self.publish_diagnostics, clock=steady_clock())
         self.was_stale = False
@@ -82,14 +85,14 @@ class FKNode(Node):
             q = select_positions(message.name, message.position, self.arm.joint_names)
         except JointStateError as error:
             self.input_monitor.refused(str(error))
-            self.get_logger().warning(f'joint_states: {error}; no pose published',
+            self.get_logger().warning(f'{JOINT_STATES_TOPIC}: {error}; no pose published',
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         self.input_monitor.good(time.monotonic())
         try:
             position, quaternion = kinematics.fk_position_quaternion(q, self.arm)
         except Exception as error:   # noqa: B902 - a bug must not stop the node
-            self.get_logger().error(f'joint_states: FK failed: {error!r}',
+            self.get_logger().error(f'{JOINT_STATES_TOPIC}: FK failed: {error!r}',
                                     throttle_duration_sec=WARN_THROTTLE_S)
             return
         self.pose_publisher.publish(
@@ -105,7 +108,8 @@ class FKNode(Node):
             self.get_logger().info(report.message)
         self.was_stale = stale
         self.diagnostics_publisher.publish(diagnostic_array(
-            f'{self.get_name()}: joint_states input', report, self.get_clock().now().to_msg()))
+            f'{self.get_name()}: {JOINT_STATES_TOPIC} input', report,
+            self.get_clock().now().to_msg()))
 
     def on_compute_fk(self, request: ComputeFK.Request,
                       response: ComputeFK.Response) -> ComputeFK.Response:
@@ -118,7 +122,7 @@ class FKNode(Node):
             response.message = str(error)
             return response
         except Exception as error:   # noqa: B902 - a bug must not stop the node
-            self.get_logger().error(f'compute_fk failed: {error!r}')
+            self.get_logger().error(f'{COMPUTE_FK_SERVICE} failed: {error!r}')
             response.success = False
             response.message = f'internal error: {error!r}'
             return response

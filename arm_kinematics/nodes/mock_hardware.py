@@ -75,7 +75,7 @@ LATE_JUMP_RAD = 1e-3      # a trajectory joined in progress: a reference jump wo
 # name: (default, description, read_only)
 PARAMETERS = {
     'physics_rate': (PHYSICS_RATE_HZ, 'physics steps per second of simulated time [Hz]', True),
-    'publish_rate': (PUBLISH_RATE_HZ, 'joint_states per second of simulated time [Hz]; a '
+    'publish_rate': (PUBLISH_RATE_HZ, f'{JOINT_STATES_TOPIC} per second of simulated time [Hz]; a '
                      'whole number of physics steps apart', True),
     'seed': (0, 'seed of the noise and fault generators', True),
     'initial_positions': ([0.0] * 5, 'joint positions at start, held under position control '
@@ -85,13 +85,14 @@ PARAMETERS = {
     'noise_position': (0.0, 'std dev of the Gaussian noise on published positions [rad]', False),
     'noise_velocity': (0.0, 'std dev of the noise on published velocities [rad/s]', False),
     'noise_effort': (0.0, 'std dev of the noise on published efforts [N m]', False),
-    'fault_drop_fraction': (0.0, 'fault: share of joint_states dropped at random, 0..1', False),
-    'fault_freeze': (False, 'fault: publish no joint_states while true', False),
-    'fault_freeze_duration': (0.0, 'fault: setting it > 0 stops joint_states for that long '
-                              'from now [s]', False),
+    'fault_drop_fraction': (0.0, f'fault: share of {JOINT_STATES_TOPIC} dropped at random, 0..1',
+                            False),
+    'fault_freeze': (False, f'fault: publish no {JOINT_STATES_TOPIC} while true', False),
+    'fault_freeze_duration': (0.0, f'fault: setting it > 0 stops {JOINT_STATES_TOPIC} for that '
+                              'long from now [s]', False),
     'fault_latency': (0.0, 'fault: publish each joint_state this long after its stamp [s] '
                       '(rounded up to a tick)', False),
-    'effort_joints': (['all'], 'joints forward_effort_controller/commands drives, its values in '
+    'effort_joints': (['all'], f'joints {EFFORT_COMMAND_TOPIC} drives, its values in '
                       'this order ([all]: every joint, joint order); the others keep their '
                       'command (held)', False),
 }
@@ -167,9 +168,9 @@ class MockHardware(Node):
         self.add_post_set_parameters_callback(self.apply_parameters)
         self.timer = self.create_timer(self.tick_period(), self.on_tick, clock=steady_clock())
         self.get_logger().info(
-            f'{p["physics_rate"]:g} Hz physics, joint_states at '
+            f'{p["physics_rate"]:g} Hz physics, {JOINT_STATES_TOPIC} at '
             f'{p["physics_rate"] / self.steps_per_sample:g} Hz, '
-            + (f'sim time x {p["real_time_factor"]:g} (/clock)' if self.sim_time
+            + (f'sim time x {p["real_time_factor"]:g} ({CLOCK_TOPIC})' if self.sim_time
                else 'real time'))
 
     def declare_truth(self) -> tuple[str, ArmDynamics, ArmInertials]:

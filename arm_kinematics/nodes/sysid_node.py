@@ -123,15 +123,15 @@ EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 PARAMETERS = {
     'window_samples': (DEFAULT_WINDOW_SAMPLES, 'live samples kept in the sliding window', True),
     'model': ('per-joint', "the live fit and log_path's: 'per-joint' (each joint alone, on "
-              "sysid/estimates) or 'rigid-body' (the whole arm's base parameters, summed as the "
-              'samples come, on sysid/rigid_body_estimates)', True),
+              f"{SYSID_ESTIMATES_TOPIC}) or 'rigid-body' (the whole arm's base parameters, summed "
+              f'as the samples come, on {SYSID_RIGID_BODY_TOPIC})', True),
     'urdf_path': ('', "rigid-body: this URDF's kinematics instead of the arm parameters' (an "
                   'absolute path or package://<package>/<path>)', True),
     'min_samples': (1000, 'fewest samples in the window before it is fitted and published',
                     False),
     'publish_period': (1.0, 'wall seconds between fits of the window published on '
-                       'sysid/estimates; 0: off', False),
-    'effort_from_command': (False, 'take the torque from forward_effort_controller/commands '
+                       f'{SYSID_ESTIMATES_TOPIC}; 0: off', False),
+    'effort_from_command': (False, f'take the torque from {EFFORT_COMMAND_TOPIC} '
                             'instead of JointState.effort (live and logs)', True),
     'gap_factor': (1.5, 'a step between joint states over this many median steps is a gap, not '
                    'differentiated across (a dropped message makes 2)', False),
@@ -270,7 +270,7 @@ class SysIdNode(Node):
         self.reset_timer()
         self.get_logger().info(
             f'window of {p["window_samples"]} samples, torque from '
-            + ('forward_effort_controller/commands' if p['effort_from_command']
+            + (EFFORT_COMMAND_TOPIC if p['effort_from_command']
                else 'JointState.effort')
             + (f', fit every {p["publish_period"]:g} s' if p['publish_period'] > 0 else ''))
 
@@ -372,7 +372,7 @@ class SysIdNode(Node):
                 raise JointStateError('no effort (the torque): record it, or set '
                                       'effort_from_command')
         except JointStateError as error:
-            self.get_logger().warning(f'joint_states: {error}; sample ignored',
+            self.get_logger().warning(f'{JOINT_STATES_TOPIC}: {error}; sample ignored',
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         stamp = message.header.stamp
@@ -382,7 +382,7 @@ class SysIdNode(Node):
         with self.lock:
             if not self.window.append(t, q, tau, qd):
                 self.get_logger().warning(
-                    f'joint_states: stamp {t:.9f} s is not after the last one; sample '
+                    f'{JOINT_STATES_TOPIC}: stamp {t:.9f} s is not after the last one; sample '
                     'ignored', throttle_duration_sec=WARN_THROTTLE_S)
                 return
             if self.live is not None:
@@ -680,7 +680,7 @@ class SysIdNode(Node):
         timeout = self.values['sample_timeout']
         if time.monotonic() - self.last_sample > timeout:
             self.on_run_step(self.runner.fail(
-                f'no joint_states for {timeout:g} s ({self.runner.waiting}); is the arm '
+                f'no {JOINT_STATES_TOPIC} for {timeout:g} s ({self.runner.waiting}); is the arm '
                 'running?'))
         elif self.claiming is not None:
             self.send_claim()

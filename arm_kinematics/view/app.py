@@ -29,6 +29,9 @@ from typing import Optional, Sequence
 from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.kinematics import TOOL_DOWN_PITCH
+from arm_kinematics.core.names import (
+    BASE_FRAME, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC, SYSID_ESTIMATES_TOPIC,
+    SYSID_TORQUE_TOPIC, TOOL_FRAME)
 from arm_kinematics.view.scene import ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, Shape
 from arm_kinematics.view.state import (
     estimates_table, IKAnswer, IKRequest, Ticker, torque_series)
@@ -106,7 +109,7 @@ class ViewApp:
         self.ghost['/'].visible = False
         self.tool = scene.add_frame('/tool', axes_length=0.06, axes_radius=0.004,
                                     visible=False)
-        self.tool_label = scene.add_label('/tool/label', 'tool0', position=(0.0, 0.0, 0.03),
+        self.tool_label = scene.add_label('/tool/label', TOOL_FRAME, position=(0.0, 0.0, 0.03),
                                           anchor='bottom-left')
         self.stale_label = scene.add_label('/stale', '', position=(0.0, 0.0, 0.35),
                                            anchor='bottom-center', font_screen_scale=1.3)
@@ -119,7 +122,7 @@ class ViewApp:
 
         gui = server.gui
         self.status = gui.add_markdown('starting...')
-        with gui.add_folder('Target (base_link)'):
+        with gui.add_folder(f'Target ({BASE_FRAME})'):
             self.x = gui.add_number('x [m]', DEFAULT_TARGET[0], min=-TARGET_LIMIT_M,
                                     max=TARGET_LIMIT_M, step=0.001)
             self.y = gui.add_number('y [m]', DEFAULT_TARGET[1], min=-TARGET_LIMIT_M,
@@ -143,12 +146,13 @@ class ViewApp:
         for slider in self.sliders:
             slider.on_update(self._on_joint_slider)
         self.sync.on_click(lambda _: self._sync_sliders())
-        with gui.add_folder('Identification (sysid/estimates)', expand_by_default=False):
+        with gui.add_folder(f'Identification ({SYSID_ESTIMATES_TOPIC})',
+                            expand_by_default=False):
             self.estimates = gui.add_markdown(
-                'waiting for sysid/estimates (is sysid_node running?)')
-        with gui.add_folder('Torque, measured and predicted (sysid/torque)',
+                f'waiting for {SYSID_ESTIMATES_TOPIC} (is sysid_node running?)')
+        with gui.add_folder(f'Torque, measured and predicted ({SYSID_TORQUE_TOPIC})',
                             expand_by_default=False) as self.torque_folder:
-            self.torque_note = gui.add_markdown('waiting for sysid/torque')
+            self.torque_note = gui.add_markdown(f'waiting for {SYSID_TORQUE_TOPIC}')
         self.torque_plots: dict = {}
 
     def _add_arm(self, root: str, colour, opacity) -> dict:
@@ -251,8 +255,8 @@ class ViewApp:
             self._seen['description'], text = ros.description.newer(self._seen['description'])
             if text is not None:
                 self._description_note = '' if text == self.urdf else (
-                    '\n\n**robot_description differs from this arm**: start the view with '
-                    "fk_node's --config")
+                    f'\n\n**{ROBOT_DESCRIPTION_TOPIC} differs from this arm**: start the view '
+                    "with fk_node's --config")
             stale = ros.joint_freshness.is_stale(now)
             if stale != self._stale_drawn:
                 self._draw_staleness(stale)
@@ -266,7 +270,7 @@ class ViewApp:
         try:
             q = select_positions(message.name, message.position, self.scene.joint_names)
         except JointStateError as error:
-            self._joint_problem = f'joint_states refused: {error}'
+            self._joint_problem = f'{JOINT_STATES_TOPIC} refused: {error}'
             return
         self._joint_problem = ''
         self._latest_q = q
@@ -285,7 +289,7 @@ class ViewApp:
         self.tool.position = (p.x, p.y, p.z)
         self.tool.wxyz = (o.w, o.x, o.y, o.z)
         self.tool.visible = True
-        text = f'tool0 ({p.x:+.3f}, {p.y:+.3f}, {p.z:+.3f}) m'
+        text = f'{TOOL_FRAME} ({p.x:+.3f}, {p.y:+.3f}, {p.z:+.3f}) m'
         if text != self._pose_text:
             self._pose_text = text
             self.tool_label.text = text
