@@ -96,6 +96,24 @@ def test_config_goes_before_or_after_the_command(capsys, tmp_path, before):
     assert code == 0 and '<origin xyz="0.3 0.0 0.0"' in out
 
 
+def test_sysid_takes_config_after_its_name_too(capsys, tmp_path):
+    """``sysid --config FILE ACTION`` works like every other command; the later --config wins."""
+    good, absent = default_config_path(), tmp_path / 'absent'
+    code, _, err = run(capsys, 'sysid', '--config', absent, 'fit', 'nothing.csv')
+    assert code == 2 and 'cannot read parameter file' in err
+    for argv in (['sysid', '--config', absent, 'fit', 'nothing.csv', '--config', good],
+                 ['--config', absent, 'sysid', '--config', good, 'fit', 'nothing.csv']):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and 'cannot read parameter file' not in err and 'nothing.csv' in err
+    for argv in (['sysid', '--config', good, 'fit', 'nothing.csv', '--config', absent],
+                 ['--config', good, 'sysid', '--config', absent, 'fit', 'nothing.csv']):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and 'cannot read parameter file' in err
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(['sysid', '--help'])
+    assert exit_info.value.code == 0 and '--config YAML' in capsys.readouterr().out
+
+
 def test_the_urdf_carries_the_inertials(capsys):
     code, out, _ = run(capsys, 'urdf')
     assert code == 0 and out.count('<inertial>') == 5 and out.count('<dynamics ') == 5

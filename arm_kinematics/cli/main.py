@@ -21,7 +21,8 @@ import sys
 from typing import Optional, Sequence
 
 from arm_kinematics.cli import sysid as cli_sysid, up as cli_up, view as cli_view
-from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
+from arm_kinematics.cli.errors import (
+    EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError)
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
 from arm_kinematics.core.names import (
@@ -44,7 +45,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'arm-kinematics {command}: error: {error}', file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -83,7 +83,8 @@ PROGRESS_AFTER_S = 2.0
 
 def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> None:
     """Add ``sysid`` and its subcommands to the CLI's subparsers (``parents``: shared options)."""
-    sysid = commands.add_parser('sysid', help='identify joint dynamics from torque/state logs')
+    sysid = commands.add_parser('sysid', parents=list(parents),
+                                help='identify joint dynamics from torque/state logs')
     actions = sysid.add_subparsers(dest='action', required=True, metavar='ACTION')
     fit = actions.add_parser('fit', parents=list(parents),
                              help='fit a rosbag2 (mcap, sqlite3) or CSV log')

@@ -25,13 +25,12 @@ import sys
 import time
 from typing import Optional, Sequence
 
-from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, UsageError
+from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UsageError
 from arm_kinematics.core.names import SYSID_RUN_ACTION
 from arm_kinematics.dynamics.per_joint import PARAMETER_NAMES
 
 RUN_TIMEOUT_S = 5.0       # default --timeout: sysid_node found, the goal answered [s]
 SPIN_STEP_S = 0.05        # the client looks at Ctrl-C and the server this often [s]
-EXIT_INTERRUPTED = 130    # Ctrl-C, as a shell reports SIGINT
 PROG = 'arm-kinematics sysid run'
 
 
