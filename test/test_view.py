@@ -133,6 +133,36 @@ def test_the_estimates_table_writes_not_identified_as_n_a():
 
 # --- the command line ----------------------------------------------------------------------------
 
+# --- the ROS side ---------------------------------------------------------------------------
+
+def test_the_view_node_spins_in_its_session_thread_and_sends_a_move_as_a_trajectory(ros):
+    """RosThread: a RosSession spun in a thread; a trajectory Move is one point at rest."""
+    from arm_kinematics.core.names import NS_PER_S, TRAJECTORY_TOPIC
+    from arm_kinematics.ros.common import COMMAND_QOS
+    from arm_kinematics.view.ros_side import RosThread, TRAJECTORY_DURATION_S
+    from trajectory_msgs.msg import JointTrajectory
+
+    received = ros.collect(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    view = RosThread(ARM).start()
+    try:
+        publisher = view.node.trajectory_publisher
+        assert ros.spin_until(lambda: publisher.get_subscription_count() > 0, DEADLINE_S)
+        target = [0.1, -0.2, 0.3, -0.4, 0.5]
+        view.node.command(target, 'trajectory')
+        assert ros.spin_until(lambda: received, DEADLINE_S)
+        assert view.alive() and view.error is None
+    finally:
+        view.stop()
+    assert not view.alive() and view.error is None
+    (message,) = received
+    assert message.joint_names == NAMES
+    assert (message.header.stamp.sec, message.header.stamp.nanosec) == (0, 0)   # start now
+    (point,) = message.points
+    assert list(point.positions) == target and list(point.velocities) == [0.0] * 5
+    duration = point.time_from_start
+    assert duration.sec + duration.nanosec / NS_PER_S == TRAJECTORY_DURATION_S
+
+
 def test_view_with_bad_arguments_exits_2_with_the_reason():
     for arguments, reason in ((['--port', '70000'], '--port must be 0..65535'),
                               (['--fps', '0'], '--fps must be 1..120'),

@@ -64,13 +64,32 @@ def time_message(seconds: float) -> Time:
     return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
+def duration_message(seconds: float) -> Duration:
+    """Return a builtin_interfaces/Duration for ``seconds`` [s] >= 0, to the nanosecond."""
+    ns = int(round(seconds * NS_PER_S))
+    return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
 def trajectory_message(plan: TrajectoryPlan, joint_names: Sequence[str]) -> JointTrajectory:
     """Build the JointTrajectory of a plan, stamped at its start (the stream's time base)."""
     message = JointTrajectory(joint_names=list(joint_names))
     message.header.stamp = time_message(plan.start)
     for t, positions, velocities in zip(plan.times, plan.positions, plan.velocities):
-        ns = int(round(t * NS_PER_S))
         message.points.append(JointTrajectoryPoint(
             positions=positions.tolist(), velocities=velocities.tolist(),
-            time_from_start=Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
+            time_from_start=duration_message(t)))
+    return message
+
+
+def move_trajectory(joint_names: Sequence[str], positions: Sequence[float],
+                    seconds: float) -> JointTrajectory:
+    """
+    Build a one-point JointTrajectory: at rest at ``positions`` [rad] ``seconds`` [s] from now.
+
+    The stamp is zero, which a controller reads as "start now".
+    """
+    message = JointTrajectory(joint_names=list(joint_names))
+    message.points.append(JointTrajectoryPoint(
+        positions=[float(v) for v in positions], velocities=[0.0] * len(positions),
+        time_from_start=duration_message(seconds)))
     return message

@@ -1,16 +1,19 @@
 """
-A private ROS session for the CLI, the demo, the tests and the benchmarks.
+A private ROS session for the CLI, the demo, the browser view, the tests and the benchmarks.
 
 One rclpy context of its own, one node and one executor: it calls services and actions, waits
 for messages and reads parameters, standing in for ``ros2 service call``, ``ros2 action
 send_goal``, ``ros2 topic echo`` and ``ros2 param get`` (no ros2cli wheels exist). Every wait
 has a deadline. Calls spin with ``spin_once`` until the future is done (repeating
 ``spin_until_future_complete`` on one executor slows down call after call with this rclpy).
+Or, for a process whose own threads are busy elsewhere (the browser view), the executor spins
+in a daemon thread of its own (:meth:`RosSession.spin_in_thread`).
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import time
 from typing import Any, Callable, Optional, Sequence
 
@@ -28,6 +31,9 @@ from rclpy.signals import SignalHandlerOptions
 SPIN_STEP_S = 0.05
 # Default deadline of a wait [s].
 DEADLINE_S = 10.0
+# How long close() waits for the spinning thread, then for the executor [s].
+THREAD_JOIN_S = 5.0
+EXECUTOR_SHUTDOWN_S = 1.0
 
 
 class ClientTimeout(Exception):
@@ -40,18 +46,30 @@ class RosSession:
 
     ``domain_id`` overrides ROS_DOMAIN_ID for this context only. ``signal_handlers=False``
     leaves SIGINT to Python (a KeyboardInterrupt), as a process that handles its own signals
-    needs; by default rclpy's handlers are installed, as ``rclpy.init()`` does.
+    needs; by default rclpy's handlers are installed, as ``rclpy.init()`` does. ``node_class``
+    makes ``node``: called as ``node_class(node_name, context=...)``, the name being ``name``
+    and the process id (several sessions may run at once), e.g. a ``functools.partial`` of a
+    Node subclass that takes more arguments.
     """
 
     def __init__(self, name: str = 'arm_kinematics_client', domain_id: Optional[int] = None,
-                 signal_handlers: bool = True) -> None:
+                 signal_handlers: bool = True,
+                 node_class: Callable[..., Node] = Node) -> None:
         self.context = rclpy.Context()
         options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=options)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.node = self.add_node(Node, f'{name}_{os.getpid()}')
+        try:
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.node = self.add_node(node_class, f'{name}_{os.getpid()}')
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
         # Destroying a node leaves its action clients, which would keep DDS running.
         self.action_clients: list[ActionClient] = []
+        # spin_in_thread(): the thread, its stop request and what ended it early.
+        self.spin_error: Optional[BaseException] = None
+        self._stop_spinning = threading.Event()
+        self._thread: Optional[threading.Thread] = None
 
     def __enter__(self) -> 'RosSession':
         return self
@@ -66,14 +84,49 @@ class RosSession:
         return node
 
     def close(self) -> None:
-        """Destroy every action client and node, and shut the context down."""
+        """Stop the spinning thread, destroy every action client and node, shut down."""
+        self.stop_spinning()
         for client in self.action_clients:
             client.destroy()
         for node in list(self.executor.get_nodes()):
             self.executor.remove_node(node)
             node.destroy_node()
-        self.executor.shutdown()
+        self.executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
         rclpy.try_shutdown(context=self.context)
+
+    # --- spinning in a thread --------------------------------------------------------------------
+
+    def spin_in_thread(self, thread_name: str = 'ros-session') -> threading.Thread:
+        """
+        Spin the executor in a daemon thread until :meth:`stop_spinning` or :meth:`close`.
+
+        Meanwhile only that thread spins: the waits below (spin_until, call, ...) are not for
+        use. The thread reacts to a stop within about ``SPIN_STEP_S``; an exception that ends
+        it is kept in ``spin_error`` (see :meth:`spinning`).
+        """
+        if self._thread is not None:
+            raise RuntimeError('the session already spins in a thread')
+        self._thread = threading.Thread(target=self._spin, name=thread_name, daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def spinning(self) -> bool:
+        """Return True while the thread of :meth:`spin_in_thread` spins."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def stop_spinning(self, timeout: float = THREAD_JOIN_S) -> None:
+        """Stop the thread of :meth:`spin_in_thread` (if any) and wait for it."""
+        self._stop_spinning.set()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(timeout=timeout)
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop_spinning.is_set():
+                self.executor.spin_once(timeout_sec=SPIN_STEP_S)
+        except Exception as error:   # noqa: B902 - kept for the owner, which reports it
+            if not self._stop_spinning.is_set():
+                self.spin_error = error
 
     # --- waiting ---------------------------------------------------------------------------------
 

@@ -10,14 +10,13 @@ store the newest message (:class:`~arm_kinematics.view.state.Latest`): the page 
 its display rate, so a 1 kHz stream is decimated, never queued. Requests from the page's
 threads reach the node through a guard condition; nothing here blocks them.
 
-:class:`RosThread` owns a private context, the node and its executor, and stops in well under
-a second.
+:class:`RosThread` is a :class:`~arm_kinematics.ros.session.RosSession` whose node is the
+ViewNode, spun in a thread of its own; it stops in well under a second.
 """
 
 from __future__ import annotations
 
-import os
-import threading
+import functools
 import time
 from typing import Optional, Sequence
 
@@ -27,19 +26,17 @@ from arm_kinematics.core.names import (
     EE_POSE_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC, ROBOT_DESCRIPTION_TOPIC,
     SOLVE_IK_SERVICE, SYSID_ESTIMATES_TOPIC, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.ros.common import COMMAND_QOS, SERVICE_CLIENT_QOS
+from arm_kinematics.ros.messages import move_trajectory
+from arm_kinematics.ros.session import RosSession
 from arm_kinematics.view.state import Freshness, IKAnswer, IKRequest, Latest, OneInFlight
 from arm_kinematics_interfaces.msg import DynamicsEstimates, TorqueComparison
 from arm_kinematics_interfaces.srv import SolveIK
-from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point, PoseStamped
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 # Streams shown at the display rate: the newest sample only.
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -53,8 +50,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 STALE_AFTER_S = 0.5
 # A solve_ik call without an answer after this long is given up [s].
 IK_TIMEOUT_S = 2.0
-# How long one spin may block: the thread's reaction time to stop() [s].
-SPIN_STEP_S = 0.05
 # Time given to a Move sent as a trajectory [s].
 TRAJECTORY_DURATION_S = 2.0
 
@@ -142,13 +137,8 @@ class ViewNode(Node):
         if kind == 'position':
             self.command_publisher.publish(Float64MultiArray(data=list(positions)))
         else:
-            message = JointTrajectory(joint_names=list(self.arm.joint_names))
-            seconds = int(TRAJECTORY_DURATION_S)
-            message.points.append(JointTrajectoryPoint(
-                positions=list(positions), velocities=[0.0] * len(positions),
-                time_from_start=Duration(sec=seconds, nanosec=int(
-                    round((TRAJECTORY_DURATION_S - seconds) * 1e9)))))
-            self.trajectory_publisher.publish(message)
+            self.trajectory_publisher.publish(
+                move_trajectory(self.arm.joint_names, positions, TRAJECTORY_DURATION_S))
         self.commands_sent += 1
 
     def _send(self, request: IKRequest) -> None:
@@ -225,51 +215,34 @@ def error_code_name(code: int) -> str:
 
 class RosThread:
     """
-    A private rclpy context with one :class:`ViewNode`, spun in a daemon thread.
+    A :class:`~arm_kinematics.ros.session.RosSession` whose node is a :class:`ViewNode`.
 
-    SIGINT stays with the process (the CLI handles it); :meth:`stop` ends the thread within
-    about ``SPIN_STEP_S`` and shuts the context down.
+    The session spins in a daemon thread. SIGINT stays with the process (the CLI handles it);
+    :meth:`stop` ends the thread within about the session's ``SPIN_STEP_S`` and shuts the
+    context down.
     """
 
     def __init__(self, arm: ArmConfig, domain_id: Optional[int] = None) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            # One name per process: several views may run at once.
-            self.node = ViewNode(arm, f'arm_kinematics_view_{os.getpid()}', context=self.context)
-            self.executor = SingleThreadedExecutor(context=self.context)
-            self.executor.add_node(self.node)
-        except BaseException:
-            rclpy.try_shutdown(context=self.context)
-            raise
-        self.error: Optional[BaseException] = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name='view-ros', daemon=True)
+        # The node is named arm_kinematics_view_<pid>: several views may run at once.
+        self.session = RosSession('arm_kinematics_view', domain_id=domain_id,
+                                  signal_handlers=False,
+                                  node_class=functools.partial(ViewNode, arm))
+        self.node: ViewNode = self.session.node
+
+    @property
+    def error(self) -> Optional[BaseException]:
+        """Return what ended the thread early, if anything (None while it spins)."""
+        return self.session.spin_error
 
     def start(self) -> 'RosThread':
         """Start spinning; returns self."""
-        self._thread.start()
+        self.session.spin_in_thread('view-ros')
         return self
 
     def alive(self) -> bool:
         """Return True while the thread spins."""
-        return self._thread.is_alive()
-
-    def _spin(self) -> None:
-        try:
-            while not self._stop.is_set():
-                self.executor.spin_once(timeout_sec=SPIN_STEP_S)
-        except Exception as error:   # noqa: B902 - reported by the CLI, which then exits 1
-            if not self._stop.is_set():
-                self.error = error
+        return self.session.spinning()
 
     def stop(self) -> None:
         """Stop the thread, destroy the node and shut the context down."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=5.0)
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
-        self.executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=self.context)
+        self.session.close()
