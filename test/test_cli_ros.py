@@ -56,21 +56,19 @@ def test_call_ik_without_a_node_times_out_with_a_message():
     assert cli('call-ik', 0.25, 0.0, 0.05, '--timeout', 0).returncode == 2
 
 
-def test_echo_pose_prints_the_poses_fk_node_publishes(ros):
+def test_echo_pose_prints_the_poses_fk_node_publishes(ros, children):
     node = Child.node('fk_node')
-    echo = subprocess.Popen([CLI, 'echo-pose', '--count', '2', '--json'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    echo = Child([CLI, 'echo-pose', '--count', '2', '--json'])
+    children.append(echo)              # killed and closed at the end, pass or fail
     try:
         publisher = ros.node.create_publisher(JointState, 'joint_states', JOINT_STATE_QOS)
         state = JointState(name=list(ARM.joint_names), position=[0.1, -0.2, 0.3, 0.4, 0.5])
-        assert ros.publish_until(publisher, state, lambda: echo.poll() is not None)
-        out, err = echo.communicate(timeout=DEADLINE_S)
+        assert ros.publish_until(publisher, state, lambda: not echo.alive()), echo.stderr()
+        assert echo.wait(DEADLINE_S)
     finally:
-        if echo.poll() is None:
-            echo.kill()
         node.stop()
-    assert echo.returncode == 0, err
-    lines = [json.loads(line) for line in out.splitlines()]
+    assert echo.returncode == 0, echo.stderr()
+    lines = [json.loads(line) for line in echo.stdout().splitlines()]
     assert len(lines) == 2 and lines[0]['frame_id'] == 'base_link'
     position = [lines[0]['position'][k] for k in 'xyz']
     np.testing.assert_allclose(position, fk_position(state.position, ARM), atol=1e-12)

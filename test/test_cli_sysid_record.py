@@ -6,10 +6,8 @@ the installed console script for Ctrl-C). Every bag is read back with the rosbag
 """
 
 import json
-import os
 import pathlib
 import signal
-import subprocess
 import time
 
 from arm_kinematics.cli import main as cli
@@ -118,24 +116,20 @@ def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):
     assert f'{len(log)} joint states over 2.000 s written to {out}' in err
 
 
-def test_ctrl_c_ends_the_recording_and_still_writes_the_bag(tmp_path, mock):
+def test_ctrl_c_ends_the_recording_and_still_writes_the_bag(tmp_path, mock, children):
     out = tmp_path / 'bag'
-    process = subprocess.Popen([str(INSTALL_LIB / 'arm-kinematics'), 'sysid', 'record',
-                                str(out), '--timeout', str(DEADLINE_S)],
-                               stderr=subprocess.PIPE, text=True, env=os.environ.copy())
-    try:
-        deadline = time.monotonic() + 3 * DEADLINE_S
-        storage = out / 'bag.mcap'
-        while time.monotonic() < deadline and not (
-                storage.is_file() and storage.stat().st_size > 100_000):
-            assert process.poll() is None, process.stderr.read()
-            time.sleep(0.1)
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=DEADLINE_S)
-    finally:
-        if process.poll() is None:
-            process.kill()
-    assert process.returncode == 0, err
+    recorder = Child([INSTALL_LIB / 'arm-kinematics', 'sysid', 'record', out,
+                      '--timeout', DEADLINE_S])
+    children.append(recorder)          # killed and closed at the end, pass or fail
+    deadline = time.monotonic() + 3 * DEADLINE_S
+    storage = out / 'bag.mcap'
+    while time.monotonic() < deadline and not (
+            storage.is_file() and storage.stat().st_size > 100_000):
+        assert recorder.alive(), recorder.stderr()
+        time.sleep(0.1)
+    code = recorder.stop(signal.SIGINT, timeout=DEADLINE_S)    # SIGKILL (-9) if it hangs
+    err = recorder.stderr()
+    assert code == 0, err
     assert 'Traceback' not in err and 'written to' in err
     assert len(read_log(out)) > 100
 
