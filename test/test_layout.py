@@ -1,15 +1,18 @@
-"""The architecture, checked: the pure core never imports ROS, and no node imports another."""
+"""The architecture, checked: the pure modules never import ROS, and no node imports another."""
 
 import ast
 import pathlib
 import subprocess
 import sys
+from typing import Optional
 
 import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / 'arm_kinematics'
-# Subpackages of plain Python and numpy: no rclpy, no ROS message package.
-PURE = ('core', 'dynamics', 'identification', 'logs')
+# Plain Python and numpy (viser for view/app.py): no rclpy, no ROS message package. Entries are
+# subpackages (every module in them) or single modules, relative to the package.
+PURE = ('core', 'dynamics', 'identification', 'logs', 'view/scene.py', 'view/state.py',
+        'view/app.py', 'bringup.py', 'cli/errors.py')
 ROS_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'ament_index_python')
 
@@ -19,30 +22,77 @@ def is_ros(module: str) -> bool:
     return top in ROS_MODULES or top.endswith(ROS_SUFFIXES)
 
 
-def imported_modules(path: pathlib.Path) -> set:
-    """Every module a file imports, at any depth of the code (function-level imports too)."""
+def module_name(path: pathlib.Path, root: pathlib.Path = PACKAGE.parent) -> str:
+    """Return the dotted name of a module file below ``root`` (``__init__``: the package)."""
+    parts = path.relative_to(root).with_suffix('').parts
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def is_package_module(name: str) -> bool:
+    """Return True if ``name`` is a module or subpackage of arm_kinematics."""
+    below = PACKAGE.parent.joinpath(*name.split('.'))
+    return name.split('.')[0] == PACKAGE.name and (
+        below.with_suffix('.py').is_file() or (below / '__init__.py').is_file())
+
+
+def imported_modules(path: pathlib.Path, package: Optional[str] = None) -> set:
+    """
+    Every module a file imports, at any depth of the code (function-level imports too).
+
+    Relative imports are resolved against ``package``, the file's own package (found from its
+    place below the repository when not given). ``from pkg import name`` counts ``pkg.name``
+    too when that is one of arm_kinematics' modules.
+    """
+    if package is None:
+        name = module_name(path)
+        package = name if path.name == '__init__.py' else name.rpartition('.')[0]
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.add(node.module)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                base = node.module
+            else:
+                parts = package.split('.')
+                if node.level - 1 >= len(parts):
+                    raise ValueError(f'{path}: relative import beyond the top-level package')
+                base = '.'.join(parts[:len(parts) - (node.level - 1)]
+                                + ([node.module] if node.module else []))
+            found.add(base)
+            found |= {f'{base}.{alias.name}' for alias in node.names
+                      if is_package_module(f'{base}.{alias.name}')}
     return found
 
 
 def pure_files():
-    return sorted(p for sub in PURE for p in (PACKAGE / sub).rglob('*.py'))
+    files = set()
+    for entry in PURE:
+        path = PACKAGE / entry
+        assert path.exists(), f'PURE names {entry}, which is not there'
+        files |= set(path.rglob('*.py')) if path.is_dir() else {path}
+    # Importing a module runs its packages' __init__ first: those must be pure as well.
+    for path in list(files):
+        for parent in path.relative_to(PACKAGE).parents:
+            files.add(PACKAGE / parent / '__init__.py')
+    return sorted(files)
+
+
+PURE_MODULES = {module_name(p) for p in pure_files()}
 
 
 @pytest.mark.parametrize('path', pure_files(), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_a_pure_module_imports_no_ros(path):
     ros = sorted(m for m in imported_modules(path) if is_ros(m))
     assert not ros, f'{path.relative_to(PACKAGE)} imports {ros}'
+    # Nor does it import a module of the package that may: its ROS would come along.
+    impure = sorted(m for m in imported_modules(path)
+                    if m.split('.')[0] == PACKAGE.name and m not in PURE_MODULES)
+    assert not impure, f'{path.relative_to(PACKAGE)} imports {impure}, not a pure module'
 
 
 def test_importing_the_whole_pure_core_loads_no_ros():
-    modules = ['arm_kinematics.' + '.'.join(p.relative_to(PACKAGE).with_suffix('').parts)
-               for p in pure_files() if p.name != '__init__.py']
+    modules = sorted(PURE_MODULES)
     script = ('import importlib, sys\n'
               f'for m in {modules!r}: importlib.import_module(m)\n'
               'print("\\n".join(sorted(sys.modules)))')
@@ -63,4 +113,19 @@ def test_no_node_module_imports_another():
 def test_the_check_itself_sees_ros_imports(tmp_path):
     probe = tmp_path / 'probe.py'
     probe.write_text('def f():\n    from sensor_msgs.msg import JointState\nimport rclpy.node\n')
-    assert {m for m in imported_modules(probe) if is_ros(m)} == {'sensor_msgs.msg', 'rclpy.node'}
+    assert {m for m in imported_modules(probe, 'x') if is_ros(m)} == {
+        'sensor_msgs.msg', 'rclpy.node'}
+
+
+def test_the_check_itself_resolves_relative_imports(tmp_path):
+    probe = tmp_path / 'probe.py'
+    probe.write_text('from . import state\nfrom .scene import ArmScene\n'
+                     'def f():\n    from ..ros import session\n    from .. import nodes\n')
+    assert imported_modules(probe, 'arm_kinematics.view') == {
+        'arm_kinematics.view', 'arm_kinematics.view.state', 'arm_kinematics.view.scene',
+        'arm_kinematics', 'arm_kinematics.ros', 'arm_kinematics.ros.session',
+        'arm_kinematics.nodes'}
+    probe.write_text('from .fk_node import FKNode\n')
+    assert imported_modules(probe, 'arm_kinematics.nodes') == {'arm_kinematics.nodes.fk_node'}
+    # A pure module importing the ROS side, relatively, is caught as an impure import.
+    assert 'arm_kinematics.ros.session' not in PURE_MODULES
