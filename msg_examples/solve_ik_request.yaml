@@ -7,3 +7,4 @@ pitch: 1.5707963267948966             # [rad] shoulder + elbow + wrist_pitch; pi
 roll: 0.0                             # [rad] wrist_roll
 seed: {name: [], position: []}        # none: the elbow-up branch facing the target
 all_solutions: false                  # true: every branch in alternatives too
+# The answer: success, error_code, message, then joint_names and positions [rad] (same order).

@@ -207,15 +207,17 @@ def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
             'error_code': response.error_code,
             'status': code_name,
             'message': response.message,
-            'joint_names': list(response.solution.name),
-            'positions': list(response.solution.position),
+            'joint_names': list(response.joint_names),
+            'positions': list(response.positions),
             'alternatives': [list(a.position) for a in response.alternatives],
         }))
     elif response.success:
-        for index, solution in enumerate(response.alternatives or [response.solution]):
+        solutions = [(a.name, a.position) for a in response.alternatives] or [
+            (response.joint_names, response.positions)]
+        for index, (names, positions) in enumerate(solutions):
             if args.all:
                 print('solution:' if index == 0 else f'alternative {index}:')
-            for name, value in zip(solution.name, solution.position):
+            for name, value in zip(names, positions):
                 print(f'{"  " * args.all}{name:<12} {value: .12f} rad')
     else:
         print(f'arm-kinematics call-ik: {code_name}: {response.message}', file=sys.stderr)

@@ -182,7 +182,7 @@ class ViewNode(Node):
         if not response.success:
             return IKAnswer(request, False, code, response.message, None, seconds)
         try:
-            q = select_positions(response.solution.name, response.solution.position,
+            q = select_positions(response.joint_names, response.positions,
                                  self.arm.joint_names)
         except JointStateError as error:
             return IKAnswer(request, False, 'BAD_ANSWER', f'the solution: {error}', None,
