@@ -190,7 +190,8 @@ class IKNode(Node):
         frame = message.header.frame_id
         if frame not in ('', self.base_frame):
             self.get_logger().warning(
-                f'clicked_point in frame {frame!r} refused: only {self.base_frame!r} (or empty)',
+                f'{CLICKED_POINT_TOPIC} in frame {frame!r} refused: only {self.base_frame!r} '
+                '(or empty)',
                 throttle_duration_sec=WARN_THROTTLE_S)
             return
         point = message.point
