@@ -111,6 +111,7 @@ def test_installed_fk_node_runs_as_a_process_and_stops_cleanly(ros):
     finally:
         code = node.stop()
         err = node.stderr()
+        print(f'fk_node stderr:\n{err}')      # shown if a call above failed
     assert code == 0, err
     assert 'Traceback' not in err
 

@@ -16,6 +16,7 @@ import os
 import threading
 import time
 from typing import Any, Callable, Optional, Sequence
+import weakref
 
 from arm_kinematics.ros.common import SERVICE_CLIENT_QOS
 from rcl_interfaces.srv import GetParameters
@@ -31,6 +32,8 @@ from rclpy.signals import SignalHandlerOptions
 SPIN_STEP_S = 0.05
 # Default deadline of a wait [s].
 DEADLINE_S = 10.0
+# A client's first request still unanswered after this long [s] is sent once more (see call).
+RESEND_AFTER_S = 2.0
 # How long close() waits for the spinning thread, then for the executor [s].
 THREAD_JOIN_S = 5.0
 EXECUTOR_SHUTDOWN_S = 1.0
@@ -66,6 +69,8 @@ class RosSession:
             raise
         # Destroying a node leaves its action clients, which would keep DDS running.
         self.action_clients: list[ActionClient] = []
+        # Clients that have had an answer (call resends only a client's first request).
+        self._answered_clients: weakref.WeakSet = weakref.WeakSet()
         # spin_in_thread(): the thread, its stop request and what ended it early.
         self.spin_error: Optional[BaseException] = None
         self._stop_spinning = threading.Event()
@@ -152,15 +157,29 @@ class RosSession:
         return self.node.create_client(service_type, name, qos_profile=SERVICE_CLIENT_QOS)
 
     def call(self, client, request: Any, timeout: float = DEADLINE_S) -> Any:
-        """Wait for the service, call it and return the response; ClientTimeout if none."""
+        """
+        Wait for the service, call it and return the response; ClientTimeout if none.
+
+        A client's first request unanswered after RESEND_AFTER_S is sent once more. Right after
+        discovery the server may not yet have matched this client's response reader: rmw waits
+        100 ms for it, then drops the answer (rcl_send_response: timeout; the server logs
+        "failed to send response"), which a loaded machine can outlast. Every service called
+        here gives the same answer to the same request, so a repeat is harmless.
+        """
         deadline = time.monotonic() + timeout
         if not self.spin_until(client.service_is_ready, timeout):
             raise ClientTimeout(f'service {client.srv_name} is not available '
                                 f'(waited {timeout:g} s): is its node running?')
         future = client.call_async(request)
+        if client not in self._answered_clients:
+            first_wait = min(RESEND_AFTER_S, max(0.0, deadline - time.monotonic()))
+            if not self.spin_until(future.done, first_wait) and time.monotonic() < deadline:
+                client.remove_pending_request(future)
+                future = client.call_async(request)
         if not self.spin_until(future.done, max(0.0, deadline - time.monotonic())):
             client.remove_pending_request(future)
             raise ClientTimeout(f'no answer from {client.srv_name} within {timeout:g} s')
+        self._answered_clients.add(client)
         return future.result()
 
     # --- actions -------------------------------------------------------------------------------
