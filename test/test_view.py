@@ -159,8 +159,9 @@ def test_the_view_node_spins_in_its_session_thread_and_sends_a_move_as_a_traject
     assert (message.header.stamp.sec, message.header.stamp.nanosec) == (0, 0)   # start now
     (point,) = message.points
     assert list(point.positions) == target and list(point.velocities) == [0.0] * 5
-    duration = point.time_from_start
-    assert duration.sec + duration.nanosec / NS_PER_S == TRAJECTORY_DURATION_S
+    # The point's time_from_start: the move's length, as (sec, nanosec).
+    whole, part = divmod(round(TRAJECTORY_DURATION_S * NS_PER_S), NS_PER_S)
+    assert (point.time_from_start.sec, point.time_from_start.nanosec) == (whole, part)
 
 
 def test_view_with_bad_arguments_exits_2_with_the_reason():
