@@ -1,7 +1,7 @@
 # The arm: the one place for its geometry, joint names, joint limits and nominal inertials (ROS
 # parameter file). Every node of arm_kinematics loads this file; the pure core reads the same
 # keys (arm_kinematics.core.config.ArmConfig.from_yaml, and
-# arm_kinematics.dynamics.rigid_body.load_inertials). Units: SI (metres, radians, kilograms).
+# arm_kinematics.core.inertials.load_inertials). Units: SI (metres, radians, kilograms).
 # Frame: base_link.
 #
 # Chain (from the derivation in the package's README):

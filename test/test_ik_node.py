@@ -215,6 +215,22 @@ def test_bad_pose_targets(ros):
     assert response.error_code == SolvePoseIK.Response.OUT_OF_REACH
 
 
+def test_a_bug_after_the_solution_answers_internal_error_without_it(ros, monkeypatch):
+    """A failure after fill_answer: INTERNAL_ERROR with the reason, no half-filled solution."""
+    import arm_kinematics.nodes.ik_node as ik_node_module
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError('reached pose broke')
+
+    monkeypatch.setattr(ik_node_module, 'pose_stamped', broken)
+    ros.add_node(IKNode)
+    client = ros.node.create_client(SolvePoseIK, 'solve_ik_pose')
+    response = ros.call(client, pose_request(fk_base_to_tool(np.zeros(5), ARM)))
+    assert not response.success and response.error_code == response.INTERNAL_ERROR
+    assert 'reached pose broke' in response.message
+    assert list(response.joint_names) == [] and list(response.positions) == []
+
+
 def test_clicked_point_commands_the_arm_only_when_asked(ros):
     node = ros.add_node(IKNode)
     commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)

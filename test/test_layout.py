@@ -81,13 +81,18 @@ def pure_files():
 PURE_MODULES = {module_name(p) for p in pure_files()}
 
 
+def impure_package_imports(path: pathlib.Path, package: Optional[str] = None) -> list:
+    """Return the package's modules, not pure, that ``path`` imports (their ROS comes along)."""
+    return sorted(m for m in imported_modules(path, package)
+                  if m.split('.')[0] == PACKAGE.name and m not in PURE_MODULES)
+
+
 @pytest.mark.parametrize('path', pure_files(), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_a_pure_module_imports_no_ros(path):
     ros = sorted(m for m in imported_modules(path) if is_ros(m))
     assert not ros, f'{path.relative_to(PACKAGE)} imports {ros}'
     # Nor does it import a module of the package that may: its ROS would come along.
-    impure = sorted(m for m in imported_modules(path)
-                    if m.split('.')[0] == PACKAGE.name and m not in PURE_MODULES)
+    impure = impure_package_imports(path)
     assert not impure, f'{path.relative_to(PACKAGE)} imports {impure}, not a pure module'
 
 
@@ -128,4 +133,6 @@ def test_the_check_itself_resolves_relative_imports(tmp_path):
     probe.write_text('from .fk_node import FKNode\n')
     assert imported_modules(probe, 'arm_kinematics.nodes') == {'arm_kinematics.nodes.fk_node'}
     # A pure module importing the ROS side, relatively, is caught as an impure import.
-    assert 'arm_kinematics.ros.session' not in PURE_MODULES
+    probe.write_text('from ..ros import session\n')
+    assert impure_package_imports(probe, 'arm_kinematics.view') == [
+        'arm_kinematics.ros', 'arm_kinematics.ros.session']

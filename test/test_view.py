@@ -131,8 +131,6 @@ def test_the_estimates_table_writes_not_identified_as_n_a():
     assert '| shoulder | 0.05205 | n/a | -0.882 | -0.0162 | 0.999 | 1200 |' in table
 
 
-# --- the command line ----------------------------------------------------------------------------
-
 # --- the ROS side ---------------------------------------------------------------------------
 
 def test_the_view_node_spins_in_its_session_thread_and_sends_a_move_as_a_trajectory(ros):
@@ -163,6 +161,8 @@ def test_the_view_node_spins_in_its_session_thread_and_sends_a_move_as_a_traject
     whole, part = divmod(round(TRAJECTORY_DURATION_S * NS_PER_S), NS_PER_S)
     assert (point.time_from_start.sec, point.time_from_start.nanosec) == (whole, part)
 
+
+# --- the command line ----------------------------------------------------------------------------
 
 def test_view_with_bad_arguments_exits_2_with_the_reason():
     for arguments, reason in ((['--port', '70000'], '--port must be 0..65535'),

@@ -299,7 +299,7 @@ class ArmSimulation:
             raise ValueError(f'physics_rate must be a finite rate > 0 Hz, got {physics_rate}')
         physics_rate = float(physics_rate)
         self.arm = arm
-        self.physics_rate, self.dt = float(physics_rate), 1.0 / physics_rate
+        self.physics_rate, self.dt = physics_rate, 1.0 / physics_rate
         kp, kd = computed_torque_gains(natural_frequency)
         if natural_frequency * self.dt > MAX_FREQUENCY_STEP:
             raise ValueError(f'natural frequency {natural_frequency} rad/s is too high for '

@@ -161,10 +161,11 @@ class IKNode(Node):
 
     @staticmethod
     def fail(response, code: int, message: str):
-        """Mark a response as failed with an error code and a reason."""
+        """Mark a response as failed with an error code and a reason, and no solution."""
         response.success = False
         response.error_code = code
         response.message = message
+        response.joint_names, response.positions = [], []   # even if filled before a bug
         return response
 
     def joint_state(self, q: np.ndarray, stamp) -> JointState:

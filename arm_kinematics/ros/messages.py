@@ -58,16 +58,20 @@ def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:
     return message
 
 
+def _sec_nanosec(seconds: float) -> dict:
+    """Return ``seconds`` [s] (negative: 0) as ROS's sec and nanosec, to the nanosecond."""
+    ns = max(0, int(round(seconds * NS_PER_S)))
+    return {'sec': ns // NS_PER_S, 'nanosec': ns % NS_PER_S}
+
+
 def time_message(seconds: float) -> Time:
     """Return a builtin_interfaces/Time for ``seconds`` [s] (negative: 0)."""
-    ns = max(0, int(round(seconds * NS_PER_S)))
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    return Time(**_sec_nanosec(seconds))
 
 
 def duration_message(seconds: float) -> Duration:
     """Return a builtin_interfaces/Duration for ``seconds`` [s] >= 0, to the nanosecond."""
-    ns = int(round(seconds * NS_PER_S))
-    return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    return Duration(**_sec_nanosec(seconds))
 
 
 def trajectory_message(plan: TrajectoryPlan, joint_names: Sequence[str]) -> JointTrajectory:

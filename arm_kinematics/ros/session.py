@@ -160,27 +160,32 @@ class RosSession:
         """
         Wait for the service, call it and return the response; ClientTimeout if none.
 
-        A client's first request unanswered after RESEND_AFTER_S is sent once more. Right after
-        discovery the server may not yet have matched this client's response reader: rmw waits
-        100 ms for it, then drops the answer (rcl_send_response: timeout; the server logs
-        "failed to send response"), which a loaded machine can outlast. Every service called
-        here gives the same answer to the same request, so a repeat is harmless.
+        A client's first request unanswered after RESEND_AFTER_S is sent once more, and the
+        first answer to either is taken. Right after discovery the server may not yet have
+        matched this client's response reader: rmw waits 100 ms for it, then drops the answer
+        (rcl_send_response: timeout; the server logs "failed to send response"), which a
+        loaded machine can outlast. A server that is only slow then runs the request twice,
+        once per client at most; the services called here have no effect beyond their answer
+        (and sysid/fit's republished estimates).
         """
         deadline = time.monotonic() + timeout
         if not self.spin_until(client.service_is_ready, timeout):
             raise ClientTimeout(f'service {client.srv_name} is not available '
                                 f'(waited {timeout:g} s): is its node running?')
-        future = client.call_async(request)
+        futures = [client.call_async(request)]
         if client not in self._answered_clients:
             first_wait = min(RESEND_AFTER_S, max(0.0, deadline - time.monotonic()))
-            if not self.spin_until(future.done, first_wait) and time.monotonic() < deadline:
+            if not self.spin_until(futures[0].done, first_wait) and time.monotonic() < deadline:
+                futures.append(client.call_async(request))
+        answered = self.spin_until(lambda: any(f.done() for f in futures),
+                                   max(0.0, deadline - time.monotonic()))
+        for future in futures:
+            if not future.done():
                 client.remove_pending_request(future)
-                future = client.call_async(request)
-        if not self.spin_until(future.done, max(0.0, deadline - time.monotonic())):
-            client.remove_pending_request(future)
+        if not answered:
             raise ClientTimeout(f'no answer from {client.srv_name} within {timeout:g} s')
         self._answered_clients.add(client)
-        return future.result()
+        return next(f for f in futures if f.done()).result()
 
     # --- actions -------------------------------------------------------------------------------
 
