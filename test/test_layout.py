@@ -1,4 +1,7 @@
-"""The architecture, checked: the pure modules never import ROS, and no node imports another."""
+"""
+The architecture, checked: imports run down the layers only, the pure modules never import ROS,
+no node imports another, and fk_node and ik_node load nothing of identification or logs.
+"""
 
 import ast
 import pathlib
@@ -15,6 +18,21 @@ PURE = ('core', 'dynamics', 'identification', 'logs', 'view/scene.py', 'view/sta
         'view/app.py', 'bringup.py', 'cli/errors.py')
 ROS_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'ament_index_python')
+# The layers, bottom first: a module imports from its own part (its subpackage or module) and
+# from lower layers only, never from a higher one nor from another part of its own layer.
+# Module-level and function-level imports count alike (a deferred import still runs the other
+# way at run time), and so do TYPE_CHECKING imports (they say which way the dependency goes).
+LAYERS = (
+    ('core',),
+    ('dynamics', 'logs'),
+    ('identification',),
+    ('ros',),
+    ('nodes', 'view', 'bringup'),
+    ('cli',),
+    ('demo',),
+)
+# fk_node and ik_node answer in real time: none of these may load with them.
+NOT_IN_FK_IK = ('arm_kinematics.identification', 'arm_kinematics.logs', 'rosbags', 'pinocchio')
 
 
 def is_ros(module: str) -> bool:
@@ -65,6 +83,33 @@ def imported_modules(path: pathlib.Path, package: Optional[str] = None) -> set:
     return found
 
 
+def part_of(module: str) -> Optional[str]:
+    """Return the part (first name below arm_kinematics) of a package module; None: the root."""
+    parts = module.split('.')
+    return parts[1] if len(parts) > 1 else None
+
+
+LAYER_OF = {part: index for index, parts in enumerate(LAYERS) for part in parts}
+
+
+def upward_imports(path: pathlib.Path, package: Optional[str] = None,
+                   module: Optional[str] = None) -> list:
+    """Return the package modules ``path`` imports that are not below it (its own part aside)."""
+    own = part_of(module or module_name(path))
+    if own is None:
+        return []
+    wrong = set()
+    for imported in imported_modules(path, package):
+        if imported.split('.')[0] != PACKAGE.name:
+            continue
+        other = part_of(imported)
+        if other is None or other == own:
+            continue
+        if LAYER_OF[other] >= LAYER_OF[own]:
+            wrong.add(imported)
+    return sorted(wrong)
+
+
 def pure_files():
     files = set()
     for entry in PURE:
@@ -94,6 +139,50 @@ def test_a_pure_module_imports_no_ros(path):
     # Nor does it import a module of the package that may: its ROS would come along.
     impure = impure_package_imports(path)
     assert not impure, f'{path.relative_to(PACKAGE)} imports {impure}, not a pure module'
+
+
+def test_every_part_of_the_package_has_a_layer():
+    parts = {p.stem if p.is_file() else p.name for p in PACKAGE.iterdir()
+             if (p.suffix == '.py' and p.name != '__init__.py')
+             or (p.is_dir() and (p / '__init__.py').is_file())}
+    assert parts == set(LAYER_OF), f'LAYERS lacks {parts - set(LAYER_OF)} or names gone ones'
+
+
+@pytest.mark.parametrize('path', sorted(PACKAGE.rglob('*.py')),
+                         ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_imports_run_down_the_layers(path):
+    wrong = upward_imports(path)
+    assert not wrong, (f'{path.relative_to(PACKAGE)} (layer {part_of(module_name(path))}) '
+                       f'imports {wrong}, of its own layer or above: {LAYERS}')
+
+
+def test_the_layer_check_catches_an_upward_import(tmp_path):
+    probe = tmp_path / 'probe.py'
+    # core importing dynamics, at function level and relatively: caught.
+    probe.write_text('import math\ndef f():\n    from ..dynamics import simulation\n')
+    assert upward_imports(probe, 'arm_kinematics.core', 'arm_kinematics.core.probe') == [
+        'arm_kinematics.dynamics', 'arm_kinematics.dynamics.simulation']
+    # A sibling of the same layer (dynamics -> logs) is refused too.
+    probe.write_text('from arm_kinematics.logs.joint_log import JointLog\n')
+    assert upward_imports(probe, 'arm_kinematics.dynamics', 'arm_kinematics.dynamics.probe') == [
+        'arm_kinematics.logs.joint_log']
+    # ros importing identification under TYPE_CHECKING: downwards, allowed.
+    probe.write_text('from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+                     '    from arm_kinematics.identification.experiments import TrajectoryPlan\n')
+    assert upward_imports(probe, 'arm_kinematics.ros', 'arm_kinematics.ros.probe') == []
+    # ... and the same import in core is upwards.
+    assert upward_imports(probe, 'arm_kinematics.core', 'arm_kinematics.core.probe') == [
+        'arm_kinematics.identification.experiments']
+
+
+@pytest.mark.parametrize('node', ['fk_node', 'ik_node'])
+def test_fk_and_ik_node_load_nothing_of_identification_or_logs(node):
+    script = (f'import sys\nimport arm_kinematics.nodes.{node}\n'
+              'print("\\n".join(sorted(sys.modules)))')
+    loaded = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                            check=True).stdout.split()
+    assert f'arm_kinematics.nodes.{node}' in loaded
+    assert not [m for m in loaded if m.startswith(NOT_IN_FK_IK)]
 
 
 def test_importing_the_whole_pure_core_loads_no_ros():

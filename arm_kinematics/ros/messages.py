@@ -6,15 +6,17 @@ Shared by the nodes and the CLI, so that no node module imports another.
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence, TYPE_CHECKING
 
 from arm_kinematics.core.monitor import OK, StreamReport
 from arm_kinematics.core.names import BASE_FRAME, NS_PER_S
-from arm_kinematics.identification.experiments import TrajectoryPlan
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+if TYPE_CHECKING:   # for the annotation only: fk_node and ik_node load no identification
+    from arm_kinematics.identification.experiments import TrajectoryPlan
 
 
 def pose_stamped(position: Sequence[float], quaternion: Sequence[float], stamp: Any,
