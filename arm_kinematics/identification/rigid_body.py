@@ -16,7 +16,7 @@ through its izz (plus armature), a link's mass partly through the links before i
 regressor of random states within the limits, a QR decomposition with column pivoting, rank by
 a relative tolerance; the independent columns' parameters absorb the dependent ones, ``base_k =
 theta_k + sum_d beta_kd theta_d`` (:meth:`BaseParameters.describe` prints each combination).
-For this arm 39 base parameters remain; the README lists what each combines.
+For this arm 42 base parameters remain; the README lists what each combines.
 
 The equation is fitted at window centres every window / SG_OUTPUTS_PER_WINDOW samples, after the
 same segmenting at gaps as the per-joint model (:mod:`~arm_kinematics.identification.filters`):
