@@ -21,9 +21,18 @@
       # these allow a full turn on every joint; narrow them to your arm.
       lower: [-3.141592653589793, -3.141592653589793, -3.141592653589793, -3.141592653589793, -3.141592653589793]
       upper: [3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793]
-      # Speed [rad/s] and torque [N·m] limits per joint, for the URDF and the mock arm's motors.
+      # Speed [rad/s] and torque [N·m] limits per joint, for the URDF, the mock arm's motors and
+      # the motion planner.
       velocity: [3.0, 3.0, 3.0, 4.0, 6.0]
       effort: [10.0, 10.0, 6.0, 3.0, 1.0]
+      # Acceleration limits per joint [rad/s^2], for the motion planner (arm_kinematics.motion).
+      # This arm's default: full speed in about 0.3 s; full speed and acceleration on every
+      # joint at once need at most a fifth of any joint's effort limit on the nominal model
+      # (the shoulder's), which leaves the planner effort headroom for the feedback.
+      acceleration: [10.0, 10.0, 10.0, 15.0, 20.0]
+      # Jerk limits per joint [rad/s^3], optional: left out (or []), jerk is unlimited and the
+      # planned accelerations step. For example:
+      # jerk: [100.0, 100.0, 100.0, 150.0, 200.0]
     # Nominal inertials (the URDF's <inertial> and <dynamics>, the rigid-body model). One value
     # per moving link, in joint_names order: base_yaw_link, shoulder_link, elbow_link,
     # wrist_pitch_link, wrist_roll_link (the link each joint turns). The COM is in the link's

@@ -3,7 +3,8 @@ The arm's configuration: geometry, joint names and joint limits (plain Python, n
 
 One typed, validated object, :class:`ArmConfig`, read from ``config/arm.yaml`` (a ROS parameter
 file) or from the flat parameter dictionary a node declares. Lengths in metres, angles in
-radians, velocities in rad/s, torques in N·m; frames follow REP-103 (``base_link``).
+radians, velocities in rad/s, accelerations in rad/s^2, jerks in rad/s^3, torques in N·m;
+frames follow REP-103 (``base_link``).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import functools
 import math
 import numbers
 import pathlib
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 import yaml
@@ -22,7 +23,9 @@ JOINT_COUNT = 5
 GEOMETRY_KEYS = ('l0', 'l1', 'l2', 'l3', 'd1', 'd2')
 # Links that carry the arm's reach: a zero length would make the planar two-link solve degenerate.
 POSITIVE_KEYS = ('l1', 'l2')
-PER_JOINT_KEYS = ('lower', 'upper', 'velocity', 'effort')
+PER_JOINT_KEYS = ('lower', 'upper', 'velocity', 'acceleration', 'effort')
+# Per-joint limits that may be left out (None: unlimited); a ROS parameter of type double[].
+OPTIONAL_PER_JOINT_KEYS = ('jerk',)
 
 _PACKAGE_DIR = pathlib.Path(__file__).resolve().parents[1]   # the arm_kinematics package
 # Source tree (or symlink install) first, then a colcon install's share/ directory:
@@ -54,7 +57,8 @@ class ArmConfig:
     l3: wrist pitch axis to tool point along the tool axis [m]; d1: lateral offset, applied at
     the elbow and again at the wrist [m]; d2: tool point offset normal to the tool axis [m].
     Per-joint tuples are in ``joint_names`` order: position limits ``lower``/``upper`` [rad],
-    ``velocity`` limit [rad/s], ``effort`` limit [N·m].
+    ``velocity`` limit [rad/s], ``acceleration`` limit [rad/s^2], ``effort`` limit [N·m] and
+    ``jerk`` limit [rad/s^3], or None for no jerk limit.
     """
 
     l0: float
@@ -67,7 +71,9 @@ class ArmConfig:
     lower: tuple[float, ...]
     upper: tuple[float, ...]
     velocity: tuple[float, ...]
+    acceleration: tuple[float, ...]
     effort: tuple[float, ...]
+    jerk: Optional[tuple[float, ...]] = None
 
     def __post_init__(self) -> None:
         for key in GEOMETRY_KEYS:
@@ -93,14 +99,20 @@ class ArmConfig:
             if not lo < hi:
                 raise ConfigError(
                     f'joint_limits of {name}: lower ({lo}) must be below upper ({hi}) [rad]')
-        for key in ('velocity', 'effort'):
+        if self.jerk is not None:
+            object.__setattr__(self, 'jerk', _joint_floats('jerk', self.jerk))
+        for key in ('velocity', 'acceleration', 'effort') + (('jerk',) if self.jerk else ()):
             for name, value in zip(names, getattr(self, key)):
                 if value <= 0.0:
                     raise ConfigError(f'joint_limits.{key} of {name} must be > 0, got {value}')
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> 'ArmConfig':
-        """Build from flat ROS parameter names (``geometry.l0``, ``joint_limits.lower``, ...)."""
+        """
+        Build from flat ROS parameter names (``geometry.l0``, ``joint_limits.lower``, ...).
+
+        An optional limit (``joint_limits.jerk``) that is absent, None or empty is unlimited.
+        """
         def get(key: str) -> Any:
             if key not in params:
                 raise ConfigError(f'missing parameter {key!r}')
@@ -110,6 +122,8 @@ class ArmConfig:
             **{key: get('geometry.' + key) for key in GEOMETRY_KEYS},
             joint_names=tuple(get('joint_names')),
             **{key: tuple(get('joint_limits.' + key)) for key in PER_JOINT_KEYS},
+            **{key: tuple(params['joint_limits.' + key]) if params.get('joint_limits.' + key)
+               else None for key in OPTIONAL_PER_JOINT_KEYS},
         )
 
     @classmethod
@@ -122,6 +136,8 @@ class ArmConfig:
         params: dict[str, Any] = {'joint_names': list(self.joint_names)}
         params.update({'geometry.' + key: getattr(self, key) for key in GEOMETRY_KEYS})
         params.update({'joint_limits.' + key: list(getattr(self, key)) for key in PER_JOINT_KEYS})
+        params.update({'joint_limits.' + key: list(getattr(self, key))
+                       for key in OPTIONAL_PER_JOINT_KEYS if getattr(self, key) is not None})
         return params
 
     def replace(self, **changes: Any) -> 'ArmConfig':

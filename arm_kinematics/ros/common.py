@@ -15,7 +15,8 @@ import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
+from arm_kinematics.core.config import (
+    ArmConfig, ConfigError, default_config, OPTIONAL_PER_JOINT_KEYS)
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor)
 import rclpy
@@ -23,6 +24,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import (
     HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -67,7 +69,9 @@ _ARM_PARAMETER_DESCRIPTIONS = {
     'joint_limits.lower': 'lower position limit per joint [rad]',
     'joint_limits.upper': 'upper position limit per joint [rad]',
     'joint_limits.velocity': 'speed limit per joint [rad/s]',
+    'joint_limits.acceleration': 'acceleration limit per joint [rad/s^2]',
     'joint_limits.effort': 'torque limit per joint [N m]',
+    'joint_limits.jerk': 'jerk limit per joint [rad/s^3]; unset: unlimited',
 }
 
 
@@ -78,6 +82,10 @@ def declare_arm_parameters(node: Node) -> ArmConfig:
     Raises ConfigError naming the bad parameter.
     """
     defaults = default_config().to_parameters()
+    # An optional limit the packaged file leaves unset is declared by its type alone (a value
+    # of None until a parameter file sets it): a default of [] would make it a byte array.
+    defaults.update({f'joint_limits.{key}': Parameter.Type.DOUBLE_ARRAY
+                     for key in OPTIONAL_PER_JOINT_KEYS if f'joint_limits.{key}' not in defaults})
     values = {}
     for name, default in defaults.items():
         descriptor = ParameterDescriptor(
