@@ -1,10 +1,16 @@
 """ament_python package arm_kinematics: kinematics, identification and a mock arm."""
 
 from glob import glob
+import os
+import sys
 
 from setuptools import find_packages, setup
 
-PACKAGE = 'arm_kinematics'
+# The nodes' console scripts come from the bring-up's one list of nodes. arm_kinematics.bringup
+# imports only the standard library and core.names (test_setup_py_needs_no_third_party_import),
+# so it loads at build time, from this source tree whatever the cwd.
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from arm_kinematics.bringup import console_scripts, PACKAGE  # noqa: E402, I100
 
 setup(
     name=PACKAGE,
@@ -29,10 +35,7 @@ setup(
     entry_points={
         'console_scripts': [
             'arm-kinematics = arm_kinematics.cli.main:main',
-            'fk_node = arm_kinematics.nodes.fk_node:main',
-            'ik_node = arm_kinematics.nodes.ik_node:main',
-            'mock_hardware = arm_kinematics.nodes.mock_hardware:main',
-            'sysid_node = arm_kinematics.nodes.sysid_node:main',
+            *console_scripts(),
         ],
     },
 )

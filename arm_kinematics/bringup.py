@@ -12,12 +12,12 @@ import dataclasses
 import pathlib
 from typing import Optional
 
-from arm_kinematics.core.names import CLOCK_TOPIC
+from arm_kinematics.core.names import (
+    ARM_CONFIG, CLOCK_TOPIC, FK_NODE, IK_NODE, MOCK_CONFIG, MOCK_HARDWARE_NODE, SYSID_NODE)
 
 PACKAGE = 'arm_kinematics'
-# The arm's parameter file, read by every node (the user's arm: pass another with arm_config).
-ARM_CONFIG = 'config/arm.yaml'
-MOCK_CONFIG = 'config/mock_hardware.yaml'
+# The nodes' modules: each executable runs <NODES_MODULE>.<executable>:main.
+NODES_MODULE = PACKAGE + '.nodes'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,11 +33,13 @@ class NodeSpec:
     mock_only: bool = False
 
 
+# Every node of the package, the one list: setup.py's console scripts, the launch file,
+# arm-kinematics up and the tests derive from it. A new node: its module in nodes/, a line here.
 NODES = (
-    NodeSpec('mock_hardware', 'mock_hardware', (MOCK_CONFIG,), mock_only=True),
-    NodeSpec('fk_node', 'fk_node'),
-    NodeSpec('ik_node', 'ik_node'),
-    NodeSpec('sysid_node', 'sysid_node'),
+    NodeSpec(MOCK_HARDWARE_NODE, MOCK_HARDWARE_NODE, (MOCK_CONFIG,), mock_only=True),
+    NodeSpec(FK_NODE, FK_NODE),
+    NodeSpec(IK_NODE, IK_NODE),
+    NodeSpec(SYSID_NODE, SYSID_NODE),
 )
 
 # Launch arguments (and arm-kinematics up options), with their defaults and meaning.
@@ -47,6 +49,15 @@ ARGUMENTS = {
     'use_mock': ('true', 'start mock_hardware, the simulated arm (false: a real arm)'),
     'arm_config': ('', f'the arm parameter file (empty: the packaged {ARM_CONFIG})'),
 }
+
+
+# The nodes' console scripts enter here: stop signals handled before the node's module loads.
+ENTRY_MODULE = PACKAGE + '.ros.stopping'
+
+
+def console_scripts() -> list[str]:
+    """Return setup.py's console scripts of the nodes: ``<executable> = <entry>:<executable>``."""
+    return [f'{spec.executable} = {ENTRY_MODULE}:{spec.executable}' for spec in NODES]
 
 
 def nodes(use_mock: bool = True) -> list[NodeSpec]:

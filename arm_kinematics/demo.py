@@ -31,8 +31,8 @@ from typing import Optional, Sequence
 
 from arm_kinematics.core.config import ConfigError, default_config
 from arm_kinematics.core.names import (
-    absolute, BASE_FRAME, CLICKED_POINT_TOPIC, EE_POSE_TOPIC, POSITION_COMMAND_TOPIC,
-    SOLVE_IK_SERVICE, SYSID_RUN_ACTION)
+    absolute, BASE_FRAME, CLICKED_POINT_TOPIC, EE_POSE_TOPIC, FK_NODE, IK_NODE,
+    MOCK_HARDWARE_NODE, POSITION_COMMAND_TOPIC, SOLVE_IK_SERVICE, SYSID_NODE, SYSID_RUN_ACTION)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
@@ -52,16 +52,16 @@ TARGETS = (
     (0.80, 0.00, 0.10),
 )
 NODES = (
-    ('mock_hardware', ()),
-    ('fk_node', ()),
-    ('ik_node', ('-p', 'command_on_click:=true')),
+    (MOCK_HARDWARE_NODE, ()),
+    (FK_NODE, ()),
+    (IK_NODE, ('-p', 'command_on_click:=true')),
 )
 IDENTIFICATION_NODES = (
-    ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
-    ('sysid_node', ('-p', 'use_sim_time:=true')),
+    (MOCK_HARDWARE_NODE, ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
+    (SYSID_NODE, ('-p', 'use_sim_time:=true')),
 )
 WHOLE_ARM_NODES = (
-    ('mock_hardware', ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
+    (MOCK_HARDWARE_NODE, ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
 )
 # Seeds of the whole arm's excitation: the one fitted, the unseen one predicted.
 WHOLE_ARM_SEEDS = (0, 7)

@@ -47,6 +47,7 @@ import threading
 import time
 from typing import Callable, Optional, Sequence
 
+from arm_kinematics.bringup import NODES
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_base_to_tool_batch, fk_position
 from arm_kinematics.ros.child import Child
@@ -649,7 +650,7 @@ STOP_DEADLINE_S = 1.0
 # The load runs this long before the signal [s].
 LOAD_BEFORE_STOP_S = 0.5
 # Each node under its load: its ROS arguments and the children that load it.
-STOP_NODES = ('fk_node', 'ik_node', 'mock_hardware', 'sysid_node')
+STOP_NODES = tuple(spec.executable for spec in NODES)
 
 
 def node_load(executable: str) -> tuple[list[str], list[Child]]:

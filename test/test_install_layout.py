@@ -9,13 +9,14 @@ import sys
 
 from ament_index_python.packages import get_package_prefix
 from ament_index_python.packages import get_package_share_directory
+from arm_kinematics.bringup import NODES
 import pytest
 
 PACKAGE = 'arm_kinematics'
 REPO = Path(__file__).resolve().parents[1]
 # Console scripts under <prefix>/lib/arm_kinematics/, where `ros2 run arm_kinematics <exe>`
-# looks; add each new entry point of setup.py here.
-EXECUTABLES = ['arm-kinematics', 'fk_node', 'ik_node', 'mock_hardware', 'sysid_node']
+# looks: the CLI and every node of the bring-up (setup.py installs the same list).
+EXECUTABLES = ['arm-kinematics', *(spec.executable for spec in NODES)]
 SRV_FILES = sorted((REPO / 'arm_kinematics_interfaces' / 'srv').glob('*.srv'))
 CONSTANT = re.compile(r'^\s*(u?int\d+|float\d+)\s+([A-Z][A-Z0-9_]*)\s*=\s*(\S+)')
 

@@ -185,6 +185,18 @@ def test_fk_and_ik_node_load_nothing_of_identification_or_logs(node):
     assert not [m for m in loaded if m.startswith(NOT_IN_FK_IK)]
 
 
+def test_setup_py_needs_no_third_party_import():
+    # setup.py imports the bring-up's list of nodes at build time, before any dependency:
+    # without site-packages (-S) nor PYTHONPATH (-E), from the source tree.
+    script = ('import sys\nimport arm_kinematics.bringup\n'
+              'print("\\n".join(sorted(sys.modules)))')
+    loaded = subprocess.run([sys.executable, '-E', '-S', '-c', script], capture_output=True,
+                            text=True, check=True, cwd=PACKAGE.parent).stdout.split()
+    third_party = [m for m in loaded if m.split('.')[0] not in sys.stdlib_module_names
+                   and m.split('.')[0] not in (PACKAGE.name, '__main__')]
+    assert not third_party
+
+
 def test_importing_the_whole_pure_core_loads_no_ros():
     modules = sorted(PURE_MODULES)
     script = ('import importlib, sys\n'
@@ -196,8 +208,10 @@ def test_importing_the_whole_pure_core_loads_no_ros():
 
 
 def test_no_node_module_imports_another():
+    from arm_kinematics.bringup import NODES
+
     nodes = {p.stem for p in (PACKAGE / 'nodes').glob('*.py') if p.name != '__init__.py'}
-    assert nodes >= {'fk_node', 'ik_node', 'mock_hardware', 'sysid_node'}
+    assert nodes == {spec.executable for spec in NODES}, 'bringup.NODES lists every node module'
     for path in PACKAGE.rglob('*.py'):
         others = {m for m in imported_modules(path) if m.startswith('arm_kinematics.nodes.')
                   and m.split('.')[2] != path.stem}

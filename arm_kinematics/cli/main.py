@@ -26,7 +26,7 @@ from arm_kinematics.cli.errors import (
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
 from arm_kinematics.core.names import (
-    absolute, BASE_FRAME, EE_POSE_TOPIC, NS_PER_S, SOLVE_IK_SERVICE)
+    absolute, BASE_FRAME, EE_POSE_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S, SOLVE_IK_SERVICE)
 from arm_kinematics.core.urdf import arm_urdf
 
 # Default wait for a service and its answer [s].
@@ -115,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     truth.add_argument('--from-file', metavar='YAML', nargs='?', const='',
                        help='read a parameter file instead of asking the running mock '
                             '(default file: the packaged config/mock_hardware.yaml)')
-    truth.add_argument('--node', default='/mock_hardware', help='the mock node to ask')
+    truth.add_argument('--node', default=absolute(MOCK_HARDWARE_NODE), help='the mock node to ask')
     truth.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
                        help=f'seconds to wait for the node (default {DEFAULT_TIMEOUT_S:g})')
     truth.add_argument('--json', action='store_true', help='machine-readable output')

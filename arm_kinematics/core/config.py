@@ -16,6 +16,7 @@ import numbers
 import pathlib
 from typing import Any, Mapping, Optional, Sequence
 
+from arm_kinematics.core.names import ARM_CONFIG, MOCK_CONFIG
 import numpy as np
 import yaml
 
@@ -31,8 +32,8 @@ _PACKAGE_DIR = pathlib.Path(__file__).resolve().parents[1]   # the arm_kinematic
 # Source tree (or symlink install) first, then a colcon install's share/ directory:
 # <prefix>/lib/python3.X/site-packages/arm_kinematics -> <prefix>/share/arm_kinematics.
 _CONFIG_CANDIDATES = (
-    _PACKAGE_DIR.parent / 'config' / 'arm.yaml',
-    *(p / 'share' / 'arm_kinematics' / 'config' / 'arm.yaml' for p in _PACKAGE_DIR.parents[3:4]),
+    _PACKAGE_DIR.parent / ARM_CONFIG,
+    *(p / 'share' / 'arm_kinematics' / ARM_CONFIG for p in _PACKAGE_DIR.parents[3:4]),
 )
 
 
@@ -191,6 +192,11 @@ def default_config_path() -> pathlib.Path:
             return candidate
     raise ConfigError('config/arm.yaml not found; looked in ' +
                       ', '.join(str(c) for c in _CONFIG_CANDIDATES))
+
+
+def default_mock_config_path() -> pathlib.Path:
+    """Return the packaged mock arm parameter file (``config/mock_hardware.yaml``)."""
+    return default_config_path().parents[1] / MOCK_CONFIG
 
 
 @functools.lru_cache(maxsize=1)

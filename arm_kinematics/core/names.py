@@ -5,6 +5,18 @@ Topic, service and action names are relative, as the nodes create them: a namesp
 moves them. Logs (rosbag2 files) name topics absolutely; :func:`absolute` gives that form.
 """
 
+# The package's nodes, each also its executable and its module (arm_kinematics.nodes.<name>);
+# bringup.NODES lists them.
+MOCK_HARDWARE_NODE = 'mock_hardware'
+FK_NODE = 'fk_node'
+IK_NODE = 'ik_node'
+SYSID_NODE = 'sysid_node'
+
+# Parameter files, relative to the package's source or share directory: the arm's (every node
+# reads it) and the mock arm's true dynamics.
+ARM_CONFIG = 'config/arm.yaml'
+MOCK_CONFIG = 'config/mock_hardware.yaml'
+
 # Frames (REP-103/105).
 BASE_FRAME = 'base_link'
 TOOL_FRAME = 'tool0'

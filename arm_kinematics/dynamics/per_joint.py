@@ -30,7 +30,8 @@ import pathlib
 from typing import Any, Mapping
 
 from arm_kinematics.core.config import (
-    ConfigError, default_config_path, is_real_number, JOINT_COUNT, load_parameter_file)
+    ConfigError, default_mock_config_path, is_real_number, JOINT_COUNT, load_parameter_file)
+from arm_kinematics.core.names import MOCK_HARDWARE_NODE
 import numpy as np
 
 PARAMETER_NAMES = ('inertia', 'damping', 'gravity_cos', 'gravity_sin', 'coulomb')
@@ -159,13 +160,12 @@ def regressor(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, coulomb: bool = Fa
     return np.column_stack(columns)
 
 
-def default_dynamics_path() -> pathlib.Path:
-    """Return the packaged mock arm parameter file (``config/mock_hardware.yaml``)."""
-    return default_config_path().parent / 'mock_hardware.yaml'
+# The packaged mock arm parameter file (``config/mock_hardware.yaml``).
+default_dynamics_path = default_mock_config_path
 
 
 def load_dynamics(path: str | pathlib.Path | None = None,
-                  node_key: str = 'mock_hardware') -> ArmDynamics:
+                  node_key: str = MOCK_HARDWARE_NODE) -> ArmDynamics:
     """Load the ``dynamics.*`` parameters of ``node_key`` (or ``/**``) from a parameter file."""
     path = path or default_dynamics_path()
     for key in (node_key, '/' + node_key, '/**'):

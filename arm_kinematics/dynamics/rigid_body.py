@@ -36,9 +36,9 @@ import math
 import pathlib
 from typing import NamedTuple, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig, ConfigError, default_config_path
+from arm_kinematics.core.config import ArmConfig, ConfigError, default_mock_config_path
 from arm_kinematics.core.inertials import ArmInertials, link_name, load_inertials
-from arm_kinematics.core.names import TOOL_FRAME
+from arm_kinematics.core.names import MOCK_HARDWARE_NODE, TOOL_FRAME
 from arm_kinematics.core.urdf import joint_origins
 from arm_kinematics.dynamics.per_joint import ArmDynamics
 import numpy as np
@@ -57,13 +57,12 @@ _JOINT_MODELS = {(1, 0, 0): pin.JointModelRX, (0, 1, 0): pin.JointModelRY,
 # The mock arm's truth
 # ---------------------------------------------------------------------------------------------
 
-def default_truth_path() -> pathlib.Path:
-    """Return the packaged mock arm parameter file (``config/mock_hardware.yaml``)."""
-    return default_config_path().parent / 'mock_hardware.yaml'
+# The packaged mock arm parameter file (``config/mock_hardware.yaml``).
+default_truth_path = default_mock_config_path
 
 
 def load_true_inertials(path: str | pathlib.Path | None = None,
-                        node_key: str = 'mock_hardware') -> ArmInertials:
+                        node_key: str = MOCK_HARDWARE_NODE) -> ArmInertials:
     """Load the mock arm's true inertials (``dynamics.inertial.*``, ``dynamics.joint_*``)."""
     return load_inertials(path or default_truth_path(), node_key, TRUTH_PREFIX)
 

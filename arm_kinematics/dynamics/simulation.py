@@ -86,6 +86,7 @@ from typing import Any, Deque, NamedTuple, Optional, Sequence, Union
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, is_real_number, load_parameter_file
 from arm_kinematics.core.inertials import ArmInertials
+from arm_kinematics.core.names import MOCK_HARDWARE_NODE
 from arm_kinematics.dynamics.per_joint import (
     ArmDynamics, default_dynamics_path, load_dynamics, PARAMETER_NAMES, PerJointArm)
 from arm_kinematics.dynamics.rigid_body import format_inertials, load_true_inertials, RigidBodyArm
@@ -185,7 +186,7 @@ def make_plant(arm: ArmConfig, model: str = DEFAULT_PLANT_MODEL,
 
 
 def load_plant_model(path: str | pathlib.Path | None = None,
-                     node_key: str = 'mock_hardware') -> str:
+                     node_key: str = MOCK_HARDWARE_NODE) -> str:
     """Return ``dynamics.model`` of a mock parameter file (default: the packaged one)."""
     params = load_parameter_file(path or default_dynamics_path(), node_key=node_key)
     model = params.get(MODEL_PARAMETER, DEFAULT_PLANT_MODEL)

@@ -22,8 +22,8 @@ from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.monitor import StreamMonitor, WARN
 from arm_kinematics.core.names import (
-    BASE_FRAME, COMPUTE_FK_SERVICE, DIAGNOSTICS_TOPIC, EE_POSE_TOPIC, JOINT_STATES_TOPIC,
-    ROBOT_DESCRIPTION_TOPIC)
+    BASE_FRAME, COMPUTE_FK_SERVICE, DIAGNOSTICS_TOPIC, EE_POSE_TOPIC, FK_NODE,
+    JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.common import (
     declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable, POSE_QOS, run_node,
@@ -46,7 +46,7 @@ DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 class FKNode(Node):
     """Joint states in, tool poses out."""
 
-    NODE_NAME = 'fk_node'
+    NODE_NAME = FK_NODE
     # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
     EVENTS_EXECUTOR = True
 

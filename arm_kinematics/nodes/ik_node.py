@@ -18,7 +18,7 @@ from typing import Optional
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
-    BASE_FRAME, CLICKED_POINT_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC,
+    BASE_FRAME, CLICKED_POINT_TOPIC, IK_NODE, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC,
     SOLVE_IK_POSE_SERVICE, SOLVE_IK_SERVICE)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
@@ -46,7 +46,7 @@ class SeedError(ValueError):
 class IKNode(Node):
     """IK services and click-to-move."""
 
-    NODE_NAME = 'ik_node'
+    NODE_NAME = IK_NODE
     # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
     EVENTS_EXECUTOR = True
 

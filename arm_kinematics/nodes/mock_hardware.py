@@ -42,8 +42,8 @@ from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.inertials import (
     ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX)
 from arm_kinematics.core.names import (
-    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
-    TRAJECTORY_TOPIC)
+    CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
+    POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
 from arm_kinematics.dynamics.rigid_body import load_true_inertials, TRUTH_PREFIX
 from arm_kinematics.dynamics.simulation import (
@@ -129,7 +129,7 @@ DYNAMICS_DESCRIPTIONS = {
 class MockHardware(Node):
     """The simulated arm: commands in, joint states (and, in sim time, /clock) out."""
 
-    NODE_NAME = 'mock_hardware'
+    NODE_NAME = MOCK_HARDWARE_NODE
     # Spun by rclpy's EventsExecutor (ros.common.make_executor): no guard conditions here.
     EVENTS_EXECUTOR = True
 

@@ -71,9 +71,10 @@ from typing import Any, Callable, Optional, Sequence
 from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
-    EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, POSITION_COMMAND_TOPIC,
-    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC,
-    SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
+    EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
+    POSITION_COMMAND_TOPIC, SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE,
+    SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC, SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC,
+    TRAJECTORY_TOPIC)
 from arm_kinematics.identification import experiments as ex, rigid_body as rb
 from arm_kinematics.identification.model_file import MODELS
 from arm_kinematics.identification.per_joint import (
@@ -172,7 +173,7 @@ PARAMETERS = {
                              False),
     'experiment.initial_window': (INITIAL_WINDOW, 'torque step: I from a quadratic over this '
                                   'long after the step [s]', False),
-    'experiment.effort_joints_node': ('mock_hardware', "torque steps: set this node's "
+    'experiment.effort_joints_node': (MOCK_HARDWARE_NODE, "torque steps: set this node's "
                                       'effort_joints to the stepped joints, so that the others '
                                       "stay held (the mock's effort controller); empty: every "
                                       'joint gets an effort command, the others their holding '
@@ -198,7 +199,7 @@ LIMITS = {
 class SysIdNode(Node):
     """Joint states in; dynamics estimates out, on a timer and on request; experiments."""
 
-    NODE_NAME = 'sysid_node'
+    NODE_NAME = SYSID_NODE
 
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)

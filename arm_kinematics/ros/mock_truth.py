@@ -7,13 +7,14 @@ from typing import NamedTuple
 from arm_kinematics.core.config import ArmConfig, ConfigError
 from arm_kinematics.core.inertials import (
     ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX)
+from arm_kinematics.core.names import absolute, MOCK_HARDWARE_NODE
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm, TRUTH_PREFIX
 from arm_kinematics.dynamics.simulation import MODEL_PARAMETER, PLANT_MODELS, RIGID_BODY
 from arm_kinematics.ros.session import ClientTimeout, RosSession
 
 # The mock's node name, as mock_hardware creates it.
-MOCK_NODE = '/mock_hardware'
+MOCK_NODE = absolute(MOCK_HARDWARE_NODE)
 # Wait for the mock's answer at most this long [s].
 TRUTH_TIMEOUT_S = 5.0
 PER_JOINT_NAMES = tuple('dynamics.' + name for name in PARAMETER_NAMES)
