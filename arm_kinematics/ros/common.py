@@ -10,7 +10,6 @@ from __future__ import annotations
 import copy
 import os
 import pathlib
-import signal
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -52,7 +51,6 @@ SPIN_STEP_S = 0.1
 # run_node(): how long a node may take, still spun, to end its work in progress on a stop [s].
 FINISH_TIMEOUT_S = 5.0
 FINISH_LINGER_S = 0.2         # and spins this long after it, for its last answers to leave [s]
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # ARM_KINEMATICS_EXECUTOR=single puts every node on rclpy's SingleThreadedExecutor.
 EXECUTOR_VARIABLE = 'ARM_KINEMATICS_EXECUTOR'
 # Seconds between repeats of the same warning about bad input.
@@ -194,10 +192,14 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None,
     a helper thread while the executor may be rebuilding its wait set (RCLError: the given
     context is not valid) or already back in a wait nothing wakes, and the chained Python
     handler raises KeyboardInterrupt wherever the main thread happens to be (inside message
-    conversion, in a ``__del__`` that swallows it). Here both signals only record a request,
-    the executor returns at least every SPIN_STEP_S to look at it, and this thread destroys
-    the node and shuts the context down, in that order. The handlers stay installed until the
-    process exits, so a repeated signal during the teardown is harmless.
+    conversion, in a ``__del__`` that swallows it). Here the first signal only records a
+    request (:mod:`~arm_kinematics.ros.stopping`, installed by the console script before the
+    heavy imports, or here), the executor returns at least every SPIN_STEP_S to look at it, and
+    this thread destroys the node and shuts the context down, in that order. From the first
+    signal on, and from the start of the stop whatever started it, both signals are ignored
+    (SIG_IGN) until the process has exited: any number more, a terminal's Ctrl-C and the
+    launcher's, during the teardown or the interpreter's finalization, change nothing, and a
+    signal before the node was built stops it before it starts.
 
     The executor is :func:`make_executor`'s, events-driven if ``events_executor`` (default:
     the class's ``EVENTS_EXECUTOR``, else false). A node with work in progress (an action's goal)
@@ -205,13 +207,9 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None,
     the work and returns whether it has ended, and the executor spins until then
     (FINISH_TIMEOUT_S at most).
     """
-    stop_requests: list[int] = []
-
-    def request_stop(signum: int, _frame: object) -> None:
-        stop_requests.append(signum)   # nothing else: this runs between any two bytecodes
-
-    for signum in STOP_SIGNALS:
-        signal.signal(signum, request_stop)
+    stopping.install()
+    if stopping.requested():
+        return 0       # a signal while the modules loaded: nothing started, nothing to stop
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     executor = node = None
     try:
@@ -220,7 +218,7 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None,
         executor = make_executor(events_executor)
         node = node_class()
         executor.add_node(node)
-        while not stop_requests and executor.context.ok():
+        while not stopping.requested() and executor.context.ok():
             executor.spin_once(timeout_sec=SPIN_STEP_S)
     except ExternalShutdownException:
         pass   # the context was shut down elsewhere: a clean stop as well
@@ -229,6 +227,7 @@ def run_node(node_class: Callable[[], Node], args: Sequence[str] | None = None,
               file=sys.stderr)
         return 1
     finally:
+        stopping.ignore()
         if node is not None:
             finish_work(executor, node)
             executor.remove_node(node)
