@@ -67,3 +67,24 @@
       # Coulomb friction Fc [N m]. Zero, as in the derivation's model: with Fc > 0 its
       # constant-velocity experiment measures B + Fc / speed.
       friction: [0.0, 0.0, 0.0, 0.0, 0.0]
+    # Collision bodies (arm_kinematics.core.collision_geometry; the URDF's <collision>, the
+    # planner's collision model): each a capsule, the segment from its link's origin to the next
+    # joint's (the tool point for the wrist pitch link), swept by a radius [m].
+    collision:
+      base_radius: 0.035   # base_link's column, base plate (z = 0) to the shoulder axis [m]
+      # One per moving link, in joint_names order (base_yaw_link ... wrist_roll_link); 0: no
+      # shape (the base yaw link has no length, the tool flange sits inside the wrist's cap).
+      link_radius: [0.0, 0.025, 0.02, 0.015, 0.0]
+      # Pairs that touch in every configuration, never checked (an SRDF's disable_collisions):
+      # the column carries the shoulder and stands on the ground; neighbouring links meet at
+      # their joint.
+      disabled_pairs: ['base_link shoulder_link', 'base_link ground',
+                       'shoulder_link elbow_link', 'elbow_link wrist_pitch_link']
+    # The arm's surroundings: the ground is the half space below ground_z [m] in base_link
+    # (default: the base plate's plane). Boxes (a table, a wall) are usually declared in a
+    # parameter file of their own, read over this one:
+    #   environment:
+    #     boxes: [table]
+    #     table: {center: [0.35, 0.0, -0.01], size: [0.4, 0.6, 0.02], yaw: 0.0}   # [m], [rad]
+    environment:
+      ground_z: 0.0

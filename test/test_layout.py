@@ -14,8 +14,8 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / 'arm_kinematics'
 # Plain Python and numpy (viser for view/app.py): no rclpy, no ROS message package. Entries are
 # subpackages (every module in them) or single modules, relative to the package.
-PURE = ('core', 'dynamics', 'identification', 'logs', 'view/scene.py', 'view/state.py',
-        'view/app.py', 'bringup.py', 'cli/errors.py')
+PURE = ('core', 'dynamics', 'identification', 'logs', 'motion', 'view/scene.py',
+        'view/state.py', 'view/app.py', 'bringup.py', 'cli/errors.py')
 ROS_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'ament_index_python')
 # The layers, bottom first: a module imports from its own part (its subpackage or module) and
@@ -25,7 +25,7 @@ ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'ament_index_python')
 LAYERS = (
     ('core',),
     ('dynamics', 'logs'),
-    ('identification',),
+    ('identification', 'motion'),
     ('ros',),
     ('nodes', 'view', 'bringup'),
     ('cli',),

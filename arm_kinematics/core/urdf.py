@@ -12,13 +12,21 @@ frame [m], inertia about it [kg m^2]) and every joint its ``<dynamics damping fr
 robot_state_publisher warn about a root link with an inertia). URDF has no element for the
 rotor's armature: a comment on each joint states it (add it to ``model.armature`` when loading
 the URDF into Pinocchio).
+
+Every body with a collision capsule
+(:func:`~arm_kinematics.core.collision_geometry.arm_capsules`) carries it as ``<collision>``
+elements: a ``<cylinder>`` along the segment and a ``<sphere>`` on each end (urdfdom, which
+Pinocchio reads URDF with, and yourdfpy both refuse ``<capsule>``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 from xml.sax.saxutils import quoteattr
 
+from arm_kinematics.core.collision_geometry import (
+    arm_capsules, Capsule, CollisionConfig, nominal_collision)
 from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
 from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
@@ -39,19 +47,21 @@ def joint_origins(arm: ArmConfig) -> list[tuple[tuple[float, float, float], tupl
 
 
 def arm_urdf(arm: ArmConfig, inertials: Optional[ArmInertials] = None,
-             robot_name: str = 'arm_kinematics') -> str:
+             robot_name: str = 'arm_kinematics',
+             collision: Optional[CollisionConfig] = None) -> str:
     """
     URDF text of the arm: base_link, one revolute joint per configured joint, tool0.
 
     ``inertials``: an :class:`~arm_kinematics.core.inertials.ArmInertials` for this arm's
     joints; None takes the nominal ones of the packaged ``config/arm.yaml``, given this arm's
-    joint names.
+    joint names. ``collision``: the capsules' radii; None takes the packaged ones.
     """
     if inertials is None:
         inertials = nominal_inertials().replace(joint_names=arm.joint_names)
+    capsules = {c.name: c for c in arm_capsules(arm, collision or nominal_collision())}
     origins = joint_origins(arm)
     lines = ['<?xml version="1.0"?>', f'<robot name={quoteattr(robot_name)}>',
-             _link(BASE_FRAME, (0.0, 0.0, arm.l0))]
+             _link(BASE_FRAME, (0.0, 0.0, arm.l0), collision=capsules.get(BASE_FRAME))]
     parent = BASE_FRAME
     for index, name in enumerate(arm.joint_names):
         xyz, axis = origins[index]
@@ -71,7 +81,7 @@ def arm_urdf(arm: ArmConfig, inertials: Optional[ArmInertials] = None,
             f'    <!-- armature (rotor inertia through the gearbox, no URDF element): '
             f'{inertials.armature[index]!r} kg m^2 -->',
             '  </joint>',
-            _link(child, reach, _inertial(inertials, index)),
+            _link(child, reach, _inertial(inertials, index), capsules.get(child)),
         ]
         parent = child
     lines += [
@@ -101,7 +111,7 @@ def _inertial(inertials: ArmInertials, index: int) -> list[str]:
 
 
 def _link(name: str, towards: tuple[float, float, float],
-          inertial: Optional[list[str]] = None) -> str:
+          inertial: Optional[list[str]] = None, collision: Optional[Capsule] = None) -> str:
     """Describe a link drawn as a box from its origin to ``towards`` [m] (none if zero)."""
     body = list(inertial or [])
     if any(towards):
@@ -113,9 +123,37 @@ def _link(name: str, towards: tuple[float, float, float],
             f'      <geometry><box size="{_vector(size)}"/></geometry>',
             '    </visual>',
         ]
+    if collision is not None:
+        body += _collision(collision)
     if not body:
         return f'  <link name="{name}"/>'
     return '\n'.join([f'  <link name="{name}">', *body, '  </link>'])
+
+
+def _collision(capsule: Capsule) -> list[str]:
+    """Return ``<collision>`` elements of a capsule: a cylinder between two spheres."""
+    radius = repr(capsule.radius)
+    elements = []
+    if capsule.length > 0.0:
+        # The cylinder's axis is its frame's z: Rz(yaw) Ry(pitch) turns z onto the segment.
+        dx, dy, dz = (b - a for a, b in zip(capsule.start, capsule.end))
+        pitch, yaw = math.atan2(math.hypot(dx, dy), dz), math.atan2(dy, dx)
+        middle = tuple(0.5 * (a + b) for a, b in zip(capsule.start, capsule.end))
+        elements += [
+            '    <collision>',
+            f'      <origin xyz="{_vector(middle)}" rpy="0.0 {pitch!r} {yaw!r}"/>',
+            f'      <geometry><cylinder radius="{radius}" length="{capsule.length!r}"/>'
+            '</geometry>',
+            '    </collision>',
+        ]
+    for end in (capsule.start, capsule.end)[:2 if capsule.length > 0.0 else 1]:
+        elements += [
+            '    <collision>',
+            f'      <origin xyz="{_vector(end)}" rpy="0 0 0"/>',
+            f'      <geometry><sphere radius="{radius}"/></geometry>',
+            '    </collision>',
+        ]
+    return elements
 
 
 def _vector(values: tuple[float, ...]) -> str:

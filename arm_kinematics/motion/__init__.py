@@ -1,0 +1,1 @@
+"""Motion planning for the arm: collision checks, PTP and LIN trajectories (no ROS)."""

@@ -1,0 +1,191 @@
+"""
+Self-collision and collision with the surroundings, on Pinocchio's geometry model with coal.
+
+The bodies are those of :mod:`arm_kinematics.core.collision_geometry`: a coal capsule per link
+of the arm (a sphere where the segment has no length), the ground as a half space (coal's
+``Halfspace``: the solid side is below ``ground_z``), and the configured boxes. Every pair of
+bodies is checked except the configured ``disabled_pairs`` and pairs of two fixed bodies (the
+ground, the boxes and base_link do not move against each other).
+
+Distances are signed [m]: the gap between two bodies, negative when they overlap (coal's
+penetration depth). A configuration collides when some checked pair's distance is below 0.
+
+:func:`ik_collision_free` is the layer above :func:`~arm_kinematics.core.kinematics.ik`: that
+keeps returning every branch; this one drops the colliding branches and, when none is left,
+refuses with :attr:`~arm_kinematics.motion.status.MotionStatus.COLLISION`, naming a pair.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import NamedTuple, Optional, Sequence
+
+from arm_kinematics.core.collision_geometry import (
+    arm_capsules, CollisionConfig, GROUND, nominal_collision)
+from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.inertials import nominal_inertials
+from arm_kinematics.core.kinematics import ik, IKResult, IKSolution, TOOL_DOWN_PITCH
+from arm_kinematics.dynamics.rigid_body import build_model
+from arm_kinematics.motion.status import from_ik, MotionStatus
+import coal
+import numpy as np
+import pinocchio as pin
+
+
+class Contact(NamedTuple):
+    """The closest pair of bodies at a configuration: their names and signed distance [m]."""
+
+    first: str
+    second: str
+    distance: float
+
+    @property
+    def colliding(self) -> bool:
+        """Return True when the bodies overlap (distance < 0)."""
+        return self.distance < 0.0
+
+    def describe(self) -> str:
+        """Return 'a and b' with the gap or overlap in mm, for messages."""
+        what = 'overlap by' if self.colliding else 'are'
+        apart = '' if self.colliding else ' apart'
+        return (f'{self.first} and {self.second} {what} {abs(self.distance) * 1e3:.1f} mm'
+                f'{apart}')
+
+
+def _segment_placement(start: Sequence[float], end: Sequence[float]) -> pin.SE3:
+    """Return the frame at the segment's middle, its z axis along it (coal's capsule axis)."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    axis = end - start
+    length = float(np.linalg.norm(axis))
+    rotation = np.eye(3)
+    if length > 0.0:
+        z = axis / length
+        helper = np.array((1.0, 0.0, 0.0)) if abs(z[0]) < 0.9 else np.array((0.0, 1.0, 0.0))
+        x = np.cross(helper, z)
+        x /= np.linalg.norm(x)
+        rotation = np.column_stack((x, np.cross(z, x), z))
+    return pin.SE3(rotation, 0.5 * (start + end))
+
+
+class CollisionModel:
+    """
+    The arm's collision bodies on a Pinocchio geometry model; one data reused by every call.
+
+    ``pairs`` are the checked (first, second) body names, in the geometry model's order.
+    Joint vectors q are (5,) [rad] in the arm's joint order.
+    """
+
+    def __init__(self, arm: ArmConfig, collision: Optional[CollisionConfig] = None) -> None:
+        collision = collision or nominal_collision()
+        collision.check_names(arm)
+        self.arm, self.config = arm, collision
+        self.model = build_model(arm, nominal_inertials().replace(joint_names=arm.joint_names))
+        self.data = self.model.createData()
+        self.geometry = pin.GeometryModel()
+        moving = {}
+        for capsule in arm_capsules(arm, collision):
+            joint = 0 if capsule.joint is None else capsule.joint + 1
+            shape = (coal.Capsule(capsule.radius, capsule.length) if capsule.length > 0.0
+                     else coal.Sphere(capsule.radius))
+            self.geometry.addGeometryObject(pin.GeometryObject(
+                capsule.name, joint, _segment_placement(capsule.start, capsule.end), shape))
+            moving[capsule.name] = joint != 0
+        self.geometry.addGeometryObject(pin.GeometryObject(
+            GROUND, 0, pin.SE3.Identity(),
+            coal.Halfspace(np.array((0.0, 0.0, 1.0)), collision.ground_z)))
+        moving[GROUND] = False
+        for box in collision.boxes:
+            c, s = np.cos(box.yaw), np.sin(box.yaw)
+            rotation = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
+            self.geometry.addGeometryObject(pin.GeometryObject(
+                box.name, 0, pin.SE3(rotation, np.array(box.center)), coal.Box(*box.size)))
+            moving[box.name] = False
+        disabled = set(collision.disabled_pairs)
+        names = [g.name for g in self.geometry.geometryObjects]
+        self.pairs: list[tuple[str, str]] = []
+        for i, j in itertools.combinations(range(len(names)), 2):
+            pair = tuple(sorted((names[i], names[j])))
+            if pair in disabled or not (moving[names[i]] or moving[names[j]]):
+                continue
+            self.geometry.addCollisionPair(pin.CollisionPair(i, j))
+            self.pairs.append((names[i], names[j]))
+        self.geometry_data = pin.GeometryData(self.geometry)
+        for request in self.geometry_data.collisionRequests:
+            request.enable_contact = True     # penetration depth, for the signed distance
+
+    def distances(self, q: Sequence[float]) -> np.ndarray:
+        """Return the signed distance of every checked pair (len(pairs),) [m] at q."""
+        pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data,
+                             np.asarray(q, dtype=float))
+        return np.array([r.min_distance for r in self.geometry_data.distanceResults])
+
+    def closest(self, q: Sequence[float]) -> Contact:
+        """Return the checked pair nearest to touching (most overlapping) at q."""
+        distances = self.distances(q)
+        index = int(np.argmin(distances))
+        return Contact(*self.pairs[index], float(distances[index]))
+
+    def collides(self, q: Sequence[float]) -> Optional[Contact]:
+        """Return the first colliding pair at q, or None when q is free (the fast check)."""
+        if not pin.computeCollisions(self.model, self.data, self.geometry, self.geometry_data,
+                                     np.asarray(q, dtype=float), True):
+            return None
+        for index, result in enumerate(self.geometry_data.collisionResults):
+            if result.isCollision():
+                depth = result.getContact(0).penetration_depth if result.numContacts() else 0.0
+                return Contact(*self.pairs[index], -abs(float(depth)))
+        return None   # pragma: no cover - computeCollisions said some pair collides
+
+
+class FreeIKResult(NamedTuple):
+    """
+    :func:`ik_collision_free`'s answer: the free branches, best first, or why there is none.
+
+    ``refused`` holds each colliding branch with the pair that collides there.
+    """
+
+    status: MotionStatus
+    message: str
+    solutions: tuple[IKSolution, ...] = ()
+    refused: tuple[tuple[IKSolution, Contact], ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        """Return True when a collision-free solution exists."""
+        return self.status is MotionStatus.OK
+
+    @property
+    def best(self) -> np.ndarray:
+        """Return the preferred free solution q (5,) [rad]; ValueError when there is none."""
+        if not self.solutions:
+            raise ValueError(f'no collision-free IK solution: {self.message}')
+        return self.solutions[0].q
+
+
+def ik_collision_free(target: Sequence[float], model: CollisionModel,
+                      pitch: float = TOOL_DOWN_PITCH, roll: float = 0.0,
+                      seed: Optional[Sequence[float]] = None) -> FreeIKResult:
+    """
+    :func:`~arm_kinematics.core.kinematics.ik` without the branches that collide.
+
+    The free branches keep ik's order (nearest the seed first, if given). When every branch
+    collides the status is COLLISION and the message names the first branch's pair.
+    """
+    answer: IKResult = ik(target, model.arm, pitch, roll, seed)
+    if not answer.ok:
+        return FreeIKResult(from_ik(answer.status), answer.message)
+    free, refused = [], []
+    for solution in answer.solutions:
+        contact = model.collides(solution.q)
+        if contact is None:
+            free.append(solution)
+        else:
+            refused.append((solution, contact))
+    if free:
+        return FreeIKResult(MotionStatus.OK, '', tuple(free), tuple(refused))
+    solution, contact = refused[0]
+    return FreeIKResult(
+        MotionStatus.COLLISION,
+        f'every IK solution collides: {solution.branch.name} has {contact.describe()}'
+        + ''.join(f'; {s.branch.name}: {c.first} and {c.second}' for s, c in refused[1:]),
+        (), tuple(refused))
