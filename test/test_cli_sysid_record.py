@@ -88,6 +88,11 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
     log = read_log(out)
     assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
     assert abs(np.sum(log.phase == 'excitation') - 2000) <= 5       # two 10 s periods
+    # Labelled by stream time (the stamps), however late the samples came: one run of
+    # samples, stamped over the 20 s of the window to within a sample.
+    excited = np.flatnonzero(log.phase == 'excitation')
+    assert np.all(np.diff(excited) == 1)
+    assert 20.0 - 2 * STEP_S < log.times[excited[-1]] - log.times[excited[0]] <= 20.0
     assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1
     saved = tmp_path / 'model.yaml'
     code, out_text, err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',

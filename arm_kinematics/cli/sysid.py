@@ -26,8 +26,10 @@ clock); the joint states keep their header stamps. ``--seconds S`` stops after S
 stream (its stamps, so simulated seconds under sim time); without it Ctrl-C stops, which still
 writes the bag whole. ``--excite`` first plays the Fourier excitation from the arm's pose over
 ``joint_trajectory_controller/joint_trajectory``, whole periods filling S (two without
-``--seconds``, and then the recording ends with it), labelled ``excitation`` on
-``/sysid/phase``: the whole arm's excitation
+``--seconds``, and then the recording ends with it), labelled ``excitation`` on the bag's
+``/sysid/phase`` in stream time (written with the first joint state stamped at or after the
+phase's begin, and '' with the first at its end, so load cannot shift a label): the whole arm's
+excitation
 (:func:`~arm_kinematics.identification.excitation.whole_arm_excitation`), its torque kept within
 the limits by the nominal arm of ``--config`` (its inertials), never a truth. Exit 0 done, 1
 no joint state within ``--timeout`` s (nothing is written), the stream stopping for that long
@@ -375,26 +377,33 @@ class BagRecorder:
         self.first_stamp = self.latest_stamp = None
         self.latest_raw = None
         self.last_arrival = time.monotonic()
+        self.phase_marks: list[tuple[float, str]] = []    # (stream time [s], label), in order
         message_types = ros_message_types()
         for name, msgtype in {topic: JOINT_STATE_TYPE, **RECORD_TOPICS}.items():
             connection = self.writer.add_connection(name, msgtype, typestore=store)
+            if name == DEFAULT_PHASE_TOPIC:
+                self.phase_connection = connection
             callback = self.on_joint_state if name == topic else self.on_message
             qos = JOINT_STATE_QOS if name == topic else COMMAND_QOS
             ros.node.create_subscription(
                 message_types[msgtype], name,
                 lambda raw, c=connection, f=callback: f(c, raw), qos, raw=True)
 
-    def on_message(self, connection, raw: bytes) -> None:
-        """Write one message at its receive time, whole: Ctrl-C waits until it is written."""
+    def on_message(self, connection, raw: bytes, received: Optional[int] = None) -> None:
+        """Write one message at its receive time [ns] (default now), whole (Ctrl-C waits)."""
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            self.writer.write(connection, time.time_ns(), raw)
+            self.writer.write(connection, time.time_ns() if received is None else received, raw)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     def on_joint_state(self, connection, raw: bytes) -> None:
-        """Write one joint state and keep its stamp [s] (the first field of its CDR)."""
-        self.on_message(connection, raw)
+        """Write one joint state, keep its stamp [s] (its CDR's first field), label by it."""
+        from rclpy.serialization import serialize_message
+        from std_msgs.msg import String
+
+        received = time.time_ns()
+        self.on_message(connection, raw, received)
         self.states += 1
         self.last_arrival = time.monotonic()
         self.latest_raw = raw
@@ -403,6 +412,17 @@ class BagRecorder:
         self.latest_stamp = sec + nanosec / NS_PER_S
         if self.first_stamp is None:
             self.first_stamp = self.latest_stamp
+        # A phase's label goes in at this state's receive time: the bag's readers label the
+        # states received from then on (logs.joint_log), so exactly those stamped from it on.
+        while self.phase_marks and self.latest_stamp >= self.phase_marks[0][0]:
+            label = self.phase_marks.pop(0)[1]
+            self.on_message(self.phase_connection, serialize_message(String(data=label)),
+                            received)
+
+    def label_phases(self, windows) -> None:
+        """Label the states stamped in each window [begin, end) [s] (stream time) its label."""
+        marks = [(w.end, '') for w in windows] + [(w.begin, w.label) for w in windows]
+        self.phase_marks = sorted(marks, key=lambda mark: mark[0])   # an end first at a tie
 
     def latest_position(self):
         """Return the latest joint state's positions [rad] in arm order, or None."""
@@ -495,24 +515,17 @@ def run_record(args: argparse.Namespace, arm) -> int:
 
 def record(ros, recorder: BagRecorder, args: argparse.Namespace, arm) -> None:
     """Spin until the stream covers --seconds (or the excitation); RecordError on a stall."""
-    from arm_kinematics.ros.common import COMMAND_QOS
-    from std_msgs.msg import String
-
     if not ros.spin_until(lambda: recorder.states > 0, args.timeout):
         raise RecordError(f'no joint state on {args.topic} within {args.timeout:g} s: is the '
                           'arm (mock_hardware) running?')
-    end, announcements = args.seconds, []
+    end = args.seconds
     if args.excite:
         plan = excite(ros, recorder, args, arm)
         if end is None:
             end = plan.end - recorder.first_stamp
-        phases = ros.node.create_publisher(String, DEFAULT_PHASE_TOPIC, COMMAND_QOS)
-        announcements = [(w.begin, w.label) for w in plan.phases] + [
-            (w.end, '') for w in plan.phases]
+        recorder.label_phases(plan.phases)
 
     def done() -> bool:
-        while announcements and recorder.latest_stamp >= announcements[0][0]:
-            phases.publish(String(data=announcements.pop(0)[1]))
         return (end is not None
                 and recorder.latest_stamp - recorder.first_stamp >= end - STAMP_EPSILON_S)
 
