@@ -416,7 +416,7 @@ def test_installed_mock_takes_a_params_file_shows_its_truth_and_stops_cleanly(ro
     ('dynamics.inertial.ixx:=[1.6e-4, 5e-3, 2e-5, 1e-5, 8e-6]', 'shoulder_link'),
     ('dynamics.joint_dynamics.friction:=[0.0, 0.0, -0.1, 0.0, 0.0]',
      'friction of elbow must be >= 0'),
-    ('dynamics.model:=springs', 'dynamics.model must be one of rigid_body, per_joint'),
+    ('dynamics.model:=springs', 'dynamics.model must be one of rigid-body, per-joint'),
     ('effort_joints:=[nose]', 'effort_joints must be [all] or joints of'),
 ])
 def test_installed_mock_refuses_a_bad_configuration(setting, words):

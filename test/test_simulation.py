@@ -56,9 +56,15 @@ def test_the_packaged_plants_and_the_derivations_shoulder():
 
 
 def test_an_unknown_plant_is_refused():
-    with pytest.raises(ConfigError, match='dynamics.model must be one of rigid_body, '
-                                          "per_joint, got 'urdf'"):
+    with pytest.raises(ConfigError, match='dynamics.model must be one of rigid-body, '
+                                          "per-joint, got 'urdf'"):
         simulation(model='urdf')
+
+
+def test_a_plant_is_named_in_either_spelling():
+    assert simulation(model='rigid_body').model == RIGID_BODY == 'rigid-body'
+    assert simulation(model='per_joint').model == PER_JOINT == 'per-joint'
+    assert type(simulation(model='Per_Joint').plant) is type(simulation(model=PER_JOINT).plant)
 
 
 @both_plants
@@ -578,8 +584,8 @@ def test_ground_truth_report_lists_every_joint_the_plant_and_the_gains():
     assert shoulder.split()[1:6] == ['0.052', '0.08', '-0.882', '0', '0']
     assert 'Kp = wn^2 = 625' in text
     text = format_ground_truth(DYNAMICS, ARM, inertials=INERTIALS, model=RIGID_BODY)
-    assert text.startswith('plant: rigid_body\nrigid_body plant:')
-    assert 'per_joint plant (not in use)' in text
+    assert text.startswith('plant: rigid-body\nrigid-body plant:')
+    assert 'per-joint plant (not in use)' in text
     figures = [line.split() for line in text.splitlines() if line.startswith('shoulder ')][0]
     assert [float(v) for v in figures[1:]] == pytest.approx([-0.882, 0.079994, 0.052051])
 

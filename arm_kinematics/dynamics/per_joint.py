@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
-from typing import Any, Mapping
+from typing import Any, Mapping, Optional
 
 from arm_kinematics.core.config import (
     ConfigError, default_mock_config_path, is_real_number, JOINT_COUNT, load_parameter_file)
@@ -175,3 +175,51 @@ def load_dynamics(path: str | pathlib.Path | None = None,
             if 'ros__parameters' not in str(error):
                 raise
     raise ConfigError(f"{path} has no '{node_key}: ros__parameters:' section")
+
+
+class PerJointPlant:
+    """
+    The mock's plant ``per-joint``: the derivation's model, each joint alone (PerJointArm).
+
+    Its truth is an :class:`ArmDynamics`, the mock's parameters ``dynamics.inertia``,
+    ``damping``, ``gravity_cos``, ``gravity_sin`` and ``coulomb``.
+    """
+
+    name = 'per-joint'
+    truth = 'dynamics'
+    DESCRIPTIONS = {
+        'dynamics.inertia': 'per-joint: true inertia I per joint [kg m^2]',
+        'dynamics.damping': 'per-joint: true viscous friction B per joint [N m s/rad]',
+        'dynamics.gravity_cos': 'per-joint: true holding torque gc per joint, G = gc cos q + gs '
+                                'sin q [N m] (negative for a level link)',
+        'dynamics.gravity_sin': 'per-joint: true holding torque gs per joint [N m]',
+        'dynamics.coulomb': 'per-joint: true Coulomb friction Fc per joint [N m]',
+    }
+
+    def parameters(self) -> dict[str, tuple[Any, str]]:
+        """Return the parameters of the truth: name -> (packaged default, description)."""
+        return {name: (default, self.DESCRIPTIONS[name])
+                for name, default in load_dynamics().to_parameters().items()}
+
+    def from_parameters(self, values: Mapping[str, Any], arm: Any = None) -> ArmDynamics:
+        """Return the truth of the parameters' values (ConfigError naming a bad one)."""
+        return ArmDynamics.from_parameters(values)
+
+    def build(self, arm: Any, truth: Optional[ArmDynamics] = None) -> PerJointArm:
+        """Return the plant (``truth`` None: the packaged one)."""
+        return PerJointArm(truth if truth is not None else load_dynamics())
+
+    def per_joint(self, arm: Any, truth: ArmDynamics) -> ArmDynamics:
+        """Return the per-joint model the plant is: its truth."""
+        return truth
+
+    def report(self, arm: Any, truth: ArmDynamics) -> list[str]:
+        """Return the table of I, B, gc, gs, Fc per joint (lines)."""
+        header = ('joint', 'I [kg m2]', 'B [N m s]', 'gc [N m]', 'gs [N m]', 'Fc [N m]')
+        lines = [f'{header[0]:<14}' + ''.join(f'{h:>14}' for h in header[1:])]
+        columns = [getattr(truth, name) for name in PARAMETER_NAMES]
+        for index, name in enumerate(arm.joint_names):
+            lines.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in columns))
+        lines.append('G = gc cos q + gs sin q, the torque that holds the joint; B: viscous '
+                     'friction [N m s/rad]')
+        return lines

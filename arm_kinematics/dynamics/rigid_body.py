@@ -37,7 +37,8 @@ import pathlib
 from typing import NamedTuple, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_mock_config_path
-from arm_kinematics.core.inertials import ArmInertials, link_name, load_inertials
+from arm_kinematics.core.inertials import (
+    ArmInertials, link_name, LINK_PREFIX, load_inertials)
 from arm_kinematics.core.names import MOCK_HARDWARE_NODE, TOOL_FRAME
 from arm_kinematics.core.urdf import joint_origins
 from arm_kinematics.dynamics.per_joint import ArmDynamics
@@ -243,3 +244,55 @@ def format_inertials(inertials: ArmInertials) -> str:
     lines.append('per joint: armature [kg m2] (rotor through the gearbox), damping '
                  '[N m s/rad], friction (Coulomb) [N m]; inertia about the COM')
     return '\n'.join(lines)
+
+
+class RigidBodyPlant:
+    """
+    The mock's plant ``rigid-body``: the arm as linked rigid bodies (:class:`RigidBodyArm`).
+
+    Its truth is an :class:`~arm_kinematics.core.inertials.ArmInertials`, the mock's
+    parameters ``dynamics.inertial.*`` and ``dynamics.joint_dynamics.*`` (TRUTH_PREFIX).
+    """
+
+    name = 'rigid-body'
+    truth = 'inertials'
+
+    @staticmethod
+    def describe(name: str) -> str:
+        """Return the description of one of the truth's parameters."""
+        key = name.rpartition('.')[2]
+        if name.startswith(TRUTH_PREFIX + LINK_PREFIX):
+            unit = (' [kg]' if key == 'mass' else ' [m], link frame' if key.startswith('com')
+                    else ' [kg m^2], about the COM')
+            return f'rigid-body: true {key} per moving link (joint order){unit}'
+        return f'rigid-body: true {key} per joint ' + {
+            'armature': '(rotor inertia through the gearbox) [kg m^2]',
+            'damping': '(viscous friction) [N m s/rad]',
+            'friction': '(Coulomb friction) [N m]'}[key]
+
+    def parameters(self) -> dict[str, tuple[object, str]]:
+        """Return the parameters of the truth: name -> (packaged default, description)."""
+        return {name: (default, self.describe(name))
+                for name, default in load_true_inertials().to_parameters(TRUTH_PREFIX).items()}
+
+    def from_parameters(self, values, arm: ArmConfig) -> ArmInertials:
+        """Return the truth of the parameters' values (ConfigError naming a bad one)."""
+        return ArmInertials.from_parameters(values, TRUTH_PREFIX, arm.joint_names)
+
+    def build(self, arm: ArmConfig, truth: Optional[ArmInertials] = None) -> RigidBodyArm:
+        """Return the plant (``truth`` None: the packaged one)."""
+        return RigidBodyArm(arm, truth if truth is not None else load_true_inertials())
+
+    def per_joint(self, arm: ArmConfig, truth: ArmInertials) -> ArmDynamics:
+        """Return the arm's exact per-joint model at the hold pose (every joint at 0)."""
+        return RigidBodyArm(arm, truth).per_joint_equivalent()
+
+    def report(self, arm: ArmConfig, truth: ArmInertials) -> list[str]:
+        """Return the inertials' table and each joint's figures at the hold pose (lines)."""
+        figures = RigidBodyArm(arm, truth).joint_figures(np.zeros(len(arm.joint_names)))
+        lines = [format_inertials(truth),
+                 'at the hold pose (every joint at 0), each joint alone, the others held:',
+                 f'{"joint":<14}{"g(q) [N m]":>14}{"B [N m s]":>14}{"M_ii+arm":>14}']
+        for index, name in enumerate(arm.joint_names):
+            lines.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in figures))
+        return lines

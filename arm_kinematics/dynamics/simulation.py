@@ -1,22 +1,22 @@
 """
 The mock arm's simulation core: the plant, its controllers and sensor noise (numpy, no ROS).
 
-The plant (``model``):
+The plant (``model``, one of :data:`~arm_kinematics.dynamics.plants.PLANTS`, either spelling):
 
-* ``rigid_body`` (default): the arm as linked rigid bodies on Pinocchio
+* ``rigid-body`` (default): the arm as linked rigid bodies on Pinocchio
   (:class:`~arm_kinematics.dynamics.rigid_body.RigidBodyArm`), from its inertials
   (:class:`~arm_kinematics.core.inertials.ArmInertials`)::
 
       (M(q) + armature) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
 
-* ``per_joint``: the derivation's model, each joint alone
+* ``per-joint``: the derivation's model, each joint alone
   (:class:`~arm_kinematics.dynamics.per_joint.PerJointArm`, from
   :class:`~arm_kinematics.dynamics.per_joint.ArmDynamics`)::
 
       I qdd + B qd + G(q) + Fc sign(qd) = tau
 
-Both answer the same calls (gravity, mass matrix, inverse and forward dynamics, friction); this
-module holds no model of its own.
+Both answer the same calls (:class:`~arm_kinematics.dynamics.plants.Plant`: gravity, mass
+matrix, inverse and forward dynamics, friction); this module holds no model of its own.
 
 Integration: a fixed step ``dt = 1 / physics_rate``, **semi-implicit Euler**::
 
@@ -82,14 +82,16 @@ import dataclasses
 import enum
 import math
 import pathlib
-from typing import Any, Deque, NamedTuple, Optional, Sequence, Union
+from typing import Any, Deque, NamedTuple, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig, ConfigError, is_real_number, load_parameter_file
+from arm_kinematics.core.config import ArmConfig, is_real_number, load_parameter_file
 from arm_kinematics.core.inertials import ArmInertials
 from arm_kinematics.core.names import MOCK_HARDWARE_NODE
 from arm_kinematics.dynamics.per_joint import (
-    ArmDynamics, default_dynamics_path, load_dynamics, PARAMETER_NAMES, PerJointArm)
-from arm_kinematics.dynamics.rigid_body import format_inertials, load_true_inertials, RigidBodyArm
+    ArmDynamics, default_dynamics_path, load_dynamics, PerJointPlant)
+from arm_kinematics.dynamics.plants import (
+    DEFAULT_PLANT_MODEL, make_plant, MODEL_PARAMETER, Plant, PLANTS)
+from arm_kinematics.dynamics.rigid_body import RigidBodyPlant
 import numpy as np
 
 PHYSICS_RATE_HZ = 1000.0
@@ -100,19 +102,14 @@ NATURAL_FREQUENCY_RAD_S = 25.0
 MAX_FREQUENCY_STEP = 0.5
 # Fault-injection draws come from their own stream, so faults never shift the noise sequence.
 FAULT_STREAM = 1
-# The plants (parameter dynamics.model; the CLI spells them rigid-body, per-joint).
-RIGID_BODY = 'rigid_body'
-PER_JOINT = 'per_joint'
-PLANT_MODELS = (RIGID_BODY, PER_JOINT)
-# The mock's parameter that picks the plant.
-MODEL_PARAMETER = 'dynamics.model'
-DEFAULT_PLANT_MODEL = RIGID_BODY
+# The plants' names (dynamics.plants.PLANTS; either spelling is taken, rigid_body as rigid-body).
+RIGID_BODY = RigidBodyPlant.name
+PER_JOINT = PerJointPlant.name
+PLANT_MODELS = PLANTS.names
 # Implicit Coulomb friction: Gauss-Seidel sweeps at most, and the velocity change [rad/s] below
 # which a sweep counts as converged.
 COULOMB_SWEEPS = 100
 COULOMB_TOLERANCE = 1e-13
-
-Plant = Union[RigidBodyArm, PerJointArm]
 
 
 class ControlMode(enum.Enum):
@@ -168,63 +165,35 @@ def computed_torque_gains(natural_frequency: float = NATURAL_FREQUENCY_RAD_S
     return wn ** 2, 2.0 * wn
 
 
-def make_plant(arm: ArmConfig, model: str = DEFAULT_PLANT_MODEL,
-               dynamics: Optional[ArmDynamics] = None,
-               inertials: Optional[ArmInertials] = None) -> Plant:
-    """
-    Return the plant ``model`` names: rigid_body (from ``inertials``) or per_joint.
-
-    Missing parameters default to the mock's packaged truth (``config/mock_hardware.yaml``).
-    ConfigError for an unknown model.
-    """
-    if model == RIGID_BODY:
-        return RigidBodyArm(arm, inertials if inertials is not None else load_true_inertials())
-    if model == PER_JOINT:
-        return PerJointArm(dynamics if dynamics is not None else load_dynamics())
-    raise ConfigError(f'dynamics.model must be one of {", ".join(PLANT_MODELS)}, '
-                      f'got {model!r}')
-
-
 def load_plant_model(path: str | pathlib.Path | None = None,
                      node_key: str = MOCK_HARDWARE_NODE) -> str:
-    """Return ``dynamics.model`` of a mock parameter file (default: the packaged one)."""
+    """
+    Return ``dynamics.model`` of a mock parameter file (default: the packaged one).
+
+    Spelled as :data:`PLANTS` names it; ConfigError for an unknown one.
+    """
     params = load_parameter_file(path or default_dynamics_path(), node_key=node_key)
-    model = params.get(MODEL_PARAMETER, DEFAULT_PLANT_MODEL)
-    if model not in PLANT_MODELS:
-        raise ConfigError(f'dynamics.model must be one of {", ".join(PLANT_MODELS)}, '
-                          f'got {model!r}')
-    return model
+    return PLANTS.get(params.get(MODEL_PARAMETER, DEFAULT_PLANT_MODEL)).name
 
 
 def format_ground_truth(dynamics: ArmDynamics, arm: ArmConfig,
                         natural_frequency: float = NATURAL_FREQUENCY_RAD_S,
                         inertials: Optional[ArmInertials] = None,
-                        model: Optional[str] = None) -> str:
+                        model: Optional[str] = None, **truths: Any) -> str:
     """
     Return a text report of the true dynamics: the plant, its parameters and the controller.
 
-    The per-joint table (I, B, gc, gs, Fc: the ``per_joint`` plant's parameters) and, with
-    ``inertials``, the rigid body's table with, at the derivation's hold pose (every joint at
-    0), each joint's holding torque, damping and effective inertia M_ii + armature. ``model``
-    (the plant in use) comes first, the other marked as not in use.
+    Each plant's report whose truth is given (``dynamics``: the per-joint table of I, B, gc,
+    gs, Fc; ``inertials``: the rigid body's table with, at the derivation's hold pose, every
+    joint's holding torque, damping and effective inertia M_ii + armature; another plant's by
+    its keyword in ``truths``). ``model`` (the plant in use) comes first, the others marked as
+    not in use; without it, the per-joint table first.
     """
     kp, kd = computed_torque_gains(natural_frequency)
-    header = ('joint', 'I [kg m2]', 'B [N m s]', 'gc [N m]', 'gs [N m]', 'Fc [N m]')
-    per_joint = [f'{header[0]:<14}' + ''.join(f'{h:>14}' for h in header[1:])]
-    columns = [getattr(dynamics, name) for name in PARAMETER_NAMES]
-    for index, name in enumerate(arm.joint_names):
-        per_joint.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in columns))
-    per_joint.append('G = gc cos q + gs sin q, the torque that holds the joint; B: viscous '
-                     'friction [N m s/rad]')
-    sections = {PER_JOINT: per_joint}
-    if inertials is not None:
-        figures = RigidBodyArm(arm, inertials).joint_figures(np.zeros(len(arm.joint_names)))
-        rigid = [format_inertials(inertials),
-                 'at the hold pose (every joint at 0), each joint alone, the others held:',
-                 f'{"joint":<14}{"g(q) [N m]":>14}{"B [N m s]":>14}{"M_ii+arm":>14}']
-        for index, name in enumerate(arm.joint_names):
-            rigid.append(f'{name:<14}' + ''.join(f'{c[index]:>14.6g}' for c in figures))
-        sections[RIGID_BODY] = rigid
+    given = {'dynamics': dynamics, 'inertials': inertials, **truths}
+    sections = {kind.name: kind.report(arm, given[kind.truth]) for kind in PLANTS
+                if given.get(kind.truth) is not None}
+    model = PLANTS.get(model).name if model else None
     order = sorted(sections, key=lambda name: name != (model or PER_JOINT))
     lines = [f'plant: {model}'] if model else []
     for name in order:
@@ -281,8 +250,9 @@ class ArmSimulation:
     """
     The simulated arm: plant, state, controllers, fixed-step physics and noisy samples.
 
-    ``model`` picks the plant (:data:`PLANT_MODELS`): ``rigid_body`` from ``inertials``,
-    ``per_joint`` from ``dynamics``; either defaults to the mock's packaged truth. Starts at
+    ``model`` picks the plant (:data:`PLANT_MODELS`, either spelling): ``rigid-body`` from
+    ``inertials``, ``per-joint`` from ``dynamics``, another plant from its keyword in
+    ``truths``; each defaults to the mock's packaged truth. Starts at
     rest at ``initial_positions`` [rad] (default zeros), holding them under position control.
     ``time`` is the simulated time [s] since the start, ``steps`` the physics steps taken.
     """
@@ -293,7 +263,7 @@ class ArmSimulation:
                  noise: Noise = Noise(), seed: int = 0,
                  natural_frequency: float = NATURAL_FREQUENCY_RAD_S, *,
                  model: str = DEFAULT_PLANT_MODEL,
-                 inertials: Optional[ArmInertials] = None) -> None:
+                 inertials: Optional[ArmInertials] = None, **truths: Any) -> None:
         if not is_real_number(physics_rate):
             raise ValueError(f'physics_rate must be a number [Hz], got {physics_rate!r}')
         if not (math.isfinite(physics_rate) and physics_rate > 0.0):
@@ -306,12 +276,11 @@ class ArmSimulation:
             raise ValueError(f'natural frequency {natural_frequency} rad/s is too high for '
                              f'{physics_rate} Hz physics (wn * dt must be <= '
                              f'{MAX_FREQUENCY_STEP})')
-        self.model = model
+        self.model = PLANTS.get(model).name
         self.dynamics = dynamics if dynamics is not None else load_dynamics()
-        if model == RIGID_BODY and inertials is None:
-            inertials = load_true_inertials()
-        self.inertials = inertials
-        self.plant: Plant = make_plant(arm, model, self.dynamics, inertials)
+        self.plant: Plant = make_plant(arm, model, dynamics=self.dynamics, inertials=inertials,
+                                       **truths)
+        self.inertials = getattr(self.plant, 'inertials', inertials)
         count = len(arm.joint_names)
         self.kp, self.kd = np.full(count, kp), np.full(count, kd)
         self.noise = noise

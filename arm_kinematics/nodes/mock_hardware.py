@@ -24,11 +24,13 @@ next sample. So a tick publishes at most one sample and returns, and commands ar
 are taken between ticks at any factor; when the node cannot keep up, simulated time runs slower
 than asked (no catch-up bursts).
 The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml):
-``dynamics.model`` picks the plant, ``rigid_body`` (``dynamics.inertial.*`` and
-``dynamics.joint_dynamics.*``) or the derivation's ``per_joint`` model (``dynamics.inertia``,
-``damping``, ``gravity_cos``, ``gravity_sin``, ``coulomb``). ``effort_joints`` names the joints
-that ``forward_effort_controller/commands`` drives (ros2_control: that controller's ``joints``);
-the others keep their last command, so a joint can move under effort while the rest are held.
+``dynamics.model`` picks the plant (:data:`~arm_kinematics.dynamics.plants.PLANTS`, spelled
+``rigid-body`` or ``rigid_body``), ``rigid-body`` (``dynamics.inertial.*`` and
+``dynamics.joint_dynamics.*``) or the derivation's ``per-joint`` model (``dynamics.inertia``,
+``damping``, ``gravity_cos``, ``gravity_sin``, ``coulomb``); every plant's truth is declared.
+``effort_joints`` names the joints that ``forward_effort_controller/commands`` drives
+(ros2_control: that controller's ``joints``); the others keep their last command, so a joint
+can move under effort while the rest are held.
 """
 
 from __future__ import annotations
@@ -39,16 +41,12 @@ import time
 from typing import Any
 
 from arm_kinematics.core.config import ConfigError
-from arm_kinematics.core.inertials import (
-    ArmInertials, JOINT_KEYS, JOINT_PREFIX, LINK_KEYS, LINK_PREFIX)
 from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
     POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
-from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
-from arm_kinematics.dynamics.rigid_body import load_true_inertials, TRUTH_PREFIX
+from arm_kinematics.dynamics.plants import MODEL_PARAMETER, PLANTS
 from arm_kinematics.dynamics.simulation import (
-    ArmSimulation, CommandError, load_plant_model, MODEL_PARAMETER, Noise, PHYSICS_RATE_HZ,
-    PLANT_MODELS, PublishFaults, Sample)
+    ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
@@ -106,24 +104,7 @@ LIMITS = {
 }
 NON_NEGATIVE = ('noise_position', 'noise_velocity', 'noise_effort', 'fault_freeze_duration',
                 'fault_latency')
-MODEL_DESCRIPTION = 'the plant: ' + ' or '.join(PLANT_MODELS)
-INERTIAL_DESCRIPTIONS = {
-    **{TRUTH_PREFIX + LINK_PREFIX + key: f'rigid_body: true {key} per moving link '
-       '(joint order)' + (' [kg]' if key == 'mass' else ' [m], link frame' if key.startswith(
-           'com') else ' [kg m^2], about the COM') for key in LINK_KEYS},
-    **{TRUTH_PREFIX + JOINT_PREFIX + key: f'rigid_body: true {key} per joint '
-       + {'armature': '(rotor inertia through the gearbox) [kg m^2]',
-          'damping': '(viscous friction) [N m s/rad]',
-          'friction': '(Coulomb friction) [N m]'}[key] for key in JOINT_KEYS},
-}
-DYNAMICS_DESCRIPTIONS = {
-    'dynamics.inertia': 'per_joint: true inertia I per joint [kg m^2]',
-    'dynamics.damping': 'per_joint: true viscous friction B per joint [N m s/rad]',
-    'dynamics.gravity_cos': 'per_joint: true holding torque gc per joint, G = gc cos q + gs sin '
-                            'q [N m] (negative for a level link)',
-    'dynamics.gravity_sin': 'per_joint: true holding torque gs per joint [N m]',
-    'dynamics.coulomb': 'per_joint: true Coulomb friction Fc per joint [N m]',
-}
+MODEL_DESCRIPTION = 'the plant: ' + ' or '.join(PLANTS.names)
 
 
 class MockHardware(Node):
@@ -136,7 +117,7 @@ class MockHardware(Node):
     def __init__(self, **node_options) -> None:
         super().__init__(self.NODE_NAME, **node_options)
         self.arm = declare_arm_parameters(self)
-        self.model, self.dynamics, self.inertials = self.declare_truth()
+        self.model, self.truths = self.declare_truth()
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         # Checked before declaring: start-up values (-p, --params-file) pass the same checks as
         # run-time ones (a refused one ends the node with exit 1, naming it).
@@ -173,25 +154,21 @@ class MockHardware(Node):
             + (f'sim time x {p["real_time_factor"]:g} ({CLOCK_TOPIC})' if self.sim_time
                else 'real time'))
 
-    def declare_truth(self) -> tuple[str, ArmDynamics, ArmInertials]:
+    def declare_truth(self) -> tuple[str, dict[str, Any]]:
         """
         Declare the true dynamics as read-only parameters (defaults from the packaged file).
 
-        Returns the plant model and both plants' parameters; ConfigError names a bad one.
+        Returns the plant model (as PLANTS spells it) and every plant's truth, by its keyword
+        (``dynamics``, ``inertials``); ConfigError names a bad one.
         """
-        model = declare_parameter(self, MODEL_PARAMETER, load_plant_model(), MODEL_DESCRIPTION,
-                                  read_only=True)
-        if model not in PLANT_MODELS:
-            raise ConfigError(f'{MODEL_PARAMETER} must be one of {", ".join(PLANT_MODELS)}, '
-                              f'got {model!r}')
-        values = {name: declare_parameter(self, name, default, DYNAMICS_DESCRIPTIONS[name],
-                                          read_only=True)
-                  for name, default in load_dynamics().to_parameters().items()}
-        inertial = {name: declare_parameter(self, name, default, INERTIAL_DESCRIPTIONS[name],
-                                            read_only=True)
-                    for name, default in load_true_inertials().to_parameters(TRUTH_PREFIX).items()}
-        return (model, ArmDynamics.from_parameters(values),
-                ArmInertials.from_parameters(inertial, TRUTH_PREFIX, self.arm.joint_names))
+        model = PLANTS.get(declare_parameter(self, MODEL_PARAMETER, load_plant_model(),
+                                             MODEL_DESCRIPTION, read_only=True)).name
+        truths = {}
+        for kind in PLANTS:
+            values = {name: declare_parameter(self, name, default, text, read_only=True)
+                      for name, (default, text) in kind.parameters().items()}
+            truths[kind.truth] = kind.from_parameters(values, self.arm)
+        return model, truths
 
     def make_simulation(self, p: dict[str, Any]) -> ArmSimulation:
         """Build the simulation from the start-up parameters; ConfigError names a bad one."""
@@ -199,9 +176,9 @@ class MockHardware(Node):
             raise ConfigError(f'publish_rate must be > 0 and <= physics_rate '
                               f'({p["physics_rate"]} Hz), got {p["publish_rate"]}')
         try:
-            return ArmSimulation(self.arm, self.dynamics, p['physics_rate'],
-                                 p['initial_positions'], Noise(), p['seed'], model=self.model,
-                                 inertials=self.inertials)
+            return ArmSimulation(self.arm, physics_rate=p['physics_rate'],
+                                 initial_positions=p['initial_positions'], noise=Noise(),
+                                 seed=p['seed'], model=self.model, **self.truths)
         except ValueError as error:     # CommandError included: initial positions
             raise ConfigError(str(error)) from None
 
