@@ -23,7 +23,7 @@ ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'diagnostic_msg
                 'rosgraph_msgs', 'action_msgs', 'visualization_msgs', 'ament_index_python',
                 'arm_kinematics_interfaces', 'launch', 'launch_ros'}
 # Imports with no rosdep key at all; the README says how a ROS install gets them (pip).
-NO_KEY = {'viser', 'yourdfpy'}
+NO_KEY = {'viser', 'yourdfpy', 'ruckig', 'toppra'}
 
 
 def third_party_imports() -> dict:

@@ -27,9 +27,10 @@ from arm_kinematics.core.inertials import nominal_inertials
 from arm_kinematics.core.kinematics import ik, IKResult, IKSolution, TOOL_DOWN_PITCH
 from arm_kinematics.dynamics.rigid_body import build_model
 from arm_kinematics.motion.status import from_ik, MotionStatus
-import coal
 import numpy as np
 import pinocchio as pin
+# coal (formerly hpp-fcl) comes with Pinocchio, which names it: no dependency of its own.
+from pinocchio import coal
 
 
 class Contact(NamedTuple):
@@ -110,8 +111,6 @@ class CollisionModel:
             self.geometry.addCollisionPair(pin.CollisionPair(i, j))
             self.pairs.append((names[i], names[j]))
         self.geometry_data = pin.GeometryData(self.geometry)
-        for request in self.geometry_data.collisionRequests:
-            request.enable_contact = True     # penetration depth, for the signed distance
 
     def distances(self, q: Sequence[float]) -> np.ndarray:
         """Return the signed distance of every checked pair (len(pairs),) [m] at q."""
@@ -120,21 +119,16 @@ class CollisionModel:
         return np.array([r.min_distance for r in self.geometry_data.distanceResults])
 
     def closest(self, q: Sequence[float]) -> Contact:
-        """Return the checked pair nearest to touching (most overlapping) at q."""
-        distances = self.distances(q)
-        index = int(np.argmin(distances))
-        return Contact(*self.pairs[index], float(distances[index]))
+        """Return the checked pair nearest to touching (the most overlapping one) at q."""
+        index = pin.computeDistances(self.model, self.data, self.geometry, self.geometry_data,
+                                     np.asarray(q, dtype=float))
+        return Contact(*self.pairs[index],
+                       float(self.geometry_data.distanceResults[index].min_distance))
 
     def collides(self, q: Sequence[float]) -> Optional[Contact]:
-        """Return the first colliding pair at q, or None when q is free (the fast check)."""
-        if not pin.computeCollisions(self.model, self.data, self.geometry, self.geometry_data,
-                                     np.asarray(q, dtype=float), True):
-            return None
-        for index, result in enumerate(self.geometry_data.collisionResults):
-            if result.isCollision():
-                depth = result.getContact(0).penetration_depth if result.numContacts() else 0.0
-                return Contact(*self.pairs[index], -abs(float(depth)))
-        return None   # pragma: no cover - computeCollisions said some pair collides
+        """Return the most overlapping pair at q, or None when q is free."""
+        contact = self.closest(q)
+        return contact if contact.colliding else None
 
 
 class FreeIKResult(NamedTuple):

@@ -1,0 +1,91 @@
+"""
+PTP: a joint-space move from rest to rest, every joint starting and stopping together.
+
+It is time-optimal under the velocity and acceleration limits (and the jerk limits when set),
+planned with Ruckig (Berscheid and Kröger, "Jerk-limited real-time trajectory generation with
+arbitrary target states", RSS 2021). Ruckig gives each joint a profile of at most seven phases
+of constant jerk (with unlimited jerk: constant acceleration, accelerate-cruise-decelerate),
+the slowest joint's duration for all (``Synchronization.Time``): the slowest joint keeps some
+limit active at every instant, the others are stretched to finish with it.
+
+Ruckig knows no torques: the planner (:mod:`~arm_kinematics.motion.planner`) checks the effort
+afterwards on the rigid-body model and plans again with lower acceleration limits where the
+motion needs more.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from arm_kinematics.motion.trajectory import MotionLimits
+import numpy as np
+import ruckig
+
+JOINTS = 5
+
+
+class RuckigTrajectory:
+    """
+    A Ruckig trajectory evaluated in closed form on whole time grids.
+
+    Per joint, phase k of the profile starts at ``starts[j, k]`` [s] with position ``p``,
+    velocity ``v``, acceleration ``a`` and constant jerk ``jerk`` (8 boundaries: the last one
+    the end state, held afterwards).
+    """
+
+    def __init__(self, trajectory: ruckig.Trajectory, q_start: np.ndarray) -> None:
+        self.duration = float(trajectory.duration)
+        profiles = trajectory.profiles[0]
+        for profile in profiles:
+            if profile.brake.duration > 0.0 or profile.accel.duration > 0.0:
+                raise ValueError('PTP trajectories start at rest (no brake profile)')
+        self.starts = np.array([np.concatenate(([0.0], np.cumsum(p.t))) for p in profiles])
+        self.p = np.array([p.p for p in profiles])
+        self.v = np.array([p.v for p in profiles])
+        self.a = np.array([p.a for p in profiles])
+        self.jerk = np.array([list(p.j) + [0.0] for p in profiles])
+        self.q_start = q_start
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return q, qd, qdd (N, 5) at times (N,) [s]."""
+        times = np.clip(np.asarray(times, dtype=float), 0.0, self.duration)
+        # Phase of each (time, joint): how many of the joint's phase starts lie at or before it.
+        phase = np.minimum((times[:, None, None] >= self.starts[None, :, 1:]).sum(axis=2), 7)
+        joint = np.broadcast_to(np.arange(JOINTS), phase.shape)
+        tau = times[:, None] - self.starts[joint, phase]
+        p, v, j = self.p[joint, phase], self.v[joint, phase], self.jerk[joint, phase]
+        a = np.where(phase == 7, 0.0, self.a[joint, phase])
+        q = p + tau * (v + tau * (a / 2.0 + tau * j / 6.0))
+        qd = v + tau * (a + tau * j / 2.0)
+        return q, qd, a + tau * j
+
+
+class PtpPlanner:
+    """Ruckig, set up once for the arm's five joints (offline: no control cycle)."""
+
+    def __init__(self) -> None:
+        self._ruckig = ruckig.Ruckig(JOINTS)
+        self._input = ruckig.InputParameter(JOINTS)
+        self._output = ruckig.Trajectory(JOINTS)
+
+    def plan(self, q_start: Sequence[float], q_goal: Sequence[float],
+             limits: MotionLimits) -> RuckigTrajectory:
+        """
+        Return the time-optimal synchronised trajectory from q_start to q_goal (5,) [rad].
+
+        Both ends at rest. ``limits``' velocity, acceleration and jerk are the bounds (already
+        with the planning margin). ValueError if Ruckig refuses the input.
+        """
+        start, goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+        motion = self._input
+        motion.current_position, motion.target_position = start.tolist(), goal.tolist()
+        motion.current_velocity = motion.current_acceleration = [0.0] * JOINTS
+        motion.target_velocity = motion.target_acceleration = [0.0] * JOINTS
+        motion.max_velocity = limits.velocity.tolist()
+        motion.max_acceleration = limits.acceleration.tolist()
+        motion.max_jerk = ([float('inf')] * JOINTS if limits.jerk is None
+                           else limits.jerk.tolist())
+        result = self._ruckig.calculate(motion, self._output)
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            raise ValueError(f'ruckig refused the motion: {result}')
+        return RuckigTrajectory(self._output, start)
