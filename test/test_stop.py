@@ -3,7 +3,9 @@ Every node stops cleanly under load: SIGINT and SIGTERM, exit 0, no traceback, p
 
 A few tries per node and signal on every run, gone within DEADLINE_S: what this guards against
 is a node that hangs or dies with a traceback (both seen before run_node's one shutdown path).
-``make soak`` runs 100 per node and signal against the 1 s goal (test/soak_load.py).
+Then what a terminal's Ctrl-C does (test/terminal_stop.py): SIGINT to a whole process group,
+often twice, to ``arm-kinematics up`` and to each node's console script, running under load or
+still loading its modules. ``make soak`` runs 100 of each against the 1 s goals.
 """
 
 import signal
@@ -18,6 +20,7 @@ import pytest
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 import soak_load
+import terminal_stop
 
 # Real nodes over DDS (make test-fast skips them).
 pytestmark = pytest.mark.ros
@@ -31,6 +34,32 @@ DEADLINE_S = 3.0
 def test_a_node_under_load_stops_cleanly(ros, executable, signum):
     trials = (soak_load.stop_trial(ros, executable, signum, DEADLINE_S) for _ in range(TRIES))
     problems = [p for p in trials if p]
+    assert not problems, problems
+
+
+# A group SIGINT's stop on a busy 2-core machine, up's four nodes at once (idle: under 1 s).
+GROUP_DEADLINE_S = 5.0
+
+
+@pytest.mark.parametrize('second_after, stream', [(None, False), (0.1, False), (0.4, True)],
+                         ids=['once', 'twice-0.1s', 'twice-0.4s-joint-state-stream'])
+def test_up_stops_cleanly_on_a_terminal_ctrl_c(ros, second_after, stream):
+    trial = terminal_stop.up_trial(ros, second_after, stream, GROUP_DEADLINE_S)
+    assert trial.problem is None, trial.problem
+
+
+@pytest.mark.parametrize('executable', soak_load.STOP_NODES)
+def test_a_node_under_load_survives_two_group_sigints(ros, executable):
+    trials = [terminal_stop.node_trial(ros, executable, after, GROUP_DEADLINE_S)
+              for after in (0.05, 0.5)]
+    problems = [t.problem for t in trials if t.problem]
+    assert not problems, problems
+
+
+@pytest.mark.parametrize('executable', soak_load.STOP_NODES)
+def test_a_node_signalled_while_its_modules_load_exits_0(executable):
+    trials = [terminal_stop.early_trial(executable, after) for after in (None, 0.1)]
+    problems = [t.problem for t in trials if t.problem]
     assert not problems, problems
 
 

@@ -22,6 +22,9 @@ _PR_SET_PDEATHSIG = 1
 
 def _die_with_parent() -> None:   # runs in the child between fork and exec
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    # A parent that is stopping ignores its stop signals (ros.stopping); exec would pass that on.
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_DFL)
 
 
 def node_executable(name: str, package: str = 'arm_kinematics') -> pathlib.Path:

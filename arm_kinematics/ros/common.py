@@ -244,6 +244,8 @@ def finish_work(executor, node: Node) -> None:
     if finish is None or not executor.context.ok():
         return
     finished = finish()
+    if finished():
+        return       # nothing was in progress, so no answer is on its way: no linger either
     deadline = time.monotonic() + FINISH_TIMEOUT_S
     while not finished() and time.monotonic() < deadline and executor.context.ok():
         executor.spin_once(timeout_sec=SPIN_STEP_S)

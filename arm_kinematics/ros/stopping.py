@@ -71,6 +71,8 @@ def node_entry(name: str) -> Callable[[], int]:
     """
     def main() -> int:
         install()
+        if requested():
+            return 0     # a signal before the handlers were even needed: nothing to stop
         return importlib.import_module(f'{NODES_PACKAGE}.{name}').main()
     main.__name__ = main.__qualname__ = name
     main.__doc__ = f'Entry point of ``{name}``: stop signals handled, then {name}.main().'
