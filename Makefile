@@ -6,15 +6,35 @@ SHELL := /bin/bash
 ENV := export ARM_KINEMATICS_REPO='$(CURDIR)' && . '$(CURDIR)/tools/env.sh'
 PYTEST_ARGS ?=
 
-.PHONY: setup test test-fast demo bench soak lint clean distclean
+.PHONY: setup test test-load test-fast demo bench soak lint clean distclean
 
 setup:
 	@$(ENV) && tools/bootstrap.sh
 
-# pytest's exit code 5 (no test collected) is a failure like any other non-zero code.
+# Two pytest runs, one command: the tests in parallel on TEST_WORKERS pytest-xdist workers (each
+# on a ROS domain of its own: test/conftest.py), then the `serial` ones alone (load, stop,
+# confinement, browser: they time things or watch the network). Fails when either fails.
+# pytest's exit code 5 (no test collected) is a failure like any other non-zero code: in either
+# run when PYTEST_ARGS is empty, else (e.g. -k picking tests of one run) when both collect none.
+TEST_WORKERS ?= 4
 test: setup
-	@$(ENV) && rc=0 && python -m pytest test $(PYTEST_ARGS) || rc=$$?; \
-	  if [ $$rc -eq 5 ]; then echo 'make test: pytest ran no tests' >&2; fi; exit $$rc
+	@$(ENV) && parallel=0 && serial=0 && \
+	  { python -m pytest test --part parallel -n $(TEST_WORKERS) $(PYTEST_ARGS) || parallel=$$?; } && \
+	  { python -m pytest test --part serial $(PYTEST_ARGS) || serial=$$?; } && \
+	  rc=0 && for code in $$parallel $$serial; do \
+	    if [ $$code -ne 0 ] && [ $$code -ne 5 ]; then rc=$$code; break; fi; done && \
+	  if [ $$rc -eq 0 ] && { [ $$parallel -eq 5 ] && [ $$serial -eq 5 ] || \
+	      { [ -z '$(strip $(PYTEST_ARGS))' ] && [ $$((parallel + serial)) -ne 0 ]; }; }; then \
+	    echo 'make test: pytest ran no tests (in the parallel or the serial run)' >&2; rc=5; fi && \
+	  exit $$rc
+
+# make test with two busy loops beside it (each a shell spinning on one core, killed at the
+# end): the suite must hold under load (both cores of a 2-core machine taken).
+test-load: setup
+	@$(ENV) && busy() { while :; do :; done; }; busy & one=$$!; busy & two=$$!; \
+	  trap 'kill $$one $$two 2> /dev/null || true' EXIT; \
+	  echo "make test-load: busy loops $$one and $$two running beside the suite" >&2; \
+	  $(MAKE) --no-print-directory test
 
 # The pure core only (no DDS, nothing slow): about half a minute.
 test-fast: setup
