@@ -358,11 +358,19 @@ def test_an_unreachable_target_shows_the_reason_and_commands_nothing(system):
     assert system.wait_for_text(f'not reachable {target}: OUT_OF_REACH'), system.page.text()
     move = system.page.button('Move')
     assert system.page.evaluate(f'{move}.disabled')
-    sent, where = len(system.commands), system.tool_position()
+    sent = len(system.commands)
     system.page.click(*system.page.centre_of(move))
-    system.ros.spin_for(1.0)
-    assert len(system.commands) == sent, 'a command was sent for an unreachable target'
-    assert np.linalg.norm(system.tool_position() - where) < 1e-6
+    # Then a reachable target and Move: the view's one publisher sends in order, so once this
+    # command is in, one for the unreachable target would be in too.
+    target = system.set_target(REACHABLE)
+    assert system.wait_for_text(f'reachable {target}'), system.page.text()
+    assert system.ros.spin_until(lambda: not system.page.evaluate(f'{move}.disabled'))
+    system.page.click(*system.page.centre_of(move))
+    assert system.ros.spin_until(lambda: len(system.commands) > sent, 3 * DEADLINE_S)
+    assert system.ros.spin_until(lambda: system.pose and np.linalg.norm(
+        system.tool_position() - REACHABLE) < ARRIVED_M, 3 * DEADLINE_S)
+    assert len(system.commands) == sent + 1, 'a command was sent for an unreachable target'
+    np.testing.assert_allclose(fk_position(system.commands[-1].data, ARM), REACHABLE, atol=1e-6)
 
 
 def test_joint_states_that_stop_are_shown_as_stale(system):

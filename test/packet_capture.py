@@ -16,8 +16,29 @@ import soak_load
 # What DDS can put on a wire: UDP (RTPS and its discovery), IGMP (multicast group joins) and
 # any IPv4/IPv6 multicast (Chromium's IPv6 probe, outside a namespace, sent a neighbour
 # solicitation: IPv6 multicast). TCP is not among them: Fast DDS's transports here are UDPv4
-# and shared memory (TCP needs an XML profile the project never sets).
+# and shared memory (TCP needs an XML profile the project never sets). Any program sends such
+# packets (a DNS lookup is UDP): this filter only gives the figures, OURS_FILTER is asserted.
 DDS_FILTER = 'udp or igmp or ip multicast or ip6 multicast'
+# RTPS ports (the DDS-RTPS spec's well-known ports, as Fast DDS uses them): domain d owns
+# 7400 + 250 d upwards, its multicast and unicast discovery and user ports for every
+# participant (+0, +1, +10 + 2 p, +11 + 2 p) within the 250 of its block.
+RTPS_PORT_BASE, RTPS_DOMAIN_GAIN = 7400, 250
+# Chromium's IPv6 reachability probe connects a UDP socket to this address (port 80).
+CHROMIUM_PROBE = '2001:4860:4860::8888'
+
+
+def ours_filter(domain_id: int) -> str:
+    """
+    Return the filter of what a test on ``domain_id`` could have sent (asserted on).
+
+    UDP from or to the domain's RTPS ports (DDS of this run, any transport kind), and anything
+    to Chromium's probe address but DNS. Not the host's other traffic: another program's DNS
+    lookups, its multicast or its DDS on another domain. Left out as well, since any program
+    causes them: IGMP joins and IPv6 neighbour solicitations (which name no port or program).
+    """
+    low = RTPS_PORT_BASE + RTPS_DOMAIN_GAIN * domain_id
+    return (f'(udp portrange {low}-{low + RTPS_DOMAIN_GAIN - 1}) or '
+            f'(ip6 dst host {CHROMIUM_PROBE} and not port 53)')
 
 
 def host_interfaces() -> tuple[list[str], list[str]]:

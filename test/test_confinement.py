@@ -2,11 +2,12 @@
 Confinement: with the project's environment DDS stays on this machine; across hosts it works.
 
 Captures (test/packet_capture.py) run tcpdump on every host interface that is up, except
-loopback (an interface that is down carries nothing), outbound only (``-Q out``), and count two
-things: every packet, for the figures, and those DDS could have sent, which must be zero: UDP
-(RTPS and its discovery), IGMP (multicast group joins) and any IPv4/IPv6 multicast. TCP is not
-among them: Fast DDS's transports here are UDPv4 and shared memory (TCP needs an XML profile
-the project never sets).
+loopback (an interface that is down carries nothing), outbound only (``-Q out``), and count
+three things: every packet and those of a kind DDS sends (UDP, IGMP, multicast: any program's,
+a DNS lookup too), for the figures, and those this test could have caused, which must be zero:
+UDP on the RTPS ports of the test's ROS domain (packet_capture.ours_filter). TCP is not among
+them: Fast DDS's transports here are UDPv4 and shared memory (TCP needs an XML profile the
+project never sets).
 
 * One host: fk_node and ik_node as processes, this process as probe (a joint_states
   publisher, an ee_pose subscriber, a compute_fk call) and the CLI through the venv's
@@ -21,8 +22,9 @@ the project never sets).
   A capture on the veth must see RTPS (the traffic did cross there, and the filter sees it),
   the host's interfaces nothing. The namespaces are deleted at the end, pass or fail.
 
-Skipped, with the reason, where tcpdump is missing (CI installs it), and for the two hosts
-where this is not root or ``ip netns`` fails.
+Skipped, with the reason, where tcpdump is missing (CI installs it) or this is not root (a
+capture on the host's interfaces needs CAP_NET_RAW there, which no user namespace gives), and
+for the two hosts where ``ip netns`` fails.
 """
 
 import json
@@ -39,7 +41,7 @@ from arm_kinematics.ros.session import RosSession
 from arm_kinematics_interfaces.srv import ComputeFK
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-from packet_capture import Capture, DDS_FILTER, host_interfaces
+from packet_capture import Capture, DDS_FILTER, host_interfaces, ours_filter
 import pytest
 from ros_harness import DEADLINE_S, INSTALL_LIB, REPO
 from sensor_msgs.msg import JointState
@@ -71,7 +73,8 @@ def tcpdump():
     if shutil.which('tcpdump') is None:
         pytest.skip('tcpdump is not installed (CI installs it: apt-get install tcpdump)')
     if os.geteuid() != 0:
-        pytest.skip('capturing packets needs root (CAP_NET_RAW); this is not root')
+        pytest.skip("capturing on the host's interfaces needs root (CAP_NET_RAW there; a "
+                    'user namespace gives it only inside); this is not root')
 
 
 def cli_command():
@@ -120,11 +123,13 @@ def test_nothing_leaves_the_machine_with_the_projects_environment(tcpdump, child
     assert call.returncode == 0, call.stderr
     answer = json.loads(call.stdout)
     np.testing.assert_allclose(fk_position(answer['positions'], ARM), TARGET, atol=1e-9)
-    left = {i: capture.packets(i, DDS_FILTER) for i in up}
+    left = {i: capture.packets(i, ours_filter(int(os.environ['ROS_DOMAIN_ID']))) for i in up}
+    kind = sum(len(capture.packets(i, DDS_FILTER)) for i in up)
     every = {i: len(capture.packets(i)) for i in up}
     show(capsys, f'[confinement] one host, outbound on {", ".join(up) or "no interface"} '
-         f'(down, so carrying nothing: {", ".join(down) or "none"}): DDS-kind packets '
-         f'{sum(map(len, left.values()))}, packets of any kind {sum(every.values())}')
+         f'(down, so carrying nothing: {", ".join(down) or "none"}): DDS packets of domain '
+         f'{os.environ["ROS_DOMAIN_ID"]} {sum(map(len, left.values()))}; the host\'s of DDS '
+         f'kind {kind}, of any kind {sum(every.values())}')
     assert all(not packets for packets in left.values()), left
 
 
@@ -237,11 +242,12 @@ def test_two_hosts_in_namespaces_pose_and_ik_answer_cross_the_veth_only(
     np.testing.assert_allclose(fk_position(answer['positions'], ARM), TARGET, atol=1e-9)
     rtps = veth.packets(f'{arm}v', RTPS_FILTER)
     sources = sorted({line.split()[2].rsplit('.', 1)[0] for line in rtps})
-    left = {i: host.packets(i, DDS_FILTER) for i in up}
+    left = {i: host.packets(i, ours_filter(int(os.environ['ROS_DOMAIN_ID']))) for i in up}
     position = ', '.join(f'{poses[0]["position"][k]:.6f}' for k in 'xyz')
     show(capsys, f'[confinement] two hosts ({discovery}): pose ({position}) m and IK '
          f'answer {answer["status"]} crossed; RTPS packets on the veth {len(rtps)} from '
-         f'{", ".join(sources)}; DDS-kind packets out of the host on {", ".join(up)}: '
+         f'{", ".join(sources)}; DDS packets of the domain out of the host on '
+         f'{", ".join(up)}: '
          f'{sum(map(len, left.values()))}')
     assert ARM_ADDRESS in sources and NODES_ADDRESS in sources
     assert all(not packets for packets in left.values()), left
