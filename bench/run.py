@@ -11,7 +11,8 @@ import pathlib
 import sys
 
 BENCH_DIR = pathlib.Path(__file__).resolve().parent
-MODULES = ('kinematics_bench', 'nodes_bench', 'mock_bench', 'sysid_bench', 'view_bench')
+MODULES = ('kinematics_bench', 'nodes_bench', 'mock_bench', 'sysid_bench', 'view_bench',
+           'pace_bench', 'motion_bench')
 
 
 def main() -> None:

@@ -45,10 +45,13 @@ def test_a_frozen_mock_is_diagnosed_and_poses_resume_by_themselves(ros):
     assert ros.spin_until(lambda: level() == DiagnosticStatus.WARN, timeout=1.5)
     assert 'joint_states stale' in reports[-1].status[0].message
     frozen = len(poses)
-    ros.spin_for(0.5)
-    assert len(poses) == frozen                       # no pose for input that is not there
     assert ros.spin_until(lambda: level() == DiagnosticStatus.OK, timeout=5.0)
     assert ros.spin_until(lambda: len(poses) > frozen + 20)
+    # No pose for input that is not there: none repeated (stamps strictly increasing) and
+    # none made up in the freeze (the 2 s of it stay a gap between the poses' stamps).
+    stamps = np.array([stamp_ns(pose) for pose in poses])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.diff(stamps).max() >= 1.5 * 10**9
     assert fk.input_monitor.refused_count == 0
 
 

@@ -2,7 +2,6 @@
 
 import math
 import os
-import time
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import (
@@ -15,6 +14,7 @@ from arm_kinematics_interfaces.srv import SolveIK, SolvePoseIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
 import pytest
+from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from ros_harness import DEADLINE_S
 from sensor_msgs.msg import JointState
@@ -25,6 +25,7 @@ pytestmark = pytest.mark.ros
 
 ARM = default_config()
 NAMES = list(ARM.joint_names)
+CALLS = 1000                 # sequential calls of the pile-up test (make soak's go on longer)
 Response = SolveIK.Response
 
 
@@ -234,13 +235,16 @@ def test_a_bug_after_the_solution_answers_internal_error_without_it(ros, monkeyp
 def test_clicked_point_commands_the_arm_only_when_asked(ros):
     node = ros.add_node(IKNode)
     commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
+    logs = ros.collect(Log, '/rosout', 100)
     clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
     ros.wait_for_subscribers(clicks)
     ros.wait_for_subscribers(node.command_publisher)
     click = PointStamped(point=Point(x=0.25, y=0.05, z=0.05))
     click.header.frame_id = 'base_link'
     clicks.publish(click)
-    ros.spin_for(0.3)
+    # An unreachable click after it: once its warning is in, the first click was handled.
+    clicks.publish(PointStamped(header=click.header, point=Point(x=5.0, y=0.0, z=0.0)))
+    assert ros.spin_until(lambda: any('clicked point: OUT_OF_REACH' in log.msg for log in logs))
     assert commands == []                      # command_on_click is false by default
     node.set_parameters([Parameter('command_on_click', value=True)])
     clicks.publish(click)
@@ -259,18 +263,27 @@ def test_clicked_point_commands_the_arm_only_when_asked(ros):
     assert not result.successful                # geometry is read-only
 
 
-def test_calls_stay_fast_over_thousands_of_calls(ros):
-    """Sequential calls on one executor do not slow down (no done-callback pile-up)."""
+def test_thousands_of_calls_leave_nothing_behind(ros):
+    """
+    Sequential calls on one executor pile nothing up: no pending request, task or callback.
+
+    What a pile-up would cost, the time per call after thousands of calls against the first
+    ones, is a figure of make bench (bench/pace_bench.py), not an assert.
+    """
     ros.add_node(IKNode)
     client = ros.node.create_client(SolveIK, 'solve_ik')
     message = request(0.25, 0.0, 0.05)
-    durations = []
-    for _ in range(3000):
-        start = time.perf_counter()
-        ros.call(client, message)
-        durations.append(time.perf_counter() - start)
-    first, last = np.median(durations[:1000]), np.median(durations[-1000:])
-    assert last < 3 * first, f'median per call grew from {first * 1e3:.3f} to {last * 1e3:.3f} ms'
+
+    def held():
+        return (len(client._pending_requests), len(ros.executor._tasks))
+
+    answers = [ros.call(client, message).success for _ in range(10)]
+    after_ten = held()
+    answers += [ros.call(client, message).success for _ in range(CALLS)]
+    assert all(answers) and len(answers) == CALLS + 10
+    # The latest answered request and the executor's last two tasks linger until the next
+    # call: a steady few, the same after ten calls as after a thousand more.
+    assert held() == after_ten and sum(after_ten) <= 4, (after_ten, held())
 
 
 @pytest.mark.parametrize('executor', ['events', 'single'])

@@ -164,7 +164,9 @@ def test_branch_labels_mean_what_they_say():
     """FRONT faces the target; UP puts the elbow above the shoulder-wrist line."""
     targets, _ = reachable_targets(TOOL_DOWN_PITCH, 500, seed=7)
     for target in targets:
-        for solution in ik(target, ARM).solutions:
+        solutions = ik(target, ARM).solutions
+        assert solutions                            # reachable: the loop below is not empty
+        for solution in solutions:
             q0, q1, q2, q3, _ = solution.q
             reach = target[0] * math.cos(q0) + target[1] * math.sin(q0)
             front = solution.branch in (Branch.FRONT_UP, Branch.FRONT_DOWN)
@@ -205,7 +207,9 @@ def test_nearly_folded_or_stretched_elbows_stay_exact(elbow):
         q[2] = elbow
         q[3] = TOOL_DOWN_PITCH - q[1] - q[2]
         target = fk_position(q, ARM)
-        for solution in ik(target, ARM, roll=q[4]).solutions:
+        solutions = ik(target, ARM, roll=q[4]).solutions
+        assert solutions, target                    # made by FK: reachable, never empty
+        for solution in solutions:
             np.testing.assert_allclose(fk_position(solution.q, ARM), target, rtol=0,
                                        atol=POSITION_TOL)
 
@@ -259,6 +263,7 @@ def test_angles_are_moved_by_whole_turns_into_the_limits():
     shifted = ARM.replace(lower=(0.0,) * 5, upper=(2 * math.pi,) * 5)
     for q in random_joints(200, seed=8):
         result = ik(fk_position(q, ARM), shifted, pitch=q[1] + q[2] + q[3], roll=q[4])
+        assert result.ok and result.solutions, result.message   # limits of a whole turn: all in
         for solution in result.solutions:
             assert np.all(solution.q >= 0.0) and np.all(solution.q <= 2 * math.pi)
             np.testing.assert_allclose(fk_position(solution.q, ARM), fk_position(q, ARM),

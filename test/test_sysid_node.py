@@ -258,7 +258,14 @@ def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_publis
                 and log.level == Log.WARN and 'window not fitted: too few samples' in log.msg]
 
     assert ros.spin_until(lambda: warnings())
-    ros.spin_for(1.0)                 # 20 periods: one warning, no estimates
+    fits = []                         # the window fits handed to the worker since
+
+    def twenty_fits_done():
+        if node.pending is not None and (not fits or node.pending is not fits[-1]):
+            fits.append(node.pending)
+        return len(fits) >= 20 and all(fit.done() for fit in fits)
+
+    assert ros.spin_until(twenty_fits_done)    # 20 periods: one warning, no estimates
     assert len(warnings()) == 1 and not estimates
     assert len(node.window) == 20
 
