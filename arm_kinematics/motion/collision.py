@@ -18,6 +18,7 @@ refuses with :attr:`~arm_kinematics.motion.status.MotionStatus.COLLISION`, namin
 from __future__ import annotations
 
 import itertools
+import math
 from typing import NamedTuple, Optional, Sequence
 
 from arm_kinematics.core.collision_geometry import (
@@ -25,6 +26,7 @@ from arm_kinematics.core.collision_geometry import (
 from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.inertials import nominal_inertials
 from arm_kinematics.core.kinematics import ik, IKResult, IKSolution, TOOL_DOWN_PITCH
+from arm_kinematics.core.urdf import joint_origins
 from arm_kinematics.dynamics.rigid_body import build_model
 from arm_kinematics.motion.status import from_ik, MotionStatus
 import numpy as np
@@ -111,6 +113,11 @@ class CollisionModel:
             self.geometry.addCollisionPair(pin.CollisionPair(i, j))
             self.pairs.append((names[i], names[j]))
         self.geometry_data = pin.GeometryData(self.geometry)
+        # How far (5,) [m] any point of the arm can be from each joint's axis: a bound on the
+        # motion of every body point, |dp| <= sum_i sweep_radii[i] |dq_i|.
+        lengths = [math.hypot(*xyz) for xyz, _ in joint_origins(arm)[1:]] + [0.0]
+        padding = max(collision.base_radius, *collision.link_radius)
+        self.sweep_radii = np.array([sum(lengths[i:]) + padding for i in range(len(lengths))])
 
     def distances(self, q: Sequence[float]) -> np.ndarray:
         """Return the signed distance of every checked pair (len(pairs),) [m] at q."""

@@ -35,7 +35,7 @@ from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.kinematics import Branch, fk_position, ik_batch, IKStatus, TWO_PI
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.motion.collision import CollisionModel, Contact
-from arm_kinematics.motion.trajectory import first_collision, MotionLimits, sweep_radii
+from arm_kinematics.motion.trajectory import first_collision, MotionLimits
 import numpy as np
 import toppra
 import toppra.algorithm
@@ -47,8 +47,9 @@ LINE_STEP_M = 0.001
 ANGLE_STEP_RAD = 0.005
 MIN_INTERVALS = 20
 # TOPP-RA's grid: one point per this much of the line [m] (or per ANGLE_STEP_RAD * 5), at
-# least MIN_GRID intervals.
-GRID_STEP_M = 0.003
+# least MIN_GRID intervals. Its limits hold at the grid points; between them the check after
+# planning (and, if need be, a replan with lower limits) keeps them.
+GRID_STEP_M = 0.006
 MIN_GRID = 20
 # Step of the central differences of q(s) (s in [0, 1]) [1].
 DERIVATIVE_STEP = 1e-5
@@ -139,13 +140,15 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
         # Keep the three points inside [0, 1]: shift the stencil at the ends (one-sided there).
         middle = np.clip(s, h, 1.0 - h)
         n = len(s)
-        q = self.positions(np.concatenate((middle - h, middle, middle + h, s)))
-        below, centre, above, exact = q[:n], q[n:2 * n], q[2 * n:3 * n], q[3 * n:]
+        ends = np.flatnonzero(s != middle)
+        q = self.positions(np.concatenate((middle - h, middle, middle + h, s[ends])))
+        below, centre, above = q[:n], q[n:2 * n], q[2 * n:3 * n]
         first = (above - below) / (2.0 * h)
         second = (above - 2.0 * centre + below) / (h * h)
-        # At the ends the stencil is centred h away: move q' back along q''.
-        first += second * (s - middle)[:, None]
-        return exact, first, second
+        # At the ends the stencil is centred h away: q there exactly, q' moved back along q''.
+        centre[ends] = q[3 * n:]
+        first[ends] += second[ends] * (s[ends] - middle[ends])[:, None]
+        return centre, first, second
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
         """Return q(s), q'(s) or q''(s) (toppra's interface), cached per grid."""
@@ -199,8 +202,7 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
                                                  'past its limit', status=IKStatus.JOINT_LIMITS))
         end = min([first_bad, *(int(r.fraction * (len(s) - 1)) + 1 for r in found)])
         if collision is not None and end > 0:
-            index, contact, _ = first_collision(q[:end], collision,
-                                                sweep_radii(self.arm, collision))
+            index, contact, _ = first_collision(q[:end], collision)
             if contact is not None:
                 found.append(refusal(index, contact.describe(), contact=contact))
         return min(found, key=lambda r: r.fraction) if found else None
@@ -270,6 +272,10 @@ class PathTrajectory:
         sd[at_end], sdd[at_end], s[at_end] = 0.0, 0.0, self.grid[-1]
         return np.clip(s, self.grid[0], self.grid[-1]), sd, sdd
 
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Return q (N, 5) at times (N,) [s]."""
+        return self.path.positions(self.path_state(times)[0])
+
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return q, qd, qdd (N, 5) at times (N,) [s]."""
         s, sd, sdd = self.path_state(times)
@@ -277,19 +283,17 @@ class PathTrajectory:
         return q, first * sd[:, None], first * sdd[:, None] + second * (sd * sd)[:, None]
 
 
-def parameterize(path: LinePath, limits: MotionLimits,
-                 dynamics: RigidBodyArm) -> PathTrajectory | str:
-    """Return TOPP-RA's time-optimal trajectory along the path, or why there is none."""
-    length = float(np.linalg.norm(path.end - path.start))
-    intervals = max(int(math.ceil(length / GRID_STEP_M)),
-                    int(math.ceil(max(abs(path.turn_pitch), abs(path.turn_roll))
-                                  / (5.0 * ANGLE_STEP_RAD))), MIN_GRID)
-    grid = np.linspace(0.0, 1.0, intervals + 1)
-    viscous = dynamics.damping * limits.velocity
-    torque = limits.effort - viscous
+def toppra_constraints(limits: MotionLimits, dynamics: RigidBodyArm) -> list | str:
+    """
+    Return TOPP-RA's joint velocity, acceleration and torque constraints, or why none.
+
+    Build them once per set of limits and reuse them: their constructors format their limits
+    into text with numpy's array printer, which costs more than a whole parameterisation.
+    """
+    torque = limits.effort - dynamics.damping * limits.velocity
     if np.any(torque <= 0.0):
         return 'the effort limits do not cover the viscous friction at the velocity limits'
-    constraints = [
+    return [
         toppra.constraint.JointVelocityConstraint(limits.velocity),
         toppra.constraint.JointAccelerationConstraint(
             np.column_stack((-limits.acceleration, limits.acceleration))),
@@ -297,7 +301,17 @@ def parameterize(path: LinePath, limits: MotionLimits,
             dynamics.inverse_dynamics, np.column_stack((-torque, torque)), dynamics.coulomb,
             discretization_scheme=toppra.constraint.DiscretizationType.Interpolation),
     ]
+
+
+def parameterize(path: LinePath, constraints: list) -> PathTrajectory | str:
+    """Return TOPP-RA's time-optimal trajectory along the path, or why there is none."""
+    length = float(np.linalg.norm(path.end - path.start))
+    intervals = max(int(math.ceil(length / GRID_STEP_M)),
+                    int(math.ceil(max(abs(path.turn_pitch), abs(path.turn_roll))
+                                  / (5.0 * ANGLE_STEP_RAD))), MIN_GRID)
+    grid = np.linspace(0.0, 1.0, intervals + 1)
     instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
+                                       solver_wrapper='seidel',
                                        parametrizer='ParametrizeConstAccel')
     sdd, sd, _ = instance.compute_parameterization(0.0, 0.0)
     if sd is None or np.any(np.isnan(sd)):

@@ -24,7 +24,7 @@ from arm_kinematics.core.inertials import ArmInertials, nominal_inertials
 from arm_kinematics.core.kinematics import ik, IKStatus, TOOL_DOWN_PITCH
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.motion.collision import CollisionModel, ik_collision_free
-from arm_kinematics.motion.lin import line_path, LineRefusal, parameterize
+from arm_kinematics.motion.lin import line_path, LineRefusal, parameterize, toppra_constraints
 from arm_kinematics.motion.ptp import PtpPlanner
 from arm_kinematics.motion.status import from_ik, MotionStatus
 from arm_kinematics.motion.trajectory import (
@@ -35,6 +35,8 @@ import numpy as np
 REPLANS = 3
 # Each replan lowers the breached limit by the breach's ratio and this much more [1].
 REPLAN_EXTRA = 0.01
+# TOPP-RA constraint sets kept, one per set of limits (scalings) [1].
+CONSTRAINT_CACHE = 16
 
 
 class MotionPlan(NamedTuple):
@@ -76,6 +78,17 @@ class MotionPlanner:
         self.dynamics = RigidBodyArm(arm, inertials)
         self.collision = CollisionModel(arm, collision) if check_collisions else None
         self._ptp = PtpPlanner()
+        self._toppra: dict = {}
+
+    def _constraints(self, limits: MotionLimits) -> list | str:
+        """Return TOPP-RA's constraints for these limits, built once (see toppra_constraints)."""
+        key = b''.join(np.asarray(v, dtype=float).tobytes() for v in (
+            limits.velocity, limits.acceleration, limits.effort))
+        if key not in self._toppra:
+            if len(self._toppra) >= CONSTRAINT_CACHE:
+                self._toppra.clear()
+            self._toppra[key] = toppra_constraints(limits, self.dynamics)
+        return self._toppra[key]
 
     def limits(self, velocity_scaling: float = 1.0,
                acceleration_scaling: float = 1.0) -> tuple[MotionLimits, MotionLimits]:
@@ -112,7 +125,7 @@ class MotionPlanner:
         plan_limits, hard = self.limits(velocity_scaling, acceleration_scaling)
         for _ in range(REPLANS + 1):
             trajectory = self._ptp.plan(start, goal, plan_limits)
-            report = check_trajectory(trajectory, self.arm, hard, self.dynamics, self.collision)
+            report = check_trajectory(trajectory, hard, self.dynamics, self.collision)
             effort_share = report.ratios['effort'] / (1.0 - EFFORT_MARGIN)
             if report.collision is not None:
                 when, contact = report.collision
@@ -178,11 +191,13 @@ class MotionPlanner:
             return MotionPlan(MotionStatus.PATH_INFEASIBLE, trouble.describe(),
                               fraction=trouble.fraction)
         for _ in range(REPLANS + 1):
-            trajectory = parameterize(path, plan_limits, self.dynamics)
+            constraints = self._constraints(plan_limits)
+            trajectory = (constraints if isinstance(constraints, str)
+                          else parameterize(path, constraints))
             if isinstance(trajectory, str):
                 return MotionPlan(MotionStatus.PATH_INFEASIBLE, trajectory, fraction=0.0,
                                   limits=plan_limits)
-            report = check_trajectory(trajectory, self.arm, hard, self.dynamics, self.collision)
+            report = check_trajectory(trajectory, hard, self.dynamics, self.collision)
             if report.collision is not None:    # the dense path was free: a bug, say so
                 when, contact = report.collision
                 return MotionPlan(MotionStatus.PATH_INFEASIBLE,
@@ -191,7 +206,7 @@ class MotionPlanner:
             effort_share = report.ratios['effort'] / (1.0 - EFFORT_MARGIN)
             if report.ok and effort_share <= 1.0:
                 return MotionPlan(MotionStatus.OK, '', trajectory, 1.0, plan_limits, report,
-                                  trajectory.sample(np.array([trajectory.duration]))[0][0])
+                                  path.dense_q[-1])
             plan_limits = _lowered(plan_limits, report, effort_share)
         return MotionPlan(MotionStatus.PATH_INFEASIBLE, _breach_message(report, self.arm),
                           fraction=1.0, limits=plan_limits, report=report)

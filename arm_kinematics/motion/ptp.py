@@ -46,6 +46,10 @@ class RuckigTrajectory:
         self.jerk = np.array([list(p.j) + [0.0] for p in profiles])
         self.q_start = q_start
 
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Return q (N, 5) at times (N,) [s]."""
+        return self.sample(times)[0]
+
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return q, qd, qdd (N, 5) at times (N,) [s]."""
         times = np.clip(np.asarray(times, dtype=float), 0.0, self.duration)

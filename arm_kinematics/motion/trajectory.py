@@ -1,9 +1,10 @@
 """
 Planned joint trajectories, the limits they are planned under, and the check after planning.
 
-A trajectory is anything with a ``duration`` [s] and ``sample(times)`` giving joint positions
+A trajectory is anything with a ``duration`` [s], ``sample(times)`` giving joint positions
 q [rad], velocities qd [rad/s] and accelerations qdd [rad/s^2], each (N, 5), at times (N,) [s]
-from its start; before 0 and after the duration it holds its end states at rest.
+from its start, and ``positions(times)`` giving q alone; before 0 and after the duration it
+holds its end states at rest.
 
 :func:`check_trajectory` re-checks a trajectory independently of how it was planned: it takes
 only the positions on a fine time grid, differentiates them by finite differences (central,
@@ -22,7 +23,6 @@ import math
 from typing import NamedTuple, Optional, Protocol, Sequence
 
 from arm_kinematics.core.config import ArmConfig
-from arm_kinematics.core.urdf import joint_origins
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.motion.collision import CollisionModel, Contact
 import numpy as np
@@ -43,6 +43,9 @@ class Trajectory(Protocol):
     """A joint trajectory from rest to rest: see the module docstring."""
 
     duration: float
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Return q (N, 5) at times (N,) [s]."""
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return q, qd, qdd, each (N, 5), at times (N,) [s]."""
@@ -130,18 +133,7 @@ class CheckReport(NamedTuple):
         return not self.violations and self.collision is None
 
 
-def sweep_radii(arm: ArmConfig, collision: CollisionModel) -> np.ndarray:
-    """
-    Return how far (5,) [m] any point of the arm can be from each joint's axis.
-
-    Bounds the motion of every body point: ``|dp| <= sum_i radius_i |dq_i|``.
-    """
-    lengths = [math.hypot(*xyz) for xyz, _ in joint_origins(arm)[1:]] + [0.0]
-    padding = max([collision.config.base_radius, *collision.config.link_radius])
-    return np.array([sum(lengths[i:]) + padding for i in range(len(lengths))])
-
-
-def check_trajectory(trajectory: Trajectory, arm: ArmConfig, limits: MotionLimits,
+def check_trajectory(trajectory: Trajectory, limits: MotionLimits,
                      dynamics: RigidBodyArm, collision: Optional[CollisionModel] = None,
                      step: float = CHECK_STEP_S) -> CheckReport:
     """
@@ -154,7 +146,7 @@ def check_trajectory(trajectory: Trajectory, arm: ArmConfig, limits: MotionLimit
     count = max(int(math.ceil(trajectory.duration / step)), 2) + 1
     times = np.linspace(0.0, trajectory.duration, count)
     h = times[1] - times[0]
-    q = trajectory.sample(times)[0]
+    q = trajectory.positions(times)
     qd = np.gradient(q, h, axis=0, edge_order=2)
     qdd = np.empty_like(q)
     qdd[1:-1] = (q[2:] - 2.0 * q[1:-1] + q[:-2]) / (h * h)
@@ -185,24 +177,22 @@ def check_trajectory(trajectory: Trajectory, arm: ArmConfig, limits: MotionLimit
                                         float(q[row, joint]), float(bound[joint])))
     contact, checked = None, 0
     if collision is not None:
-        index, hit, checked = first_collision(q, collision, sweep_radii(arm, collision))
+        index, hit, checked = first_collision(q, collision)
         contact = None if hit is None else (float(times[index]), hit)
     return CheckReport(ratios, tuple(violations), contact, count, checked)
 
 
-def first_collision(q: np.ndarray, collision: CollisionModel,
-                    radii: np.ndarray) -> tuple[int, Optional[Contact], int]:
+def first_collision(q: np.ndarray,
+                    collision: CollisionModel) -> tuple[int, Optional[Contact], int]:
     """
     Return the first colliding row of q (N, 5) and its pair (or -1, None) and the checks made.
-
-    ``radii``: :func:`sweep_radii`.
 
     Conservative advancement: at a sample where the closest pair is d apart, no point of the
     arm moves by d/2 before the last sample it skips to, so no pair closes the gap in between
     (whatever the motion between the samples); where d/2 is less than one step of the grid,
     the next sample is checked.
     """
-    moved = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(q, axis=0)) @ radii)))
+    moved = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(q, axis=0)) @ collision.sweep_radii)))
     last, index, checks = len(q) - 1, 0, 0
     while True:
         contact = collision.closest(q[index])
