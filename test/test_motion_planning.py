@@ -313,3 +313,30 @@ def test_ptp_endpoints_are_checked(planner):
     assert planner.ptp(START, [0, 0, 0, 0, math.nan]).status is MotionStatus.NOT_FINITE
     assert planner.ptp(START, [0, 0, 0, 0, 4.0]).status is MotionStatus.JOINT_LIMITS
     assert planner.ptp(START, [0, math.pi / 2, 0, 0, 0]).status is MotionStatus.COLLISION
+
+
+def test_a_motion_to_where_the_arm_is_stays_put(planner):
+    q_start = ik(LINE_START, ARM).best
+    for plan in (planner.ptp(q_start, q_start), planner.lin(q_start, LINE_START)):
+        assert plan.ok and plan.trajectory.duration == 0.0
+        q, qd, _ = plan.trajectory.sample(np.array([0.0, 1.0]))
+        np.testing.assert_allclose(q, [q_start, q_start], atol=1e-12)
+        assert not qd.any()
+
+
+def test_lin_scaling_takes_numpy_scalars_and_slows_it(planner, line):
+    q_start, fast = line
+    slow = planner.lin(q_start, LINE_END, velocity_scaling=np.float32(0.5),
+                       acceleration_scaling=np.float64(0.5))
+    assert slow.ok and slow.trajectory.duration > fast.trajectory.duration
+    assert_within_limits(slow.trajectory, 0.5, 0.5)
+
+
+def test_lin_turning_only_the_wrist_keeps_the_tool_point_still(planner):
+    q_start = ik(LINE_START, ARM).best
+    plan = planner.lin(q_start, LINE_START, roll=1.0)
+    assert plan.ok and plan.trajectory.duration > 0.0
+    _, q = fine_grid(plan.trajectory)
+    points = np.array([tool_point(row, GEOMETRY) for row in q])
+    assert np.abs(points - LINE_START).max() <= LINE_TOLERANCE_M
+    assert q[-1, 4] == pytest.approx(1.0, abs=1e-9)

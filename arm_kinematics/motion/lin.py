@@ -59,6 +59,9 @@ SINGULAR_ELBOW_RAD = 0.02
 MAX_JOINT_STEP_RAD = 0.05
 # ... blamed on the stretched elbow when it is this close to straight [rad].
 NEAR_STRAIGHT_ELBOW_RAD = 0.3
+# A line shorter than this that turns less than this is no motion at all [m], [rad].
+EMPTY_LINE_M = 1e-9
+EMPTY_TURN_RAD = 1e-9
 # The start configuration lies on the branch whose IK answer is this close to it [rad].
 BRANCH_MATCH_RAD = 1e-6
 
@@ -98,6 +101,12 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
         self.dense_q = np.unwrap(raw, axis=0)
         self.dense_q += TWO_PI * np.round((q_start - self.dense_q[0]) / TWO_PI)
         self._cache: dict = {}
+
+    @property
+    def is_empty(self) -> bool:
+        """Return True when the line has no length and turns neither pitch nor roll."""
+        return (float(np.linalg.norm(self.end - self.start)) <= EMPTY_LINE_M
+                and max(abs(self.turn_pitch), abs(self.turn_roll)) <= EMPTY_TURN_RAD)
 
     @property
     def dof(self) -> int:

@@ -186,6 +186,8 @@ class MotionPlanner:
         path = line_path(start, target, pitch, roll, self.arm)
         if isinstance(path, str):
             return MotionPlan(MotionStatus.PATH_INFEASIBLE, path)
+        if path.is_empty:    # already there: the motion that stays put
+            return self.ptp(start, start, velocity_scaling, acceleration_scaling)
         trouble: Optional[LineRefusal] = path.check(self.collision)
         if trouble is not None:
             return MotionPlan(MotionStatus.PATH_INFEASIBLE, trouble.describe(),

@@ -22,7 +22,7 @@ import dataclasses
 import math
 from typing import NamedTuple, Optional, Protocol, Sequence
 
-from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.config import ArmConfig, is_real_number
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.motion.collision import CollisionModel, Contact
 import numpy as np
@@ -80,7 +80,7 @@ class MotionLimits:
         """
         for name, value in (('velocity_scaling', velocity_scaling),
                             ('acceleration_scaling', acceleration_scaling)):
-            if not (isinstance(value, (int, float)) and 0.0 < value <= 1.0):
+            if not (is_real_number(value) and 0.0 < value <= 1.0):
                 raise ValueError(f'{name} must be in (0, 1], got {value!r}')
         keep = 1.0 - margin
         jerk = None if arm.jerk is None else np.array(arm.jerk) * acceleration_scaling * keep
@@ -143,20 +143,26 @@ def check_trajectory(trajectory: Trajectory, limits: MotionLimits,
     effort is ``dynamics``' inverse dynamics plus friction on them. ``limits`` are the bounds
     to hold (usually the configured ones, scaled, without the planning margin).
     """
-    count = max(int(math.ceil(trajectory.duration / step)), 2) + 1
-    times = np.linspace(0.0, trajectory.duration, count)
-    h = times[1] - times[0]
-    q = trajectory.positions(times)
-    qd = np.gradient(q, h, axis=0, edge_order=2)
-    qdd = np.empty_like(q)
-    qdd[1:-1] = (q[2:] - 2.0 * q[1:-1] + q[:-2]) / (h * h)
-    qdd[0], qdd[-1] = qdd[1], qdd[-2]
+    if trajectory.duration > 0.0:
+        count = max(int(math.ceil(trajectory.duration / step)), 2) + 1
+        times = np.linspace(0.0, trajectory.duration, count)
+        h = times[1] - times[0]
+        q = trajectory.positions(times)
+        qd = np.gradient(q, h, axis=0, edge_order=2)
+        qdd = np.empty_like(q)
+        qdd[1:-1] = (q[2:] - 2.0 * q[1:-1] + q[:-2]) / (h * h)
+        qdd[0], qdd[-1] = qdd[1], qdd[-2]
+    else:   # no motion: the arm held at rest where it is
+        count, times = 1, np.zeros(1)
+        q = trajectory.positions(times)
+        qd, qdd = np.zeros_like(q), np.zeros_like(q)
     effort = np.array([dynamics.inverse_dynamics(*row) for row in zip(q, qd, qdd)])
     effort += dynamics.friction(qd)
     checks = [('velocity', np.abs(qd), limits.velocity), ('acceleration', np.abs(qdd),
                                                           limits.acceleration),
               ('effort', np.abs(effort), limits.effort)]
     if limits.jerk is not None and count > 4:
+        h = times[1] - times[0]
         jerk = np.zeros_like(q)
         jerk[1:-2] = (q[3:] - 3.0 * q[2:-1] + 3.0 * q[1:-2] - q[:-3]) / h ** 3
         checks.append(('jerk', np.abs(jerk), limits.jerk))
