@@ -340,3 +340,26 @@ def test_lin_turning_only_the_wrist_keeps_the_tool_point_still(planner):
     points = np.array([tool_point(row, GEOMETRY) for row in q])
     assert np.abs(points - LINE_START).max() <= LINE_TOLERANCE_M
     assert q[-1, 4] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_lin_rolls_the_long_way_when_the_short_one_passes_the_roll_limit(planner):
+    q_start = ik(LINE_START, ARM, roll=3.0).best
+    plan = planner.lin(q_start, LINE_END, roll=-3.0)
+    assert plan.ok, plan.message
+    _, q = fine_grid(plan.trajectory)
+    assert q[0, 4] == pytest.approx(3.0) and q[-1, 4] == pytest.approx(-3.0)
+    assert np.all(np.abs(q[:, 4]) <= math.pi)
+
+
+def test_lin_under_a_weak_shoulder_keeps_its_effort_limit():
+    weak = ARM.replace(effort=(10.0, 1.2, 6.0, 3.0, 1.0))
+    planner = MotionPlanner(weak)
+    plan = planner.lin(ik(LINE_START, ARM).best, (0.15, 0.0, 0.30))
+    assert plan.ok, plan.message
+    times, q = fine_grid(plan.trajectory)
+    qd, qdd = differences(times, q)
+    effort = np.array([newton_euler(*row, GEOMETRY, LINKS) for row in zip(q[1:-1], qd, qdd)])
+    share = np.abs(effort[:, 1]).max() / (1.2 * (1 - EFFORT_MARGIN))
+    assert 0.9 < share <= 1 + 1e-3         # the torque limit is what bounds this motion
+    strong = MotionPlanner(ARM).lin(ik(LINE_START, ARM).best, (0.15, 0.0, 0.30))
+    assert strong.trajectory.duration < plan.trajectory.duration

@@ -6,7 +6,8 @@ The path, for s in [0, 1] (frames base_link; [m], [rad])::
     p(s) = p0 + s (p1 - p0),   pitch(s) = pitch0 + s dpitch,   roll(s) = roll0 + s droll
 
 with p0, pitch0 = q1 + q2 + q3 and roll0 = q4 the start configuration's, and dpitch, droll the
-shortest turns to the target's. q(s) is the closed-form IK of that pose on the branch the start
+shortest turns to the target's (droll the longer way round where the shorter passes the roll
+joint's limit). q(s) is the closed-form IK of that pose on the branch the start
 configuration lies on, throughout (:func:`~arm_kinematics.core.kinematics.ik_batch`'s column of
 that branch), each joint unwrapped onto a dense sampling of the path so that it never jumps by
 a turn. Its derivatives q'(s), q''(s) are central differences of the exact IK; the tool point
@@ -243,7 +244,11 @@ def line_path(q_start: Sequence[float], target: Sequence[float], pitch: float, r
     start = fk_position(q_start, arm)
     pitch0 = float(q_start[1] + q_start[2] + q_start[3])
     turn_pitch = math.remainder(float(pitch) - pitch0, TWO_PI)
-    turn_roll = math.remainder(float(roll) - float(q_start[4]), TWO_PI)
+    # The roll joint turns the shorter way, unless that passes its limit and the longer does not.
+    shortest = math.remainder(float(roll) - float(q_start[4]), TWO_PI)
+    turns = sorted((shortest, shortest - math.copysign(TWO_PI, shortest)), key=abs)
+    inside = [t for t in turns if arm.lower[4] <= q_start[4] + t <= arm.upper[4]]
+    turn_roll = (inside or turns)[0]
     return LinePath(arm, start, np.asarray(target, dtype=float), pitch0, turn_pitch,
                     float(q_start[4]), turn_roll, branch, q_start)
 
