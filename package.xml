@@ -37,9 +37,17 @@
   <!-- cvxpy: the physically consistent fit (a pip key only) -->
   <exec_depend>python3-cvxpy-pip</exec_depend>
 
+  <!-- Every import of test/ that the package does not need itself (test_dependencies.py) -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- Pillow and websockets: the browser view's test (screenshots, the viser socket) -->
+  <test_depend>python3-pil</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>std_srvs</test_depend>
+  <!-- yourdfpy: an independent URDF reader in the tests (a pip key only) -->
+  <test_depend>python3-yourdfpy-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -247,7 +247,7 @@ def test_estimates_of_the_live_window_follow_an_excitation(ros):
     assert ros.spin_until(lambda: late)
 
 
-def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_published(ros):
+def test_a_window_that_cannot_be_fitted_yet_is_said_once_at_info_and_not_published(ros):
     logs = ros.collect(Log, '/rosout', 100)
     estimates = ros.collect(DynamicsEstimates, SYSID_ESTIMATES_TOPIC, ESTIMATES_QOS)
     start_mock(ros)
@@ -255,7 +255,7 @@ def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_publis
 
     def warnings():
         return [log for log in logs if log.name == SysIdNode.NODE_NAME
-                and log.level == Log.WARN and 'window not fitted: too few samples' in log.msg]
+                and log.level == Log.INFO and 'window not fitted yet: too few samples' in log.msg]
 
     assert ros.spin_until(lambda: warnings())
     fits = []                         # the window fits handed to the worker since
@@ -265,7 +265,7 @@ def test_a_window_that_cannot_be_fitted_is_warned_about_throttled_and_not_publis
             fits.append(node.pending)
         return len(fits) >= 20 and all(fit.done() for fit in fits)
 
-    assert ros.spin_until(twenty_fits_done)    # 20 periods: one warning, no estimates
+    assert ros.spin_until(twenty_fits_done)    # 20 periods: said once, no estimates
     assert len(warnings()) == 1 and not estimates
     assert len(node.window) == 20
 

@@ -83,6 +83,8 @@ WINDOW_ROUNDING = 1e-9        # relative slack on initial_window for float stamp
 
 METHODS = ('ls', 'experiments')
 CV_FOLDS = 5                  # contiguous folds of the cross-validated error
+# Parameters that physics keeps >= 0, with their units: a fit below 0 gets a warning naming it.
+NON_NEGATIVE = {'inertia': 'kg m^2', 'damping': 'N m s/rad', 'coulomb': 'N m'}
 COUPLING_SPAN = 0.01          # [rad]: a joint spanning more moved (coupling_warning)
 DEFAULT_WINDOW_SAMPLES = 120_000  # SampleWindow: 2 min at 1 kHz
 
@@ -378,6 +380,9 @@ def _fit_joint(joint: str, data: Prepared, j: int, coulomb: bool, robust: bool,
         raise LogError(f'too few samples to fit {joint}: {len(tau)} window centres')
     block = max(1, data.window_samples // data.step)
     noise = data.noise[j, chosen] ** 2
+    if not _solvable(columns[:, chosen], w, noise):
+        raise LogError(f'not enough excitation on {joint} to fit '
+                       f'{", ".join(_public(names[k]) for k in chosen)} apart from its noise')
     theta, cov, residual, factor = _solve(columns[:, chosen], tau, w, block, noise)
     if robust:
         theta, cov, residual, factor, clipped = _huber(data, j, chosen, theta, w, block, noise)
@@ -414,6 +419,8 @@ def _cross_validated(columns: np.ndarray, tau: np.ndarray, w: np.ndarray, block:
     for a, b in zip(bounds[:-1], bounds[1:]):
         train = np.ones(n, dtype=bool)
         train[max(0, a - block):min(n, b + block)] = False
+        if not _solvable(columns[train], w[train], noise):
+            return math.nan     # the excitation lies in the held-out stretch: nothing to check
         theta = _solve(columns[train], tau[train], w[train], block, noise)[0]
         errors.append(tau[a:b] - columns[a:b] @ theta)
     rms = math.sqrt(float(np.mean(tau ** 2)))
@@ -504,6 +511,23 @@ def _separable(gram: np.ndarray, keep: list[bool], names: Sequence[str]):
 
 def _public(name: str) -> str:
     return {'g_mean': 'gravity_at', 'g_slope': 'gravity_cos, gravity_sin'}.get(name, name)
+
+
+def _solvable(columns: np.ndarray, w: np.ndarray, noise: np.ndarray) -> bool:
+    """
+    Return whether :func:`_solve` has a unique answer on these rows.
+
+    A column of zeros has none, nor normal equations that the noise correction leaves not
+    positive definite: numpy would answer NaN and infinities with RuntimeWarnings, or raise
+    "Singular matrix".
+    """
+    square = np.einsum('ij,ij,i->j', columns, columns, w)
+    if len(w) <= columns.shape[1] or not np.all(square > 0.0):
+        return False
+    scaled = columns / np.sqrt(square)
+    gram = scaled.T @ (scaled * w[:, None]) - np.diag(noise / square * w.sum())
+    eigenvalues = np.linalg.eigvalsh(gram)
+    return bool(eigenvalues[0] > eigenvalues[-1] * np.finfo(float).eps * len(gram))
 
 
 def _solve(columns: np.ndarray, tau: np.ndarray, w: np.ndarray, block: int,
@@ -783,10 +807,30 @@ def fit_log(log: JointLog, method: str = 'ls', joints: Optional[Sequence[str]] =
                                  order=order, gap_factor=gap_factor, progress=progress)
     else:
         raise ValueError(f'unknown method {method!r} (use one of {", ".join(METHODS)})')
+    result = dataclasses.replace(result, joints=tuple(
+        dataclasses.replace(fit, warnings=fit.warnings + tuple(implausible(fit).values()))
+        for fit in result.joints))
     warning = coupling_warning(log, [fit.joint for fit in result.joints])
     if warning:
         result = dataclasses.replace(result, warnings=result.warnings + (warning,))
     return result
+
+
+def implausible(fit: JointFit) -> dict[str, str]:
+    """
+    Return {parameter: warning} for each estimate outside physics (a negative inertia, ...).
+
+    Each warning names the joint and the value; the estimate is kept as fitted (its interval
+    says how sure it is), the warning says not to use it as it is.
+    """
+    found = {}
+    for name, unit in NON_NEGATIVE.items():
+        estimate = fit.parameters.get(name)
+        if estimate is not None and estimate.value < 0.0:
+            found[name] = (f'{name}: {fit.joint} {estimate.value:.3g} {unit} is negative, '
+                           f'outside physics (stderr {estimate.stderr:.2g}): more excitation '
+                           'needed')
+    return found
 
 
 def coupling_warning(log: JointLog, fitted: Sequence[str]) -> Optional[str]:

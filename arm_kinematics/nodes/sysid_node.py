@@ -10,9 +10,12 @@ latest ``window_samples`` in a sliding window. The torque is JointState.effort, 
 Publishes ``sysid/estimates`` (arm_kinematics_interfaces/DynamicsEstimates; reliable,
 transient local, depth 1, so a late subscriber gets the latest): every ``publish_period`` s of
 wall time, once the window holds ``min_samples``, a least-squares fit of the window, done in a
-worker thread (one at a time, a period skipped while one runs); a fit that fails (LogError,
-ValueError) is logged, throttled, and nothing is published. With ``log_path`` the node fits
-that log at start and publishes the result first; a log it cannot fit stops it (exit 1).
+worker thread (one at a time, a period skipped while one runs); a window that cannot be fitted
+yet (LogError, ValueError: too few samples, not enough excitation on a joint) is said once at
+INFO, and again only after a fit, and nothing is published; an estimate outside physics (a
+negative inertia, ...) is logged once as a warning, as it is in the message's warnings. With
+``log_path`` the node fits that log at start and publishes the result first; a log it cannot
+fit stops it (exit 1).
 
 With ``model`` rigid-body (read-only; ``urdf_path`` for a URDF's kinematics) the live fit is
 the whole arm's instead: every new sample goes into the rigid-body normal equations
@@ -78,8 +81,8 @@ from arm_kinematics.core.names import (
 from arm_kinematics.identification import experiments as ex, rigid_body as rb
 from arm_kinematics.identification.model_file import MODELS
 from arm_kinematics.identification.per_joint import (
-    DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, INITIAL_WINDOW, METHODS, SampleWindow,
-    torque_prediction)
+    DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, implausible, INITIAL_WINDOW, METHODS,
+    SampleWindow, torque_prediction)
 from arm_kinematics.identification.runner import (
     ClaimEffortJoints, EffortCommand, ExperimentRunner, Step, TrajectoryCommand)
 from arm_kinematics.logs.joint_log import (
@@ -210,6 +213,8 @@ class SysIdNode(Node):
         self.values = dict(p)
         self.check_startup(p)
         self.lock = threading.Lock()            # the window, between executor and workers
+        self.unfitted: Optional[str] = None     # why the window cannot be fitted, once said
+        self.implausible_logged: set[tuple[str, str]] = set()   # (joint, parameter) said
         self.window = SampleWindow(self.names, p['window_samples'])
         self.commanded: Optional[np.ndarray] = None
         self.stopping = threading.Event()
@@ -430,6 +435,7 @@ class SysIdNode(Node):
         except (LogError, ValueError) as error:
             self.warn_fit(error)
             return
+        self.note_fit(result)
         if not self.stopping.is_set():
             self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
             self.publish_torque('per-joint', result.joints, times, measured, predicted)
@@ -464,9 +470,19 @@ class SysIdNode(Node):
         self.torque_publisher.publish(message)
 
     def warn_fit(self, error: Exception) -> None:
-        """Log a failed fit of the window, throttled."""
-        self.get_logger().warning(f'window not fitted: {error}',
-                                  throttle_duration_sec=WARN_THROTTLE_S)
+        """Say once, at INFO, why the window cannot be fitted yet (again after a fit)."""
+        if self.unfitted is None:
+            self.unfitted = str(error)
+            self.get_logger().info(f'window not fitted yet: {error}')
+
+    def note_fit(self, result: FitResult) -> None:
+        """After a fit: log each estimate outside physics once, while it stays outside."""
+        self.unfitted = None
+        found = {(fit.joint, name): text for fit in result.joints
+                 for name, text in implausible(fit).items()}
+        for key in found.keys() - self.implausible_logged:
+            self.get_logger().warning(f'window fit: {found[key]}')
+        self.implausible_logged = set(found)
 
     def publish_log_fit(self, p: dict[str, Any]) -> None:
         """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""

@@ -14,8 +14,8 @@ rather than a Python handler that does nothing:
   handler to SIG_DFL, before module teardown and the DDS destructors run; a SIGINT then kills the
   process (exit -2). It leaves SIG_IGN as it is.
 
-A signal that was ignored when the process started (a non-interactive shell's ``cmd &`` ignores
-SIGINT) stays ignored, as CPython itself leaves such a SIGINT alone.
+Both are handled even when the process started with them ignored (a non-interactive shell's
+``cmd &`` ignores SIGINT), as rclpy's own handlers do: scripts stop nodes with ``kill -INT``.
 """
 
 from __future__ import annotations
@@ -40,8 +40,7 @@ def install() -> None:
         return
     _installed = True
     for signum in STOP_SIGNALS:
-        if signal.getsignal(signum) is not signal.SIG_IGN:
-            signal.signal(signum, _on_signal)
+        signal.signal(signum, _on_signal)
 
 
 def _on_signal(signum: int, _frame: object) -> None:
