@@ -752,7 +752,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--ik-requests', type=int, default=100_000)
     parser.add_argument('--clients', type=int, default=4)
     parser.add_argument('--stop-tries', type=int, default=100,
-                        help='stop trials per node and signal (SIGINT, SIGTERM) under load')
+                        help='stop trials per node and signal (SIGINT, SIGTERM) under load, '
+                        "and of each of terminal_stop.py's group-SIGINT trials")
     commands = parser.add_subparsers(dest='command')
     publish = commands.add_parser('publish')
     publish.add_argument('--rate', type=float, required=True)
@@ -777,6 +778,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
           f'at {args.fk_rate:g} Hz, ik_node {args.ik_requests} requests from {args.clients} '
           'clients', flush=True)
     problems = stop_trials(args.stop_tries)
+    import terminal_stop     # a terminal's Ctrl-C: up and each node, group SIGINTs (it imports us)
+    problems += terminal_stop.terminal_trials(args.stop_tries)
     fk = fk_load(args.fk_seconds, args.fk_rate, warmup_s=min(10.0, args.fk_seconds / 3))
     print(fk.summary(), flush=True)
     problems += fk.problems()
