@@ -257,11 +257,13 @@ class PathTrajectory:
     """
     q(s(t)) on a path, s(t) from TOPP-RA: constant path acceleration between grid points.
 
-    ``grid`` (K+1,) path positions, ``speed`` (K+1,) ds/dt there [1/s], ``acceleration`` (K,)
-    d2s/dt2 on each interval [1/s^2]; ``times`` (K+1,) [s] at the grid points.
+    ``path``: a :class:`LinePath` (or any path with its ``positions`` and ``derivatives``, such
+    as a PTP's :class:`~arm_kinematics.motion.ptp.JointLine`); ``grid`` (K+1,) path positions,
+    ``speed`` (K+1,) ds/dt there [1/s], ``acceleration`` (K,) d2s/dt2 on each interval
+    [1/s^2]; ``times`` (K+1,) [s] at the grid points.
     """
 
-    def __init__(self, path: LinePath, grid: np.ndarray, speed: np.ndarray,
+    def __init__(self, path: 'LinePath', grid: np.ndarray, speed: np.ndarray,
                  acceleration: np.ndarray) -> None:
         self.path, self.grid = path, grid
         self.speed = np.maximum(speed, 0.0)

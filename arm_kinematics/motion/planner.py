@@ -10,7 +10,8 @@ with lower limits, up to ``REPLANS`` times, and refused after that.
 
 Every answer is a :class:`MotionPlan`: a trajectory and OK, or a
 :class:`~arm_kinematics.motion.status.MotionStatus` with a message naming why, and for a LIN
-the fraction of the line that is feasible.
+the fraction of the line that is feasible. :meth:`MotionPlanner.stop` brings a planned motion
+to rest along its path from any instant (:mod:`~arm_kinematics.motion.stop`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from arm_kinematics.motion.collision import CollisionModel, ik_collision_free
 from arm_kinematics.motion.lin import line_path, LineRefusal, parameterize, toppra_constraints
 from arm_kinematics.motion.ptp import PtpPlanner
 from arm_kinematics.motion.status import from_ik, MotionStatus
+from arm_kinematics.motion.stop import stop_along
 from arm_kinematics.motion.trajectory import (
     check_trajectory, CheckReport, EFFORT_MARGIN, LIMIT_MARGIN, MotionLimits, Trajectory)
 import numpy as np
@@ -212,6 +214,26 @@ class MotionPlanner:
             plan_limits = _lowered(plan_limits, report, effort_share)
         return MotionPlan(MotionStatus.PATH_INFEASIBLE, _breach_message(report, self.arm),
                           fraction=1.0, limits=plan_limits, report=report)
+
+    def stop(self, plan: MotionPlan, time: float) -> MotionPlan:
+        """
+        Plan the stop of ``plan``'s motion cancelled at ``time`` [s]: to rest along its path.
+
+        The stop decelerates within the limits the motion was planned under and is checked
+        against the arm's limits; a stop that fails its check is still given (there is no
+        better one), with PATH_INFEASIBLE and the reason. Its time 0 is the cancel instant.
+        """
+        trajectory = stop_along(plan.trajectory, float(time), plan.limits)
+        if trajectory is None:
+            return MotionPlan(MotionStatus.PATH_INFEASIBLE,
+                              'the motion cannot come to rest along its path within the '
+                              'acceleration limits from here', limits=plan.limits)
+        report = check_trajectory(trajectory, MotionLimits.of_arm(self.arm), self.dynamics,
+                                  self.collision)
+        status = MotionStatus.OK if report.ok else MotionStatus.PATH_INFEASIBLE
+        message = '' if report.ok else _breach_message(report, self.arm)
+        return MotionPlan(status, message, trajectory, 1.0, plan.limits, report,
+                          trajectory.positions(np.array([trajectory.duration]))[0])
 
 
 def _lowered(limits: MotionLimits, report: CheckReport, effort_share: float) -> MotionLimits:

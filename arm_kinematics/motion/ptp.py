@@ -5,8 +5,10 @@ It is time-optimal under the velocity and acceleration limits (and the jerk limi
 planned with Ruckig (Berscheid and Kröger, "Jerk-limited real-time trajectory generation with
 arbitrary target states", RSS 2021). Ruckig gives each joint a profile of at most seven phases
 of constant jerk (with unlimited jerk: constant acceleration, accelerate-cruise-decelerate),
-the slowest joint's duration for all (``Synchronization.Time``): the slowest joint keeps some
-limit active at every instant, the others are stretched to finish with it.
+the slowest joint's duration for all, and with ``Synchronization.Phase`` every joint's profile
+the slowest one's, scaled: the joints move on the straight line from start to goal in joint
+space (:class:`JointLine`), which a stop can follow back to rest. The slowest joint keeps some
+limit active at every instant.
 
 Ruckig knows no torques: the planner (:mod:`~arm_kinematics.motion.planner`) checks the effort
 afterwards on the rigid-body model and plans again with lower acceleration limits where the
@@ -22,6 +24,30 @@ import numpy as np
 import ruckig
 
 JOINTS = 5
+
+
+class JointLine:
+    """
+    The straight joint-space path q(s) = start + s (goal - start), s in [0, 1] [rad].
+
+    The path interface of :class:`~arm_kinematics.motion.lin.LinePath`: ``positions`` and
+    ``derivatives``, ``dense_s`` and ``dense_q`` (its two ends).
+    """
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray) -> None:
+        self.start, self.step = start, goal - start
+        self.dense_s = np.array((0.0, 1.0))
+        self.dense_q = np.array((start, goal))
+
+    def positions(self, s: np.ndarray) -> np.ndarray:
+        """Return q(s) (N, 5) [rad]."""
+        return self.start + np.asarray(s, dtype=float)[:, None] * self.step
+
+    def derivatives(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return q(s), q'(s), q''(s), each (N, 5)."""
+        s = np.asarray(s, dtype=float)
+        return (self.positions(s), np.broadcast_to(self.step, (len(s), JOINTS)),
+                np.zeros((len(s), JOINTS)))
 
 
 class RuckigTrajectory:
@@ -45,6 +71,19 @@ class RuckigTrajectory:
         self.a = np.array([p.a for p in profiles])
         self.jerk = np.array([list(p.j) + [0.0] for p in profiles])
         self.q_start = q_start
+        self.path = JointLine(q_start, self.p[:, 7])
+        # The joint that moves farthest carries the path parameter (phase synchronised).
+        self._lead = int(np.argmax(np.abs(self.path.step)))
+
+    def path_state(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return s, ds/dt, d2s/dt2 (N,) on :attr:`path` at times (N,) [s]."""
+        q, qd, qdd = self.sample(times)
+        step = self.path.step[self._lead]
+        if step == 0.0:
+            zeros = np.zeros(len(q))
+            return zeros, zeros, zeros
+        return ((q[:, self._lead] - self.q_start[self._lead]) / step, qd[:, self._lead] / step,
+                qdd[:, self._lead] / step)
 
     def positions(self, times: np.ndarray) -> np.ndarray:
         """Return q (N, 5) at times (N,) [s]."""
@@ -89,6 +128,7 @@ class PtpPlanner:
         motion.max_acceleration = limits.acceleration.tolist()
         motion.max_jerk = ([float('inf')] * JOINTS if limits.jerk is None
                            else limits.jerk.tolist())
+        motion.synchronization = ruckig.Synchronization.Phase
         result = self._ruckig.calculate(motion, self._output)
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
             raise ValueError(f'ruckig refused the motion: {result}')
