@@ -99,3 +99,17 @@ def test_a_stop_at_rest_or_after_the_end_stays_put(planner, plans):
         assert stop.ok and isinstance(stop.trajectory, Remainder)
         assert stop.trajectory.duration == 0.0
         np.testing.assert_allclose(stop.q_goal, where, atol=1e-12)
+
+
+def test_points_to_send_cover_the_motion_every_step_and_end_at_rest(plans):
+    from arm_kinematics.motion.trajectory import trajectory_points
+    trajectory = plans['LIN'].trajectory
+    times, q, qd, qdd = trajectory_points(trajectory, 0.01)
+    assert times[0] == 0.0 and times[-1] == trajectory.duration
+    assert np.all(np.diff(times) <= 0.01 + 1e-12) and np.all(np.diff(times) > 0.0)
+    assert q.shape == qd.shape == qdd.shape == (len(times), 5)
+    assert not qd[-1].any()
+    one = trajectory_points(Remainder(trajectory, 0.0, hold=True))
+    assert one[0].tolist() == [0.0] and one[1].shape == (1, 5)
+    with pytest.raises(ValueError, match='step must be > 0'):
+        trajectory_points(trajectory, 0.0)

@@ -37,6 +37,8 @@ EFFORT_MARGIN = 0.2
 CHECK_STEP_S = 0.005
 # Relative slack of the check for the finite differences' rounding [1].
 CHECK_TOLERANCE = 1e-6
+# Spacing of the points a trajectory is sent as (trajectory_msgs/JointTrajectory) [s].
+POINT_STEP_S = 0.01
 
 
 class Trajectory(Protocol):
@@ -131,6 +133,23 @@ class CheckReport(NamedTuple):
     def ok(self) -> bool:
         """Return True when the trajectory breaks no limit and collides nowhere."""
         return not self.violations and self.collision is None
+
+
+def trajectory_points(trajectory: Trajectory, step: float = POINT_STEP_S
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return the points to send a trajectory as: times (N,) [s] from its start, q, qd, qdd (N, 5).
+
+    A point every ``step`` [s] and one at the end (at rest); a motion of no duration is one
+    point. Between the points a quintic Hermite interpolation of positions, velocities and
+    accelerations (what a joint_trajectory_controller does with all three) follows the
+    planned motion closely: the planned accelerations are piecewise smooth.
+    """
+    if not step > 0.0:
+        raise ValueError(f'step must be > 0 s, got {step!r}')
+    times = np.arange(0.0, trajectory.duration, step)
+    times = np.append(times[times < trajectory.duration - 1e-9 * step], trajectory.duration)
+    return (times, *trajectory.sample(times))
 
 
 def check_trajectory(trajectory: Trajectory, limits: MotionLimits,
