@@ -18,13 +18,13 @@ from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import (
     SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
     TRAJECTORY_TOPIC)
-from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, PARAMETER_NAMES
+from arm_kinematics.dynamics.per_joint import (
+    ArmDynamics, load_dynamics, PARAMETER_NAMES, PerJointPlant)
 from arm_kinematics.dynamics.simulation import ControlMode
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
 from arm_kinematics.identification.per_joint import fit_log, INITIAL_WINDOW
 from arm_kinematics.logs.joint_log import read_log, write_bag
-from arm_kinematics.nodes.mock_hardware import DYNAMICS_DESCRIPTIONS
 from arm_kinematics.nodes.sysid_node import (
     ESTIMATES_QOS, PARAMETERS, SysIdNode)
 from arm_kinematics.ros.child import Child
@@ -77,7 +77,7 @@ def changes(values: list) -> list:
 def true_dynamics(ros) -> ArmDynamics:
     """Read the running mock's true dynamics over DDS (its read-only parameters)."""
     client = ros.node.create_client(GetParameters, '/mock_hardware/get_parameters')
-    names = list(DYNAMICS_DESCRIPTIONS)
+    names = list(PerJointPlant().parameters())
     response = ros.call(client, GetParameters.Request(names=names))
     return ArmDynamics.from_parameters(
         {name: value.double_array_value.tolist() for name, value in zip(names, response.values)})

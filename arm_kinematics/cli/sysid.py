@@ -57,11 +57,12 @@ from typing import Callable, Optional, Sequence
 from arm_kinematics.cli import sysid_run
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageError
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
+from arm_kinematics.core.registry import kind_name
 from arm_kinematics.core.urdf import arm_urdf, replace_inertials
 from arm_kinematics.identification import model_file, rigid_body as rb
 from arm_kinematics.identification.consistent import ConsistencyError
-from arm_kinematics.identification.model_file import MODELS
-from arm_kinematics.identification.per_joint import fit_log, FitResult, METHODS, torque_prediction
+from arm_kinematics.identification.models import DEFAULT_MODEL, MODELS
+from arm_kinematics.identification.per_joint import METHODS
 from arm_kinematics.logs.joint_log import (
     BAG_VERSION, COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC,
     JOINT_STATE_TYPE, LogError, PHASE_TYPE, read_log, STORAGES, typestore)
@@ -92,9 +93,9 @@ def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> N
                              help='fit a rosbag2 (mcap, sqlite3) or CSV log')
     fit.add_argument('log', help='rosbag2 directory or file, or a .csv log')
     fit.add_argument('--joints', nargs='+', metavar='NAME', help='joints to fit (default: all)')
-    fit.add_argument('--model', choices=MODELS, default='per-joint',
-                     help="'per-joint': the derivation's model, each joint alone (default); "
-                          "'rigid-body': the whole arm's base parameters (every joint)")
+    fit.add_argument('--model', type=kind_name, choices=MODELS.names, default=DEFAULT_MODEL,
+                     help='; '.join(f"'{kind.name}': {kind.summary}" for kind in MODELS)
+                     + f' (default {DEFAULT_MODEL})')
     fit.add_argument('--method', choices=METHODS,
                      help="per-joint: 'ls' least squares over any motion (default); "
                           "'experiments' the derivation's hold / constant velocity / torque "
@@ -183,18 +184,18 @@ def read_with_progress(path: str, options: dict):
         reading.close()
 
 
+# sysid fit's options that some models take and others refuse (ModelKind.options).
+MODEL_OPTIONS = ('method', 'joints', 'urdf', 'consistent')
+
+
 def check_fit_options(args: argparse.Namespace) -> None:
     """Raise UsageError for options that do not go with --model (the README's table)."""
-    rigid = args.model == 'rigid-body'
-    if rigid and args.method:
-        raise UsageError('--method applies to --model per-joint only (rigid-body is fitted by '
-                         'weighted least squares)')
-    if rigid and args.joints:
-        raise UsageError('--joints applies to --model per-joint only: rigid-body fits the '
-                         'whole arm')
-    for option, value in (('--urdf', args.urdf), ('--consistent', args.consistent)):
-        if value and not rigid:
-            raise UsageError(f'{option} applies to --model rigid-body only')
+    kind = MODELS.get(args.model)
+    for option in MODEL_OPTIONS:
+        if getattr(args, option) and option not in kind.options:
+            takers = [k.name for k in MODELS if option in k.options]
+            raise UsageError(f'--{option.replace("_", "-")} applies to --model '
+                             f'{" or ".join(takers)} only, not to {kind.name} ({kind.summary})')
     if args.urdf_out and not args.consistent:
         raise UsageError('--urdf-out needs --consistent: base parameters alone do not fix '
                          'the inertials of each link')
@@ -204,23 +205,19 @@ def run_fit(args: argparse.Namespace, arm) -> int:
     """Fit a log and print the estimates."""
     check_fit_options(args)
     options = read_options(args, arm)
+    kind = MODELS.get(args.model)
     try:
-        kinematics = None
-        if args.model == 'rigid-body':
-            kinematics = rb.urdf_model(args.urdf) if args.urdf else rb.arm_model(arm)
+        kinematics = kind.kinematics(arm, args.urdf)
         log = read_with_progress(args.log, options)
         second = read_with_progress(args.validate, options) if args.validate else None
         fitting = Progress('fitting')
         try:
-            if kinematics is not None:
-                result = rb.fit_rigid_body(log, kinematics, robust=args.robust,
-                                           consistent=args.consistent, progress=fitting)
-            else:
-                result = fit_log(log, method=args.method or 'ls', joints=args.joints,
-                                 coulomb=args.coulomb, robust=args.robust, progress=fitting)
+            result = kind.fit(log, kinematics, method=args.method, joints=args.joints,
+                              coulomb=args.coulomb, robust=args.robust,
+                              consistent=args.consistent, progress=fitting)
         finally:
             fitting.close()
-        identified = model_file.from_fit(result, kinematics)
+        identified = kind.identified(result, kinematics)
         checked = None
         if second is not None:
             predicted = identified.predict(second)
@@ -242,7 +239,7 @@ def run_fit(args: argparse.Namespace, arm) -> int:
             out['validation'] = {'log': args.validate, 'joints': checked}
         print(json.dumps(out))
     else:
-        (print_rigid_table if kinematics is not None else print_table)(result)
+        print('\n'.join(kind.table(result)))
         if checked is not None:
             print_validation(args.validate, checked)
     if args.plot:
@@ -292,54 +289,14 @@ def print_validation(path: str, checked: dict) -> None:
               f'({e["rms"]:.3g} N m), {e["samples"]} samples')
 
 
-def print_rigid_table(result: rb.RigidBodyFit) -> None:
-    """Print the base parameters with standard errors, the fit per joint and warnings."""
-    consistent = ', physically consistent' if result.standard is not None else ''
-    print(f'model: rigid-body ({result.method}{consistent}), {result.base.count} base '
-          f'parameters, condition {result.condition:.3g}, {result.samples} samples')
-    for warning in result.warnings:
-        print(f'warning: {warning}')
-    for joint, rmse, r2 in zip(result.joint_names, result.rmse, result.r2):
-        print(f'{joint}: r2 {r2:.6f}, rmse {rmse:.3g} N m')
-    print('base parameters (value ± stderr: combination of standard parameters, SI):')
-    for k, (text, value, stderr) in enumerate(zip(result.base.describe(), result.values,
-                                                  result.stderr)):
-        print(f'  base_{k:<3} {value: .6g} ± {stderr:.2g}: {text}')
-
-
-def print_table(result: FitResult) -> None:
-    """Print the estimates, one joint per block, with standard errors and warnings."""
-    print(f'method: {result.method}')
-    for warning in result.warnings:
-        print(f'warning: {warning}')
-    for fit in result.joints:
-        cv = ('' if not math.isfinite(fit.cv_error)
-              else f', cross-validated error {fit.cv_error:.2%} of its RMS')
-        print(f'{fit.joint}: r2 {fit.r2:.6f}, rmse {fit.rmse:.3g} N m{cv}, {fit.samples} samples')
-        for name, estimate in fit.parameters.items():
-            if math.isfinite(estimate.value):
-                print(f'  {name:<12} {estimate.value: .6g} ± {estimate.stderr:.2g}')
-            else:
-                print(f'  {name:<12} not identifiable')
-        for warning in fit.warnings:
-            print(f'  warning: {warning}')
-
-
 def plot(result, identified, log, path: str) -> None:
     """Write a PNG of measured and predicted torque per joint."""
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot
 
-    if isinstance(result, FitResult):
-        times, measured, predicted = torque_prediction(result, log)
-        title = f'torque, {result.method} fit (filtered as fitted)'
-        scores = [f'r2 {fit.r2:.4f}' for fit in result.joints]
-    else:
-        times, predicted = log.times, identified.predict(log)
-        measured = log.select(identified.joint_names).effort
-        title = 'torque, rigid-body fit (predicted per sample)'
-        scores = [f'r2 {r2:.4f}' for r2 in result.r2]
+    times, measured, predicted, title, scores = MODELS.get(identified.kind).torque(
+        result, identified, log)
     names = identified.joint_names
     figure, axes = pyplot.subplots(len(names), 1, sharex=True, squeeze=False,
                                    figsize=(9, 2.2 * len(names)))

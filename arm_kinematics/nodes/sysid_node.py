@@ -79,10 +79,11 @@ from arm_kinematics.core.names import (
     SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC, SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC,
     TRAJECTORY_TOPIC)
 from arm_kinematics.identification import experiments as ex, rigid_body as rb
-from arm_kinematics.identification.model_file import MODELS
+from arm_kinematics.identification.models import DEFAULT_MODEL, MODELS
 from arm_kinematics.identification.per_joint import (
     DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, implausible, INITIAL_WINDOW, METHODS,
     SampleWindow, torque_prediction)
+from arm_kinematics.identification.per_joint_model import PerJointModel
 from arm_kinematics.identification.runner import (
     ClaimEffortJoints, EffortCommand, ExperimentRunner, Step, TrajectoryCommand)
 from arm_kinematics.logs.joint_log import (
@@ -126,9 +127,10 @@ EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 # name: (default, description, read_only)
 PARAMETERS = {
     'window_samples': (DEFAULT_WINDOW_SAMPLES, 'live samples kept in the sliding window', True),
-    'model': ('per-joint', "the live fit and log_path's: 'per-joint' (each joint alone, on "
+    'model': (DEFAULT_MODEL, "the live fit and log_path's: 'per-joint' (each joint alone, on "
               f"{SYSID_ESTIMATES_TOPIC}) or 'rigid-body' (the whole arm's base parameters, summed "
-              f'as the samples come, on {SYSID_RIGID_BODY_TOPIC})', True),
+              f'as the samples come, on {SYSID_RIGID_BODY_TOPIC}); rigid_body is rigid-body',
+              True),
     'urdf_path': ('', "rigid-body: this URDF's kinematics instead of the arm parameters' (an "
                   'absolute path or package://<package>/<path>)', True),
     'min_samples': (1000, 'fewest samples in the window before it is fitted and published',
@@ -235,9 +237,10 @@ class SysIdNode(Node):
         self.timer = None
         self.kinematics = self.live = None
         self.live_batch: list[tuple] = []
-        if p['model'] == 'rigid-body':
-            self.kinematics = (rb.urdf_model(resolve_path(p['urdf_path'])) if p['urdf_path']
-                               else rb.arm_model(self.arm))
+        self.kind = MODELS.get(p['model'])
+        if self.kind.whole_arm:     # the whole arm's normal equations, summed live
+            self.kinematics = self.kind.kinematics(
+                self.arm, resolve_path(p['urdf_path']) if p['urdf_path'] else None)
             self.live = rb.LiveRigidBodyFit(self.kinematics, gap_factor=p['gap_factor'])
         self.estimates_publisher = self.create_publisher(DynamicsEstimates, SYSID_ESTIMATES_TOPIC,
                                                          ESTIMATES_QOS)
@@ -289,10 +292,13 @@ class SysIdNode(Node):
         if p['log_method'] not in METHODS:
             raise ConfigError(f'log_method must be one of {", ".join(METHODS)}, got '
                               f'{p["log_method"]!r}')
-        if p['model'] not in MODELS:
-            raise ConfigError(f'model must be one of {", ".join(MODELS)}, got {p["model"]!r}')
-        if p['urdf_path'] and p['model'] != 'rigid-body':
-            raise ConfigError('urdf_path applies to model rigid-body only')
+        try:
+            kind = MODELS.get(p['model'])
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
+        if p['urdf_path'] and not kind.whole_arm:
+            raise ConfigError('urdf_path applies to model '
+                              f'{" or ".join(k.name for k in MODELS if k.whole_arm)} only')
         if p['urdf_path']:
             try:
                 model = rb.urdf_model(resolve_path(p['urdf_path']))
@@ -438,7 +444,7 @@ class SysIdNode(Node):
         self.note_fit(result)
         if not self.stopping.is_set():
             self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
-            self.publish_torque('per-joint', result.joints, times, measured, predicted)
+            self.publish_torque(PerJointModel.name, result.joints, times, measured, predicted)
 
     def fit_live_rigid_body(self, batch: list[tuple], log: JointLog) -> None:
         """Add the samples since the last fit to the rigid-body sums and publish (worker)."""
@@ -454,7 +460,7 @@ class SysIdNode(Node):
         recent = log.rows(log.times >= log.times[-1] - TORQUE_SECONDS)
         predicted = rb.predict_log(result, recent, self.kinematics)
         self.rigid_publisher.publish(rigid_body_message(result, log.times[-1]))
-        self.publish_torque('rigid-body', result.joint_names, recent.times,
+        self.publish_torque(self.kind.name, result.joint_names, recent.times,
                             recent.select(result.joint_names).effort, predicted)
 
     def publish_torque(self, model: str, joints: Sequence, times: np.ndarray,
@@ -488,9 +494,9 @@ class SysIdNode(Node):
         """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""
         try:
             log = read_log(resolve_path(p['log_path']), **self.log_options(p['log_topic']))
-            if self.kinematics is not None:
-                rigid = rb.fit_rigid_body(log, self.kinematics, gap_factor=p['gap_factor'],
-                                          robust=p['robust'])
+            if self.kind.whole_arm:
+                rigid = self.kind.fit(log, self.kinematics, gap_factor=p['gap_factor'],
+                                      robust=p['robust'])
                 self.rigid_publisher.publish(rigid_body_message(rigid, log.times[-1]))
                 self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted as a rigid '
                                        f'body, published on {SYSID_RIGID_BODY_TOPIC}')
@@ -539,29 +545,31 @@ class SysIdNode(Node):
                     response: FitDynamics.Response) -> FitDynamics.Response:
         """Fit the window or a log; success=false with the reason when it cannot."""
         method = request.method or 'ls'
-        model = request.model or 'per-joint'
+        model = request.model or DEFAULT_MODEL
         try:
             if model not in MODELS:
-                raise ValueError(f'unknown model {model!r} (use one of {", ".join(MODELS)})')
-            if model == 'rigid-body' and request.method:
-                raise ValueError('method applies to the per-joint model only')
+                raise ValueError(f'unknown model {model!r} (use one of '
+                                 f'{", ".join(MODELS.names)})')
+            kind = MODELS.get(model)
+            if request.method and not kind.methods:
+                raise ValueError('method applies to the '
+                                 f'{" or ".join(k.name for k in MODELS if k.methods)} model only')
             if request.log_path:
                 log = read_log(resolve_path(request.log_path),
                                **self.log_options(request.topic))
             else:
                 with self.lock:
                     log = self.window.log()
-            if model == 'rigid-body':
-                rigid = rb.fit_rigid_body(log, self.kinematics or rb.arm_model(self.arm),
-                                          gap_factor=self.values['gap_factor'],
-                                          robust=request.robust)
+            if kind.whole_arm:
+                rigid = kind.fit(log, self.kinematics or kind.kinematics(self.arm),
+                                 gap_factor=self.values['gap_factor'], robust=request.robust)
                 response.success = True
                 response.message = '; '.join(rigid.warnings + log.notes)
                 response.rigid_body = rigid_body_message(rigid, log.times[-1])
                 return response
             # The arm's joints that the log has (all of them for the window), else the log's.
             joints = [name for name in self.names if name in log.joint_names] or None
-            result = fit_log(log, method, joints=joints, **self.fit_options(
+            result = kind.fit(log, method=method, joints=joints, **self.fit_options(
                 method, coulomb=request.coulomb, robust=request.robust))
         except (LogError, ValueError) as error:
             response.success, response.message = False, str(error)
@@ -768,7 +776,7 @@ def estimates_message(result: FitResult, stamp: float) -> DynamicsEstimates:
 
     A parameter not identified, or Coulomb when not fitted, is NaN with a NaN stderr.
     """
-    message = DynamicsEstimates(model='per-joint', method=result.method)
+    message = DynamicsEstimates(model=PerJointModel.name, method=result.method)
     message.header.stamp = time_message(stamp)
     for fit in result.joints:
         joint = JointEstimate(joint_name=fit.joint, r2=float(fit.r2), rmse=float(fit.rmse),
