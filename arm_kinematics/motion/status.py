@@ -27,6 +27,12 @@ class MotionStatus(enum.IntEnum):
     # No trajectory within the limits reaches the target (where, why and the feasible fraction
     # of the path are in the result).
     PATH_INFEASIBLE = 8
+    # The motion ran, but the arm did not settle at the target in time (move_to).
+    NOT_REACHED = 9
+    # The goal was canceled; the arm stopped along its path (move_to).
+    CANCELED = 10
+    # The goal itself is malformed: NaN, a scaling outside (0, 1], an unknown motion (move_to).
+    INVALID_GOAL = 11
 
 
 def from_ik(status: IKStatus) -> MotionStatus:
