@@ -42,7 +42,9 @@ UP_STOP_GOAL_S = 1.0
 TRIAL_DEADLINE_S = 15.0
 # A node signalled while its modules load finishes loading them first (1-3 s on a busy machine).
 LOADING_DEADLINE_S = 10.0
-# How long ``up``'s nodes may take to come up on a loaded machine [s].
+# How long a node, and ``up``'s nodes, may take to come up on a loaded machine [s] (sysid_node
+# took 8 s at a load average of 14 on 2 cores).
+START_TIMEOUT_S = 30.0
 UP_START_TIMEOUT_S = 60.0
 # The joint-state stream beside ``up``'s mock [Hz].
 STREAM_RATE_HZ = 1000
@@ -82,7 +84,7 @@ def group_members(pgid: int) -> list[int]:
 
 
 def catches_sigterm(pid: int) -> bool:
-    """Return whether ``pid`` has a SIGTERM handler: ros.stopping is installed, rclpy not loaded."""
+    """Return whether ``pid`` handles SIGTERM: ros.stopping is installed, rclpy still loading."""
     try:
         with open(f'/proc/{pid}/status') as status:
             for line in status:
@@ -94,7 +96,7 @@ def catches_sigterm(pid: int) -> bool:
 
 
 def group_interrupt(child: Child, second_after: Optional[float]) -> float:
-    """``kill -INT -- -PGID``, again ``second_after`` s later if given; returns when the first went."""
+    """Send ``kill -INT -- -PGID``, again ``second_after`` s later if given; return when sent."""
     sent = time.monotonic()
     os.killpg(child.pid, signal.SIGINT)
     if second_after is not None:
@@ -107,7 +109,7 @@ def group_interrupt(child: Child, second_after: Optional[float]) -> float:
 
 
 def wait_group(child: Child, sent: float, deadline: float) -> tuple[bool, float]:
-    """Wait for the child and every process of its group; (all gone in time, seconds since sent)."""
+    """Wait for the child and its whole group; return (all gone in time, seconds since sent)."""
     ok = child.wait(deadline) and soak_load.wait_until(
         lambda: not group_members(child.pid), max(0.0, sent + deadline - time.monotonic()),
         PROC_POLL_S)
@@ -141,7 +143,7 @@ def node_trial(ros: RosSession, executable: str, second_after: Optional[float],
     ros_args, load = soak_load.node_load(executable)
     node = setsid_node(executable, *ros_args)
     try:
-        if not ros.spin_until(lambda: executable in ros.node.get_node_names(), DEADLINE_S):
+        if not ros.spin_until(lambda: executable in ros.node.get_node_names(), START_TIMEOUT_S):
             trial.problem = f'{executable} did not come up: {node.stderr()[-500:]}'
             return trial
         for child in load:                 # the IK client waits for its go
@@ -181,7 +183,7 @@ def up_trial(ros: RosSession, second_after: Optional[float], stream: bool,
                   f'(second SIGINT {_after(second_after)})')
     names = {spec.name for spec in nodes()}
     if not ros.spin_until(lambda: not names & set(ros.node.get_node_names()), DEADLINE_S):
-        trial.problem = f'the last trial\'s nodes are still in the ROS graph {DEADLINE_S:g} s later'
+        trial.problem = f"the last trial's nodes are still in the ROS graph {DEADLINE_S:g} s later"
         return trial
     up = Child(['setsid', node_executable('arm-kinematics'), 'up'], label='up')
     load = []
@@ -209,7 +211,7 @@ def _after(second_after: Optional[float]) -> str:
 
 
 def second_signals(tries: int, seed: int) -> list[Optional[float]]:
-    """Return ``tries`` delays of the second signal: a quarter None (one signal), the rest drawn."""
+    """Return ``tries`` delays of the second signal: a quarter None (no second), the rest drawn."""
     draw = random.Random(seed)
     return [None if i % 4 == 0 else round(draw.uniform(*SECOND_SIGNAL_S), 3)
             for i in range(tries)]

@@ -14,7 +14,8 @@ on a signal, each node that has it already (pending, or ignoring more: it is sto
 one deadline for all of them. A node that took the terminal's signal but has not yet run its
 handler looks like one that did not get it and gets a second, which it ignores. From the first
 signal on this process ignores further ones as the nodes do, and never restores the handlers:
-a late Ctrl-C cannot kill it with a traceback while it reaps the nodes.
+a late Ctrl-C cannot kill it with a traceback while it reaps the nodes. Once they are reaped it
+exits at once (:func:`arm_kinematics.ros.stopping.exit_now`), as each node does.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import pathlib
 import signal
 import sys
 import time
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from arm_kinematics import bringup
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK
@@ -51,8 +52,8 @@ def add_command(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> No
     up.set_defaults(run=run_up)
 
 
-def run_up(args: argparse.Namespace, arm) -> int:
-    """Start the nodes, wait for a signal or a node's exit, stop them all."""
+def run_up(args: argparse.Namespace, arm) -> NoReturn:
+    """Start the nodes, wait for a signal or a node's exit, stop them all; exit the process."""
     stopping.install()
     from ament_index_python.packages import get_package_share_directory
     from arm_kinematics.ros.child import Child
@@ -73,18 +74,20 @@ def run_up(args: argparse.Namespace, arm) -> int:
             time.sleep(POLL_S)
             failed = [c for c in children if not c.alive()]
         if not failed:
-            return stop(children, stopping.requested())
-        stopping.ignore()
-        for child in failed:
-            print(f'arm-kinematics up: {child.label} exited with {child.returncode}; '
-                  'stopping the others', file=sys.stderr)
-        stop(children, signal.SIGINT)
-        return EXIT_FAILED
+            code = stop(children, stopping.requested())
+        else:
+            stopping.ignore()
+            for child in failed:
+                print(f'arm-kinematics up: {child.label} exited with {child.returncode}; '
+                      'stopping the others', file=sys.stderr)
+            stop(children, signal.SIGINT)
+            code = EXIT_FAILED
     finally:
         stopping.ignore()
         for child in children:
             if child.alive():
                 child.kill()
+    stopping.exit_now(code)     # every node reaped: nothing left for the interpreter's teardown
 
 
 def stop(children: list, signum: int) -> int:

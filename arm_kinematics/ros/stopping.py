@@ -22,8 +22,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import signal
-from typing import Callable, Optional
+import sys
+import threading
+from typing import Callable, NoReturn, Optional
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # The node modules whose ``main`` the console scripts of the same name run.
@@ -61,6 +64,28 @@ def requested() -> Optional[int]:
     return _received[0] if _received else None
 
 
+def exit_now(code: int) -> NoReturn:
+    """
+    End the process with ``code`` once its threads are done, without the interpreter's teardown.
+
+    By the time a node's main returns, its node is destroyed and the context shut down: the DDS
+    participant and its threads are gone. What CPython's finalization would still do is tear
+    down every module (numpy, scipy, Pinocchio: 0.1 s of CPU, 0.5 s on a loaded machine, four
+    nodes at once under ``arm-kinematics up``) and wait for Fast DDS's shared-memory watchdog
+    (up to 0.1 s). The threads it would join are joined here first: a sysid_node worker still
+    writing its bag finishes.
+    """
+    for thread in threading.enumerate():
+        if thread is not threading.current_thread() and not thread.daemon:
+            thread.join()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass          # closed, or its reader gone: nothing more to say there
+    os._exit(code)
+
+
 def node_entry(name: str) -> Callable[[], int]:
     """
     Return the console-script entry of node ``name``: handlers first, then its module's main.
@@ -72,7 +97,7 @@ def node_entry(name: str) -> Callable[[], int]:
         install()
         if requested():
             return 0     # a signal before the handlers were even needed: nothing to stop
-        return importlib.import_module(f'{NODES_PACKAGE}.{name}').main()
+        exit_now(importlib.import_module(f'{NODES_PACKAGE}.{name}').main())
     main.__name__ = main.__qualname__ = name
     main.__doc__ = f'Entry point of ``{name}``: stop signals handled, then {name}.main().'
     return main
