@@ -363,3 +363,11 @@ def test_lin_under_a_weak_shoulder_keeps_its_effort_limit():
     assert 0.9 < share <= 1 + 1e-3         # the torque limit is what bounds this motion
     strong = MotionPlanner(ARM).lin(ik(LINE_START, ARM).best, (0.15, 0.0, 0.30))
     assert strong.trajectory.duration < plan.trajectory.duration
+
+
+def test_jerk_limits_bind_ptp_only_a_lin_keeps_its_full_speed(planner, line):
+    limited = MotionPlanner(ARM.replace(jerk=(100.0, 100.0, 100.0, 150.0, 200.0)))
+    q_start, plan = line
+    lin = limited.lin(q_start, LINE_END)
+    assert lin.ok and lin.limits.jerk is None and 'jerk' not in lin.report.ratios
+    assert lin.trajectory.duration == pytest.approx(plan.trajectory.duration)

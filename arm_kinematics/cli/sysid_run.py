@@ -26,6 +26,7 @@ import time
 from typing import Optional, Sequence
 
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UsageError
+from arm_kinematics.core.config import finite_or_none
 from arm_kinematics.core.names import SYSID_RUN_ACTION
 from arm_kinematics.dynamics.per_joint import PARAMETER_NAMES
 
@@ -148,10 +149,11 @@ def table_dict(estimates) -> Optional[dict]:
         return None
     return {'method': estimates.method, 'joints': {
         joint.joint_name: {
-            **{name: {'value': _finite(getattr(joint, name)),
-                      'stderr': _finite(getattr(joint, name + '_stderr'))}
+            **{name: {'value': finite_or_none(getattr(joint, name)),
+                      'stderr': finite_or_none(getattr(joint, name + '_stderr'))}
                for name in PARAMETER_NAMES},
-            'r2': _finite(joint.r2), 'rmse': _finite(joint.rmse), 'samples': joint.samples,
+            'r2': finite_or_none(joint.r2), 'rmse': finite_or_none(joint.rmse),
+            'samples': joint.samples,
             'warnings': list(joint.warnings)}
         for joint in estimates.joints}}
 
@@ -170,7 +172,3 @@ def print_estimates(estimates) -> None:
                 print(f'  {name:<12} not identifiable')
         for warning in joint.warnings:
             print(f'  warning: {warning}')
-
-
-def _finite(value: float) -> Optional[float]:
-    return float(value) if math.isfinite(value) else None

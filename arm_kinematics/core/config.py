@@ -46,6 +46,11 @@ def is_real_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def finite_or_none(value: float) -> Optional[float]:
+    """Return ``value`` as a float, or None when it is NaN or infinite (for YAML and JSON)."""
+    return float(value) if math.isfinite(value) else None
+
+
 @dataclasses.dataclass(frozen=True)
 class ArmConfig:
     """

@@ -12,7 +12,6 @@ and its line in ``MODELS``.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Callable, Optional, Protocol
 
 from arm_kinematics.logs.joint_log import JointLog, LogError
@@ -99,8 +98,3 @@ def filter_settings(settings: dict) -> dict:
     """Return the differentiator's settings as a model file holds them."""
     return {'window': float(settings['window']), 'order': int(settings['order']),
             'gap_factor': float(settings['gap_factor'])}
-
-
-def finite_or_none(value: float) -> Optional[float]:
-    """Return ``value`` as a float, or None when it is NaN or infinite (YAML, JSON)."""
-    return float(value) if math.isfinite(value) else None

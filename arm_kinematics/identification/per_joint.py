@@ -53,6 +53,7 @@ import dataclasses
 import math
 from typing import Callable, Optional, Sequence
 
+from arm_kinematics.core.config import finite_or_none
 from arm_kinematics.dynamics.per_joint import PARAMETER_NAMES, regressor
 from arm_kinematics.identification.filters import (
     fill_dropped_samples, filter_full, GAP_FACTOR, JITTER_TOLERANCE, MAD_SCALE, make_segment,
@@ -108,8 +109,9 @@ class ParameterEstimate:
 
     def to_dict(self) -> dict:
         """Return value, stderr, ci95 and identifiable (non-finite numbers as None)."""
-        return {'value': _json(self.value), 'stderr': _json(self.stderr),
-                'ci95': [_json(v) for v in self.interval], 'identifiable': self.identifiable}
+        return {'value': finite_or_none(self.value), 'stderr': finite_or_none(self.stderr),
+                'ci95': [finite_or_none(v) for v in self.interval],
+                'identifiable': self.identifiable}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,11 +147,12 @@ class JointFit:
         out = {name: estimate.to_dict() for name, estimate in self.parameters.items()}
         position, torque, stderr = self.gravity_at
         out.update(
-            gravity_at={'position': _json(position), 'torque': _json(torque),
-                        'stderr': _json(stderr)},
-            r2=_json(self.r2), rmse=_json(self.rmse), samples=self.samples,
-            condition=_json(self.condition), stderr_factor=_json(self.stderr_factor),
-            cv_error=_json(self.cv_error), warnings=list(self.warnings))
+            gravity_at={'position': finite_or_none(position), 'torque': finite_or_none(torque),
+                        'stderr': finite_or_none(stderr)},
+            r2=finite_or_none(self.r2), rmse=finite_or_none(self.rmse), samples=self.samples,
+            condition=finite_or_none(self.condition),
+            stderr_factor=finite_or_none(self.stderr_factor),
+            cv_error=finite_or_none(self.cv_error), warnings=list(self.warnings))
         return out
 
 
@@ -173,10 +176,6 @@ class FitResult:
         return {'method': self.method, 'settings': dict(self.settings),
                 'warnings': list(self.warnings),
                 'joints': {fit.joint: fit.to_dict() for fit in self.joints}}
-
-
-def _json(value: float) -> Optional[float]:
-    return float(value) if math.isfinite(value) else None
 
 
 # ---------------------------------------------------------------------------------------------

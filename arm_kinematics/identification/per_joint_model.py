@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Optional, Sequence
 
+from arm_kinematics.core.config import finite_or_none
 from arm_kinematics.identification.filters import sample_states
-from arm_kinematics.identification.model_kind import (
-    filter_settings, finite_or_none, IdentifiedModel)
+from arm_kinematics.identification.model_kind import filter_settings, IdentifiedModel
 from arm_kinematics.identification.per_joint import (
     fit_log, FitResult, METHODS, torque_prediction)
 from arm_kinematics.logs.joint_log import JointLog

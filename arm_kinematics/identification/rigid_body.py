@@ -39,7 +39,7 @@ import math
 import pathlib
 from typing import Callable, Iterator, Optional, Sequence
 
-from arm_kinematics.core.config import ArmConfig, default_config
+from arm_kinematics.core.config import ArmConfig, default_config, finite_or_none
 from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
 from arm_kinematics.dynamics.rigid_body import build_model, GRAVITY_M_S2
 from arm_kinematics.identification.consistent import consistent_parameters
@@ -378,21 +378,19 @@ class RigidBodyFit:
             'model': MODEL_NAME, 'method': self.method, 'joint_names': list(self.joint_names),
             'consistent': self.standard is not None,
             'base_parameters': [
-                {'name': f'base_{k}', 'combines': text, 'value': _json(v), 'stderr': _json(s),
-                 'ci95': [_json(v - Z95 * s), _json(v + Z95 * s)]}
+                {'name': f'base_{k}', 'combines': text, 'value': finite_or_none(v),
+                 'stderr': finite_or_none(s),
+                 'ci95': [finite_or_none(v - Z95 * s), finite_or_none(v + Z95 * s)]}
                 for k, (text, v, s) in enumerate(zip(self.base.describe(), self.values,
                                                      self.stderr))],
-            'joints': [{'joint': j, 'rmse': _json(e), 'r2': _json(r), 'sigma': _json(s)}
+            'joints': [{'joint': j, 'rmse': finite_or_none(e), 'r2': finite_or_none(r),
+                        'sigma': finite_or_none(s)}
                        for j, e, r, s in zip(self.joint_names, self.rmse, self.r2, self.sigma)],
-            'condition': _json(self.condition), 'samples': self.samples,
+            'condition': finite_or_none(self.condition), 'samples': self.samples,
             'settings': dict(self.settings), 'warnings': list(self.warnings),
             'standard_parameters': None if self.standard is None else dict(
                 zip(self.base.names, (float(v) for v in self.standard))),
         }
-
-
-def _json(value: float) -> Optional[float]:
-    return float(value) if math.isfinite(value) else None
 
 
 def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,

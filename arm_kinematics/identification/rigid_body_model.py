@@ -14,9 +14,10 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Optional
 
+from arm_kinematics.core.config import finite_or_none
 from arm_kinematics.identification import rigid_body as rb
 from arm_kinematics.identification.model_kind import (
-    filter_settings, finite_or_none, IdentifiedModel, ModelFileError)
+    filter_settings, IdentifiedModel, ModelFileError)
 from arm_kinematics.logs.joint_log import JointLog
 import numpy as np
 import pinocchio as pin

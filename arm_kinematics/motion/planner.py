@@ -12,6 +12,10 @@ Every answer is a :class:`MotionPlan`: a trajectory and OK, or a
 :class:`~arm_kinematics.motion.status.MotionStatus` with a message naming why, and for a LIN
 the fraction of the line that is feasible. :meth:`MotionPlanner.stop` brings a planned motion
 to rest along its path from any instant (:mod:`~arm_kinematics.motion.stop`).
+
+Jerk limits (``joint_limits.jerk``, when set) hold for PTP motions only: TOPP-RA times a LIN,
+and a stop decelerates, with path accelerations that step, so neither is planned nor checked
+against them.
 """
 
 from __future__ import annotations
@@ -185,6 +189,8 @@ class MotionPlanner:
             return MotionPlan(MotionStatus.NOT_FINITE, f'the target ({values[:-2]}), pitch '
                                                        f'and roll must be finite')
         plan_limits, hard = self.limits(velocity_scaling, acceleration_scaling)
+        # TOPP-RA is second order: a LIN's path acceleration steps, whatever the jerk limits.
+        plan_limits, hard = plan_limits.scaled(jerk=None), hard.scaled(jerk=None)
         path = line_path(start, target, pitch, roll, self.arm)
         if isinstance(path, str):
             return MotionPlan(MotionStatus.PATH_INFEASIBLE, path)
@@ -228,8 +234,8 @@ class MotionPlanner:
             return MotionPlan(MotionStatus.PATH_INFEASIBLE,
                               'the motion cannot come to rest along its path within the '
                               'acceleration limits from here', limits=plan.limits)
-        report = check_trajectory(trajectory, MotionLimits.of_arm(self.arm), self.dynamics,
-                                  self.collision)
+        report = check_trajectory(trajectory, MotionLimits.of_arm(self.arm).scaled(jerk=None),
+                                  self.dynamics, self.collision)
         status = MotionStatus.OK if report.ok else MotionStatus.PATH_INFEASIBLE
         message = '' if report.ok else _breach_message(report, self.arm)
         return MotionPlan(status, message, trajectory, 1.0, plan.limits, report,

@@ -91,13 +91,17 @@ class MotionLimits:
                    np.array(arm.acceleration) * acceleration_scaling * keep,
                    np.array(arm.effort) * (1.0 - effort_margin), jerk)
 
-    def scaled(self, velocity: float = 1.0, acceleration: float = 1.0,
-               effort: float = 1.0) -> 'MotionLimits':
-        """Return these limits with velocity, acceleration (and jerk) and effort multiplied."""
+    def scaled(self, velocity: float = 1.0, acceleration: float = 1.0, effort: float = 1.0,
+               jerk: Optional[float] = 1.0) -> 'MotionLimits':
+        """
+        Return these limits with velocity, acceleration and effort multiplied.
+
+        The jerk limits scale with the acceleration's and by ``jerk``; ``jerk=None`` drops them.
+        """
         return dataclasses.replace(
             self, velocity=self.velocity * velocity, acceleration=self.acceleration * acceleration,
             effort=self.effort * effort,
-            jerk=None if self.jerk is None else self.jerk * acceleration)
+            jerk=None if self.jerk is None or jerk is None else self.jerk * acceleration * jerk)
 
 
 class Violation(NamedTuple):
