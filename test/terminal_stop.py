@@ -10,7 +10,8 @@ when every process of the group is gone within the deadline, the exit code is 0 
 traceback was printed. Nodes stop under the load of :func:`soak_load.node_load` (fk_node: a
 1 kHz joint-state stream), ``up`` under a 1 kHz joint-state stream of its own beside the mock's.
 
-Run alone (``make soak`` runs it too)::
+First ``up`` is left idle for IDLE_S and must say nothing twice (no numpy warning, no WARN
+repeated). Run alone (``make soak`` runs it too)::
 
     python test/terminal_stop.py [--tries 100]
 """
@@ -21,6 +22,7 @@ import argparse
 import dataclasses
 import os
 import random
+import re
 import signal
 import sys
 import time
@@ -46,6 +48,8 @@ LOADING_DEADLINE_S = 10.0
 # took 8 s at a load average of 14 on 2 cores).
 START_TIMEOUT_S = 30.0
 UP_START_TIMEOUT_S = 60.0
+# How long ``up`` is left idle before its stop in the quiet trial [s].
+IDLE_S = 30.0
 # The joint-state stream beside ``up``'s mock [Hz].
 STREAM_RATE_HZ = 1000
 # How often /proc is looked at while waiting for a node's signal handlers [s].
@@ -206,6 +210,38 @@ def up_trial(ros: RosSession, second_after: Optional[float], stream: bool,
             child.close()
 
 
+def idle_trial(ros: RosSession, seconds: float = IDLE_S) -> Trial:
+    """
+    Leave ``arm-kinematics up`` idle for ``seconds`` (the arm never commanded), then stop it.
+
+    A problem if anything printed a Python warning (numpy's RuntimeWarning, ...) or the same
+    WARN twice (numbers aside): an idle bring-up says each thing once.
+    """
+    trial = Trial(f'arm-kinematics up idle for {seconds:g} s')
+    names = {spec.name for spec in nodes()}
+    up = Child(['setsid', node_executable('arm-kinematics'), 'up'], label='up')
+    try:
+        if not ros.spin_until(lambda: names <= set(ros.node.get_node_names()) or not up.alive(),
+                              UP_START_TIMEOUT_S) or not up.alive():
+            trial.problem = f'up did not bring its nodes up: {up.stderr()[-1500:]}'
+            return trial
+        time.sleep(seconds)
+        interrupt(trial, up, None, TRIAL_DEADLINE_S)
+        output = up.stdout() + up.stderr()
+        warns = [re.sub(r'[-+]?\d[\d.e+-]*', '#', line.split(']', 2)[-1])
+                 for line in output.splitlines() if line.startswith('[WARN]')]
+        repeated = sorted({w for w in warns if warns.count(w) > 1})
+        python_warnings = [line for line in output.splitlines() if 'Warning:' in line]
+        if trial.problem is None and (repeated or python_warnings):
+            trial.problem = (f'{trial.what}: repeated WARN {repeated}, Python warnings '
+                             f'{python_warnings[:5]}')
+        return trial
+    finally:
+        for pid in group_members(up.pid):
+            os.kill(pid, signal.SIGKILL)
+        up.close()
+
+
 def _after(second_after: Optional[float]) -> str:
     return 'none' if second_after is None else f'{second_after:.2f} s later'
 
@@ -232,6 +268,10 @@ def terminal_trials(tries: int, seed: int = 0) -> list[str]:
     problems = []
     delays = second_signals(tries, seed)
     with RosSession('terminal_trials') as ros:
+        idle = idle_trial(ros)
+        print(f'[terminal] {idle.what}: ' + (idle.problem or 'no Python warning, no WARN twice; '
+                                             f'then stopped in {idle.seconds:.2f} s'), flush=True)
+        problems += [idle.problem] if idle.problem else []
         for stream in (False, True):
             trials = [up_trial(ros, d, stream) for d in delays]
             print(f'[terminal] arm-kinematics up{" + 1 kHz joint_states" if stream else ""}: '
