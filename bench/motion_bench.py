@@ -106,7 +106,7 @@ def main() -> None:
     lines.append(row(f'LIN 0.3 m, checked ({lin.trajectory.duration:.3f} s motion)', median,
                      best, verdict('LIN', median)))
     path = line_path(q_start, LINE_END, PITCH, 0.0, arm)
-    constraints = planner._constraints(limits)
+    constraints = planner.lin_constraints(limits)
     grid = lin.trajectory.grid
 
     def toppra_alone() -> None:

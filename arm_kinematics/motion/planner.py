@@ -86,7 +86,7 @@ class MotionPlanner:
         self._ptp = PtpPlanner()
         self._toppra: dict = {}
 
-    def _constraints(self, limits: MotionLimits) -> list | str:
+    def lin_constraints(self, limits: MotionLimits) -> list | str:
         """Return TOPP-RA's constraints for these limits, built once (see toppra_constraints)."""
         key = b''.join(np.asarray(v, dtype=float).tobytes() for v in (
             limits.velocity, limits.acceleration, limits.effort))
@@ -201,7 +201,7 @@ class MotionPlanner:
             return MotionPlan(MotionStatus.PATH_INFEASIBLE, trouble.describe(),
                               fraction=trouble.fraction)
         for _ in range(REPLANS + 1):
-            constraints = self._constraints(plan_limits)
+            constraints = self.lin_constraints(plan_limits)
             trajectory = (constraints if isinstance(constraints, str)
                           else parameterize(path, constraints))
             if isinstance(trajectory, str):
