@@ -80,3 +80,16 @@ def test_the_node_message_carries_the_warning():
     message = estimates_message(result, SECONDS)
     pitch = next(j for j in message.joints if j.joint_name == 'wrist_pitch')
     assert any('outside physics' in w for w in pitch.warnings)
+
+
+def test_the_live_rigid_body_fit_of_an_idle_arm_says_it_cannot_fit_yet():
+    from arm_kinematics.identification import rigid_body
+    from arm_kinematics.logs.joint_log import LogError
+
+    log = still_log('settling')
+    live = rigid_body.LiveRigidBodyFit(rigid_body.arm_model(default_config()))
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        live.add(log.times, log.position, log.effort, log.velocity)
+        with pytest.raises(LogError, match='not enough excitation yet'):
+            live.result()

@@ -67,6 +67,10 @@ HUBER_ITERATIONS = 20
 HUBER_TOLERANCE = 1e-3        # IRLS stops when no base parameter moves more than this x stderr
 MAD_SCALE = 1.482602218505602  # median absolute deviation -> standard deviation (normal)
 Z95 = 1.959963984540054
+# The live fit: below this smallest over largest eigenvalue of the unit-scaled normal equations
+# (a regressor condition of 1e6) the data do not yet determine every base parameter.
+EXCITATION_TOLERANCE = 1e-12
+SIGMA_FLOOR = 1e-9            # [N m]: a joint's residual scale is taken as at least this
 
 
 def arm_model(arm: Optional[ArmConfig] = None) -> pin.Model:
@@ -702,10 +706,12 @@ class LiveRigidBodyFit:
             return np.maximum(self.squares - 2.0 * self.rhs @ theta
                               + np.einsum('r,jrs,s->j', theta, self.normal, theta), 0.0)
 
+        self._check_excitation()
         theta, _ = solve(np.ones(len(self.joint_names)))
         dof = np.maximum(self.rows - count / len(self.joint_names), 1.0)
-        sigma = np.sqrt(residual(theta) / dof)
-        weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
+        # A joint the model explains exactly (an arm at rest, noiseless) would weigh infinitely.
+        sigma = np.maximum(np.sqrt(residual(theta) / dof), SIGMA_FLOOR)
+        weights = 1.0 / sigma ** 2
         theta, normal = solve(weights)
         squares = residual(theta)
         rows = np.maximum(self.rows, 1.0)
@@ -722,6 +728,25 @@ class LiveRigidBodyFit:
                             condition, np.sqrt(squares / rows),
                             1.0 - squares / rows / np.maximum(variance, np.finfo(float).tiny),
                             sigma, self.samples, settings)
+
+    def _check_excitation(self) -> None:
+        """
+        Raise LogError unless the samples so far determine every base parameter.
+
+        An arm that has not moved (or moved one joint a little) leaves the normal equations
+        singular: numpy's solution would be arbitrary in the directions the data do not see.
+        The message names the base parameter that is least determined.
+        """
+        normal = self.normal.sum(axis=0)
+        scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
+        eigenvalues, vectors = np.linalg.eigh(normal * np.outer(scale, scale))
+        lacking = int(np.sum(eigenvalues <= eigenvalues[-1] * EXCITATION_TOLERANCE))
+        if eigenvalues[-1] > 0.0 and not lacking:
+            return
+        least = self.base.names[self.base.independent[int(np.argmax(np.abs(vectors[:, 0])))]]
+        raise LogError(f'not enough excitation yet: the samples do not determine {lacking} of '
+                       f'the {self.base.count} base parameters (the least: {least}); move '
+                       'every joint (sysid/run_experiments)')
 
     def _inflation(self) -> float:
         """Sum over lags of the smoother's autocorrelation at the decimation step, over lag 0."""

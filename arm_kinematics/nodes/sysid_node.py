@@ -454,9 +454,14 @@ class SysIdNode(Node):
                 [b[3] for b in batch])
             self.live.add(times, np.array([b[1] for b in batch]), np.array([b[2] for b in batch]),
                           velocity)
-        result = self.live.result()
+        try:
+            result = self.live.result()
+        except LogError as error:      # not enough excitation yet
+            self.warn_fit(error)
+            return
         if result is None or self.stopping.is_set():
             return
+        self.unfitted = None
         recent = log.rows(log.times >= log.times[-1] - TORQUE_SECONDS)
         predicted = rb.predict_log(result, recent, self.kinematics)
         self.rigid_publisher.publish(rigid_body_message(result, log.times[-1]))
