@@ -371,3 +371,10 @@ def test_jerk_limits_bind_ptp_only_a_lin_keeps_its_full_speed(planner, line):
     lin = limited.lin(q_start, LINE_END)
     assert lin.ok and lin.limits.jerk is None and 'jerk' not in lin.report.ratios
     assert lin.trajectory.duration == pytest.approx(plan.trajectory.duration)
+
+
+def test_a_lin_from_the_stretched_arm_is_refused_pointing_to_ptp(planner):
+    plan = planner.lin(np.zeros(5), (0.3, 0.0, 0.1))
+    assert plan.status is MotionStatus.PATH_INFEASIBLE and plan.fraction == 0.0
+    assert 'elbow is straight' in plan.message and 'PTP first' in plan.message
+    assert planner.ptp_to(np.zeros(5), (0.3, 0.0, 0.1)).ok

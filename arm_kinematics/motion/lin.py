@@ -195,8 +195,10 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
                                             'on breaks a joint limit'}
             found.append(refusal(first_bad, words.get(status, status.name), status=status))
         if len(singular):
-            found.append(refusal(int(singular[0]), 'the elbow is straight: a singularity at '
-                                                   'the edge of the workspace'))
+            index = int(singular[0])
+            found.append(refusal(index, 'the elbow is straight: a singularity at the edge of '
+                                        'the workspace' + (' (a LIN cannot start there: move '
+                                                           'by PTP first)' if index == 0 else '')))
         if len(jumps):
             index = int(jumps[0])
             if abs(q[index, 2]) < NEAR_STRAIGHT_ELBOW_RAD:
@@ -210,7 +212,7 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
                 (q[beyond[0]] < self.arm.lower) | (q[beyond[0]] > self.arm.upper))[0])
             found.append(refusal(int(beyond[0]), f'{self.arm.joint_names[joint]} would turn '
                                                  'past its limit', status=IKStatus.JOINT_LIMITS))
-        end = min([first_bad, *(int(r.fraction * (len(s) - 1)) + 1 for r in found)])
+        end = min([first_bad, *(round(r.fraction * (len(s) - 1)) + 1 for r in found)])
         if collision is not None and end > 0:
             index, contact, _ = first_collision(q[:end], collision)
             if contact is not None:
