@@ -115,3 +115,26 @@ def test_goals_the_planner_refuses_end_at_once_with_its_code(planner):
                          T0)
     assert line.result.code is MotionStatus.PATH_INFEASIBLE
     assert 0.0 < line.result.fraction < 1.0
+
+
+def test_the_move_to_action_carries_the_planners_codes_and_kinds():
+    """MoveTo.action's constants spell MotionStatus and MotionKind (one list, read as text)."""
+    import pathlib
+    text = (pathlib.Path(__file__).resolve().parents[1] / 'arm_kinematics_interfaces' / 'action'
+            / 'MoveTo.action').read_text()
+    goal, result, _ = text.split('\n---\n')
+
+    def constants(section):
+        found = {}
+        for line in section.splitlines():
+            words = line.split('#')[0].split()
+            if len(words) == 2 and words[0] == 'uint8' and '=' in words[1]:
+                name, value = words[1].split('=')
+                found[name] = int(value)
+        return found
+
+    assert constants(goal) == {kind.name: int(kind) for kind in MotionKind}
+    codes = constants(result)
+    codes['OK'] = codes.pop('SUCCESS')
+    del codes['INTERNAL_ERROR']
+    assert codes == {status.name: int(status) for status in MotionStatus}
