@@ -13,7 +13,9 @@ velocity, acceleration, jerk (when set) and effort, the effort by the rigid-body
 inverse dynamics plus friction on those finite-difference velocities and accelerations. Then it
 checks collisions along the grid by conservative advancement: from each checked sample it skips
 only as far as no point of the arm can move half the clearance there (a bound from each
-joint's sweep radius), so that no pair of bodies can meet unseen between checked samples.
+joint's sweep radius), so that no pair of bodies can meet unseen between checked samples. (The
+bound sums each joint's change from grid sample to grid sample; a joint that reverses within
+one step moves a*h^2/8 more, 0.03 mrad at 10 rad/s^2 and 5 ms: micrometres at the tool.)
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ POINT_STEP_S = 0.01
 
 
 class Trajectory(Protocol):
-    """A joint trajectory from rest to rest: see the module docstring."""
+    """A joint trajectory that ends at rest: see the module docstring."""
 
     duration: float
 
