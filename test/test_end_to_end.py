@@ -9,7 +9,7 @@ the simulation runs as fast as it can, so seconds of motion take a fraction of t
 
 import math
 
-from arm_kinematics.core.names import NS_PER_S
+from arm_kinematics.core.names import NS_PER_S, stamp_seconds
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
@@ -42,7 +42,7 @@ def distance(pose, target):
 
 
 def stamp_s(pose):
-    return pose.header.stamp.sec + pose.header.stamp.nanosec / NS_PER_S
+    return stamp_seconds(pose.header.stamp)
 
 
 def move_to(ros, clicks, poses, target):

@@ -26,7 +26,7 @@ from arm_kinematics.cli.errors import (
 from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import ArmConfig, ConfigError, default_config
 from arm_kinematics.core.names import (
-    absolute, BASE_FRAME, EE_POSE_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S, SOLVE_IK_SERVICE)
+    absolute, BASE_FRAME, EE_POSE_TOPIC, MOCK_HARDWARE_NODE, SOLVE_IK_SERVICE, stamp_seconds)
 from arm_kinematics.core.urdf import arm_urdf
 
 # Default wait for a service and its answer [s].
@@ -185,6 +185,7 @@ def run_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
 
 def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Call /solve_ik of a running ik_node and print its answer."""
+    from arm_kinematics.ros.messages import error_code_name
     from arm_kinematics.ros.session import ClientTimeout, RosSession
     from arm_kinematics_interfaces.srv import SolveIK
     from geometry_msgs.msg import Point
@@ -224,14 +225,6 @@ def run_call_ik(args: argparse.Namespace, arm: ArmConfig) -> int:
     return EXIT_OK if response.success else EXIT_FAILED
 
 
-def error_code_name(response_type, code: int) -> str:
-    """Name of a service response's error-code constant (as defined in the .srv file)."""
-    for name in dir(response_type):
-        if name.isupper() and getattr(response_type, name) == code:
-            return name
-    return f'UNKNOWN_{code}'
-
-
 def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
     """Print poses from the pose topic, one per line."""
     from arm_kinematics.ros.session import RosSession
@@ -242,7 +235,7 @@ def run_echo_pose(args: argparse.Namespace, arm: ArmConfig) -> int:
 
     def show(message: PoseStamped) -> None:
         p, o = message.pose.position, message.pose.orientation
-        stamp = message.header.stamp.sec + message.header.stamp.nanosec / NS_PER_S
+        stamp = stamp_seconds(message.header.stamp)
         if args.json:
             print(json.dumps({'stamp': stamp, 'frame_id': message.header.frame_id,
                               'position': {'x': p.x, 'y': p.y, 'z': p.z},

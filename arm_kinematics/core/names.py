@@ -51,6 +51,16 @@ SYSID_RUN_ACTION = 'sysid/run_experiments'   # an action (RunExperiments)
 NS_PER_S = 1_000_000_000
 
 
+def stamp_ns(stamp) -> int:
+    """Return a ROS Time or Duration (``sec``, ``nanosec``) in nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def stamp_seconds(stamp) -> float:
+    """Return a ROS Time or Duration (``sec``, ``nanosec``) in seconds [s]."""
+    return stamp.sec + stamp.nanosec / NS_PER_S
+
+
 def absolute(name: str) -> str:
     """Return ``name`` in the root namespace, as a log names its topics (``/joint_states``)."""
     return name if name.startswith('/') else '/' + name

@@ -39,7 +39,7 @@ import struct
 from typing import Callable, Optional, Sequence
 
 from arm_kinematics.core.names import (
-    absolute, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, SYSID_PHASE_TOPIC)
+    absolute, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, NS_PER_S, stamp_ns, SYSID_PHASE_TOPIC)
 import numpy as np
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.serde import SerdeError
@@ -258,7 +258,7 @@ def _read_open_bag(reader: Reader, topic: str, effort_topic: Optional[str],
             if names not in columns:
                 columns[names] = _columns(names, joint_names, len(stamps))
             index = len(stamps)
-            stamps.append(message.header.stamp.sec * NS_PER_S + message.header.stamp.nanosec)
+            stamps.append(stamp_ns(message.header.stamp))
             received.append(timestamp)
             for field in FIELDS:
                 rows[field].append(_field(message, field, names, columns[names], index,

@@ -26,21 +26,18 @@ from arm_kinematics.core.names import (
     JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC)
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.common import (
-    declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable, POSE_QOS, run_node,
-    steady_clock, WARN_THROTTLE_S)
+    declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, LATCHED_QOS, overridable,
+    POSE_QOS, run_node, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import diagnostic_array, pose_stamped
 from arm_kinematics_interfaces.srv import ComputeFK
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 # The URDF, latched: reliable, transient local, the last one kept (robot_state_publisher's QoS).
-DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DESCRIPTION_QOS = LATCHED_QOS
 
 
 class FKNode(Node):

@@ -43,7 +43,7 @@ from typing import Any
 from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
-    POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC)
+    POSITION_COMMAND_TOPIC, stamp_ns, stamp_seconds, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.plants import MODEL_PARAMETER, PLANTS
 from arm_kinematics.dynamics.simulation import (
     ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
@@ -241,11 +241,10 @@ class MockHardware(Node):
 
     def on_trajectory(self, message: JointTrajectory) -> None:
         """Follow a joint trajectory, timed from header.stamp (zero: now)."""
-        stamp = message.header.stamp
-        stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
-        start = None if stamp_ns == 0 else (stamp_ns - self.origin_ns) / NS_PER_S
+        start_ns = stamp_ns(message.header.stamp)
+        start = None if start_ns == 0 else (start_ns - self.origin_ns) / NS_PER_S
         points = message.points
-        times = [p.time_from_start.sec + p.time_from_start.nanosec / NS_PER_S for p in points]
+        times = [stamp_seconds(p.time_from_start) for p in points]
         reference = self.sim.q_ref.copy()
         taken = self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
                              times, [p.positions for p in points], [p.velocities for p in points],

@@ -75,7 +75,7 @@ from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
 from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
-    POSITION_COMMAND_TOPIC, SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE,
+    POSITION_COMMAND_TOPIC, stamp_seconds, SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE,
     SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC, SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC,
     TRAJECTORY_TOPIC)
 from arm_kinematics.identification import experiments as ex, rigid_body as rb
@@ -89,7 +89,8 @@ from arm_kinematics.identification.runner import (
 from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log)
 from arm_kinematics.ros.common import (
-    COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
+    COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, LATCHED_QOS,
+    overridable,
     resolve_path, run_node, SERVICE_CLIENT_QOS, steady_clock, WARN_THROTTLE_S)
 from arm_kinematics.ros.messages import time_message, trajectory_message
 from arm_kinematics_interfaces.action import RunExperiments
@@ -104,16 +105,14 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 # Latched: the latest estimates reach subscribers that join later.
-ESTIMATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ESTIMATES_QOS = LATCHED_QOS
 # The torque plot's latest stretch: reliable, the latest only.
 TORQUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE)
@@ -388,7 +387,7 @@ class SysIdNode(Node):
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
         stamp = message.header.stamp
-        t = stamp.sec + stamp.nanosec / NS_PER_S
+        t = stamp_seconds(stamp)
         if t == 0.0:
             t = self.get_clock().now().nanoseconds / NS_PER_S
         with self.lock:

@@ -25,7 +25,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
-    HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
+    DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
 
@@ -41,6 +41,11 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 # Poses, one per joint state: reliable, with room for 0.1 s of a 1 kHz stream.
 POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE)
+# Latched topics (robot_description, sysid's estimates): reliable, transient local, the latest
+# one kept, so a late subscriber gets it (robot_state_publisher's QoS).
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Service clients: Fast DDS hands every client every answer, so concurrent clients need a
 # deeper history than the default 10 not to lose their own.
 SERVICE_CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,

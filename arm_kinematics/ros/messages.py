@@ -43,6 +43,14 @@ def diagnostic_array(name: str, report: StreamReport, stamp: Any,
     return array
 
 
+def error_code_name(response_type: Any, code: int) -> str:
+    """Return the name of a response's error-code constant, as the .srv defines it."""
+    for name in dir(response_type):
+        if name.isupper() and getattr(response_type, name) == code:
+            return name
+    return f'UNKNOWN_{code}'
+
+
 def set_message_fields(message: Any, values: Mapping[str, Any]) -> Any:
     """
     Fill a ROS message from a nested mapping, as ``ros2 topic pub`` reads YAML.

@@ -25,8 +25,8 @@ from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.names import (
     EE_POSE_TOPIC, JOINT_STATES_TOPIC, POSITION_COMMAND_TOPIC, ROBOT_DESCRIPTION_TOPIC,
     SOLVE_IK_SERVICE, SYSID_ESTIMATES_TOPIC, SYSID_TORQUE_TOPIC, TRAJECTORY_TOPIC)
-from arm_kinematics.ros.common import COMMAND_QOS, SERVICE_CLIENT_QOS
-from arm_kinematics.ros.messages import move_trajectory
+from arm_kinematics.ros.common import COMMAND_QOS, LATCHED_QOS, SERVICE_CLIENT_QOS
+from arm_kinematics.ros.messages import error_code_name, move_trajectory
 from arm_kinematics.ros.session import RosSession
 from arm_kinematics.view.state import Freshness, IKAnswer, IKRequest, Latest, OneInFlight
 from arm_kinematics_interfaces.msg import DynamicsEstimates, TorqueComparison
@@ -42,10 +42,6 @@ from trajectory_msgs.msg import JointTrajectory
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
-# Latched topics (robot_description, sysid/estimates): what their publishers offer.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # A stream counts as stale after this long without a message [s] (fk_node's stale_timeout).
 STALE_AFTER_S = 0.5
 # A solve_ik call without an answer after this long is given up [s].
@@ -178,7 +174,7 @@ class ViewNode(Node):
 
     def _answer(self, request: IKRequest, response: SolveIK.Response,
                 seconds: float) -> IKAnswer:
-        code = error_code_name(response.error_code)
+        code = error_code_name(SolveIK.Response, response.error_code)
         if not response.success:
             return IKAnswer(request, False, code, response.message, None, seconds)
         try:
@@ -203,14 +199,6 @@ class ViewNode(Node):
         following = self._ik_gate.done()
         if following is not None:
             self._send(following)
-
-
-def error_code_name(code: int) -> str:
-    """Name of a SolveIK error code, as defined in the .srv file."""
-    for name in dir(SolveIK.Response):
-        if name.isupper() and getattr(SolveIK.Response, name) == code:
-            return name
-    return f'UNKNOWN_{code}'
 
 
 class RosThread:
