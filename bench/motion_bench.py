@@ -10,7 +10,8 @@ Figures, not asserts. All on the default arm (``config/arm.yaml``), in one proce
 * LIN: :meth:`MotionPlanner.lin` along the issue's 0.3 m line from LINE_START to LINE_END at
   pitch pi/2 (dense IK path and its checks, TOPP-RA, the fine-grid check); "toppra alone" is
   ``TOPPRA.compute_parameterization`` on the same path, grid and constraints (built
-  beforehand, as the planner caches them).
+  beforehand, as the planner caches them), and as toppra is usually used, on a cubic
+  ``SplineInterpolator`` through the dense IK samples with toppra's own grid.
 * The check after planning alone (:func:`check_trajectory`), for each motion.
 * Collision: :meth:`CollisionModel.collides` per configuration on COLLISION_SAMPLES seeded
   random configurations, and :func:`ik_collision_free` per target.
@@ -116,6 +117,16 @@ def main() -> None:
 
     median, best = timed(toppra_alone)
     lines.append(row(f'  toppra alone ({len(grid) - 1} intervals, path cached)', median, best))
+    # toppra as usually used: a cubic spline through the dense IK samples, its own grid.
+    spline = toppra.SplineInterpolator(path.dense_s, path.dense_q)
+
+    def toppra_spline() -> None:
+        toppra.algorithm.TOPPRA(constraints, spline, solver_wrapper='seidel',
+                                parametrizer='ParametrizeConstAccel').compute_parameterization(
+                                    0.0, 0.0)
+
+    median, best = timed(toppra_spline)
+    lines.append(row(f'  toppra on a spline of {len(path.dense_s)} IK samples', median, best))
     median, best = timed(lambda: check_trajectory(lin.trajectory, hard, planner.dynamics,
                                                   planner.collision))
     lines.append(row(f'  its check ({lin.report.samples} samples, '
