@@ -95,7 +95,8 @@ def test_rigid_body_fit_save_predict_and_validate(capsys, tmp_path, rigid_logs):
                          '--validate', test, '--json')
     assert code == 0, err
     answer = json.loads(out)
-    assert answer['model'] == 'rigid-body' and len(answer['base_parameters']) == 42
+    # 42 base parameters of the arm and its drives, and a torque bias per joint (issue 18)
+    assert answer['model'] == 'rigid-body' and len(answer['base_parameters']) == 47
     ratios = {j: e['ratio'] for j, e in answer['validation']['joints'].items()}
     assert ratios['shoulder'] < 0.01, ratios
     code, out, err = run(capsys, 'sysid', 'fit', train, '--model', 'rigid-body',
@@ -108,7 +109,7 @@ def test_rigid_body_fit_save_predict_and_validate(capsys, tmp_path, rigid_logs):
     rows = prediction.read_text().splitlines()
     assert rows[0] == 'time,' + ','.join(f'{j}_effort' for j in unseen.joint_names)
     assert len(rows) == len(unseen) + 1
-    assert 'nan' in rows[1] and 'nan' not in rows[len(rows) // 2]
+    assert 'nan' not in prediction.read_text()      # one-sided windows at the ends
 
 
 def test_consistent_fit_writes_a_urdf_pinocchio_loads(capsys, tmp_path, rigid_logs):

@@ -8,6 +8,7 @@ tests print (pytest -s) are the ones quoted in the README.
 """
 
 import math
+import os
 
 from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
@@ -40,6 +41,11 @@ def motions():
     Training: the whole arm's optimised excitation; unseen: a per-joint design.
     """
     return (whole_arm_excitation(seed=0), fourier_excitation(ARM, load_dynamics(), seed=2))
+
+
+def with_biases(theta):
+    """Return the standard parameters (13 J,) and zero torque biases, as the default fit."""
+    return np.concatenate((theta, np.zeros(len(NAMES))))
 
 
 def prediction_errors(predicted, truth, velocity):
@@ -97,7 +103,7 @@ def test_noiseless_logs_give_the_true_base_parameters(motions, base):
     training, unseen = motions
     log, *_ = exact_log(training, seconds=30.0)
     fit = rb.fit_rigid_body(log)
-    true = base.project(rb.standard_parameters(TRUE))
+    true = fit.base.project(with_biases(rb.standard_parameters(TRUE)))
     # Not exact: the filtered equation of a nonlinear model holds to the window's smoothing
     # (about 1e-5 of the torque), and Coulomb friction is unknown where a joint rests.
     assert np.all(np.abs(fit.values - true) <= 1e-3 * np.abs(true) + 1e-6), fit.values - true
@@ -214,7 +220,10 @@ def test_a_saved_model_predicts_as_the_fit_did(motions, tmp_path):
         model_file.save_model(path, identified)
         loaded = model_file.load_model(path)
         predicted = identified.predict(test_log)
-        assert np.isfinite(predicted[20:-20]).all() and np.isnan(predicted[:20]).all()
+        if identified.kind == 'rigid-body':     # one-sided windows at the ends (issue 18)
+            assert np.isfinite(predicted).all()
+        else:
+            assert np.isfinite(predicted[20:-20]).all() and np.isnan(predicted[:20]).all()
         np.testing.assert_allclose(loaded.predict(test_log), predicted, rtol=1e-12,
                                    atol=1e-12)
 
@@ -308,26 +317,32 @@ def test_each_criterion_improves_on_random_designs(regressor, base):
         whole_arm_excitation(criterion='fastest')
 
 
+# Noisy repetitions of the coverage test: make test's few (pooled over the 42 base parameters,
+# 40 give 1680 z values: coverage to about 0.5 %, well inside the +-3 % asserted); make soak
+# runs the issue's 200 (ARM_KINEMATICS_COVERAGE_REPETITIONS=200).
+COVERAGE_REPETITIONS = int(os.environ.get('ARM_KINEMATICS_COVERAGE_REPETITIONS', '40'))
+
+
 @pytest.mark.slow
 def test_the_95_percent_intervals_cover_the_truth_in_95_percent_of_repetitions():
     """
     Pooled over the base parameters, the 95 % intervals cover the truth 95 +- 3 % of the time.
 
-    The issue's check: 200 seeded noisy repetitions of one motion, simulated once, the noise
-    redrawn.
+    The issue's check: seeded noisy repetitions of one motion (COVERAGE_REPETITIONS; 200 in
+    make soak), simulated once, the noise redrawn.
     """
     design = whole_arm_excitation(seed=0)
     clean, torque, _ = exact_log(design)
     true = None
     z = []
-    for k in range(200):
+    for k in range(COVERAGE_REPETITIONS):
         rng = np.random.default_rng(1000 + k)
         log = JointLog(clean.times, clean.joint_names,
                        clean.position + POSITION_NOISE * rng.standard_normal(torque.shape),
                        None, torque + EFFORT_NOISE * rng.standard_normal(torque.shape))
         fit = rb.fit_rigid_body(log)
         if true is None:
-            true = fit.base.project(rb.standard_parameters(TRUE))
+            true = fit.base.project(with_biases(rb.standard_parameters(TRUE)))
         z.append((fit.values - true) / fit.stderr)
     z = np.array(z)
     coverage = float(np.mean(np.abs(z) <= rb.Z95))
@@ -340,7 +355,7 @@ def test_the_live_fit_fed_in_batches_agrees_with_the_batch_fit(motions):
     """
     Normal equations summed batch by batch give the batch fit's values and stderrs.
 
-    Values within a tenth of a standard error (at a batch's edges the sign of qd comes from
+    Values within 0.15 standard errors (at a batch's edges the sign of qd comes from
     the central difference), stderrs near the batch's sandwich; memory bounded (the pending
     samples never exceed a window and a batch).
     """
@@ -356,7 +371,9 @@ def test_the_live_fit_fed_in_batches_agrees_with_the_batch_fit(motions):
         start = stop
         assert len(live._pending[0]) <= 2 * 20 + 1 + 400
     result = live.result()
-    assert np.all(np.abs(result.values - batch.values) <= 0.1 * batch.stderr)
+    # 0.12 at most: the torque biases (issue 18) correlate with the Coulomb terms, whose sign
+    # at a batch's edges comes from the central difference (0.075 without the biases)
+    assert np.all(np.abs(result.values - batch.values) <= 0.15 * batch.stderr)
     ratio = result.stderr / batch.stderr
     print(f"\nlive fit: stderr / the batch sandwich's: {ratio.min():.2f} .. {ratio.max():.2f}")
     assert np.all((0.7 < ratio) & (ratio < 1.4))

@@ -63,8 +63,9 @@ def test_the_live_rigid_body_fit_predicts_the_arm_it_watches(ros):
     finally:
         mock.stop()
     latest = estimates[-1]
-    assert latest.model == 'rigid-body' and len(latest.values) == 42
-    assert len(latest.combinations) == len(latest.stderr) == 42
+    # 42 base parameters of the arm and its drives, and a torque bias per joint (issue 18)
+    assert latest.model == 'rigid-body' and len(latest.values) == 47
+    assert len(latest.combinations) == len(latest.stderr) == 47
     assert np.all(np.isfinite(latest.values)) and latest.samples > 1000
     plot = torques[-1]
     assert plot.model == 'rigid-body' and len(plot.times) <= 500

@@ -59,14 +59,13 @@ from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, UsageErr
 from arm_kinematics.core.names import absolute, NS_PER_S, POSITION_COMMAND_TOPIC, TRAJECTORY_TOPIC
 from arm_kinematics.core.registry import kind_name
 from arm_kinematics.core.urdf import arm_urdf, replace_inertials
-from arm_kinematics.identification import model_file, rigid_body as rb
+from arm_kinematics.identification import model_file, rigid_body as rb, transmission as tr
 from arm_kinematics.identification.consistent import ConsistencyError
 from arm_kinematics.identification.models import DEFAULT_MODEL, MODELS
 from arm_kinematics.identification.per_joint import METHODS
 from arm_kinematics.logs.joint_log import (
     BAG_VERSION, COMMAND_TYPE, DEFAULT_EFFORT_TOPIC, DEFAULT_PHASE_TOPIC, DEFAULT_TOPIC,
     JOINT_STATE_TYPE, LogError, PHASE_TYPE, read_log, STORAGES, typestore)
-import numpy as np
 
 # sysid record: the command topics recorded beside the joint states, and their types.
 TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
@@ -109,6 +108,13 @@ def add_commands(commands, parents: Sequence[argparse.ArgumentParser] = ()) -> N
                      help="rigid-body: this URDF's kinematics instead of --config's")
     fit.add_argument('--consistent', action='store_true',
                      help='rigid-body: constrain every link to a physical body')
+    fit.add_argument('--transmission', metavar='FILE.yaml',
+                     help='rigid-body: how actuators drive the joints (reduction matrix; '
+                          "also read from --urdf's <ros2_control> transmissions)")
+    fit.add_argument('--no-bias', action='store_true',
+                     help='rigid-body: no constant torque bias per joint')
+    fit.add_argument('--no-armature', action='store_true',
+                     help='rigid-body: no rotor inertia (torque measured on the link side)')
     fit.add_argument('--save', metavar='MODEL.yaml',
                      help='write the fitted model (for sysid predict)')
     fit.add_argument('--urdf-out', metavar='FILE',
@@ -185,7 +191,8 @@ def read_with_progress(path: str, options: dict):
 
 
 # sysid fit's options that some models take and others refuse (ModelKind.options).
-MODEL_OPTIONS = ('method', 'joints', 'urdf', 'consistent')
+MODEL_OPTIONS = ('method', 'joints', 'urdf', 'consistent', 'transmission', 'no_bias',
+                 'no_armature')
 
 
 def check_fit_options(args: argparse.Namespace) -> None:
@@ -195,7 +202,8 @@ def check_fit_options(args: argparse.Namespace) -> None:
         if getattr(args, option) and option not in kind.options:
             takers = [k.name for k in MODELS if option in k.options]
             raise UsageError(f'--{option.replace("_", "-")} applies to --model '
-                             f'{" or ".join(takers)} only, not to {kind.name} ({kind.summary})')
+                             f'{" or ".join(takers)} only, not '
+                             f'to {kind.name} ({kind.summary})')
     if args.urdf_out and not args.consistent:
         raise UsageError('--urdf-out needs --consistent: base parameters alone do not fix '
                          'the inertials of each link')
@@ -210,11 +218,12 @@ def run_fit(args: argparse.Namespace, arm) -> int:
         kinematics = kind.kinematics(arm, args.urdf)
         log = read_with_progress(args.log, options)
         second = read_with_progress(args.validate, options) if args.validate else None
+        drives = drive_options(args)
         fitting = Progress('fitting')
         try:
             result = kind.fit(log, kinematics, method=args.method, joints=args.joints,
                               coulomb=args.coulomb, robust=args.robust,
-                              consistent=args.consistent, progress=fitting)
+                              consistent=args.consistent, progress=fitting, **drives)
         finally:
             fitting.close()
         identified = kind.identified(result, kinematics)
@@ -247,6 +256,33 @@ def run_fit(args: argparse.Namespace, arm) -> int:
     return EXIT_OK
 
 
+def drive_options(args: argparse.Namespace) -> dict:
+    """
+    Return the rigid-body fit's drive options of --transmission, --urdf, --no-bias, --no-armature.
+
+    The transmission is --transmission's file and --urdf's ros2_control transmissions; where
+    both describe a joint the file wins (a warning on stderr). TransmissionError (ValueError).
+    """
+    out = {}
+    if args.no_bias:
+        out['bias'] = False
+    if args.no_armature:
+        out['armature'] = False
+    described = tr.load_yaml(args.transmission) if args.transmission else None
+    if args.urdf:
+        try:
+            text = pathlib.Path(args.urdf).read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise ValueError(f'cannot read the URDF {args.urdf}: {error}') from None
+        warnings: list[str] = []
+        described = tr.merge(described, tr.from_urdf(text, args.urdf), warnings)
+        for warning in warnings:
+            print(f'warning: {warning}', file=sys.stderr)
+    if described is not None:
+        out['transmission'] = described
+    return out
+
+
 def run_predict(args: argparse.Namespace, arm) -> int:
     """Predict the torques of a log with a model file; write the CSV (and print errors)."""
     try:
@@ -260,7 +296,7 @@ def run_predict(args: argparse.Namespace, arm) -> int:
     with open(args.csv, 'w', encoding='utf-8') as out:
         out.write(header + '\n')
         for t, row in zip(log.times, predicted):
-            out.write(f'{t!r},' + ','.join(repr(float(v)) for v in row) + '\n')
+            out.write(repr(float(t)) + ',' + ','.join(repr(float(v)) for v in row) + '\n')
     if args.json:
         measured = log.select(identified.joint_names).effort
         print(json.dumps({'model': identified.kind, 'log': args.log,
@@ -274,8 +310,8 @@ def write_urdf(path: str, result, kinematics, urdf: Optional[str], arm) -> None:
     text = pathlib.Path(urdf).read_text() if urdf else arm_urdf(arm)
     theta, joints = result.standard, len(result.joint_names)
     links = dict(zip(rb.link_names(kinematics), rb.link_inertials(theta, joints)))
-    friction = np.asarray(theta[10 * joints:]).reshape(3, joints)
-    dynamics = {name: (friction[1, j], friction[2, j], friction[0, j])
+    armature, damping, friction = rb.joint_side_drives(result, theta)
+    dynamics = {name: (damping[j], friction[j], armature[j])
                 for j, name in enumerate(result.joint_names)}
     pathlib.Path(path).write_text(replace_inertials(text, links, dynamics))
 

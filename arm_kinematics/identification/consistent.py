@@ -31,32 +31,40 @@ class ConsistencyError(ValueError):
 
 
 def consistent_parameters(matrix: np.ndarray, values: np.ndarray, normal: np.ndarray,
-                          prior: np.ndarray, effort: np.ndarray,
-                          velocity: np.ndarray) -> np.ndarray:
+                          prior: np.ndarray, effort: np.ndarray, velocity: np.ndarray,
+                          extra_units: np.ndarray = np.zeros(0),
+                          extra_free: np.ndarray = np.zeros(0, bool)) -> np.ndarray:
     """
-    Return the physical standard parameters theta (13 J,) closest to ``values`` in the fit.
+    Return the physical standard parameters theta (13 J + E,) closest to ``values`` in the fit.
 
-    ``matrix`` K (r, 13 J) maps standard to base parameters, ``values`` the unconstrained base
-    estimate (r,), ``normal`` its normal matrix A (r, r), ``prior`` the nominal arm's theta,
-    ``effort`` [N m] and ``velocity`` [rad/s] the joints' limits (J,), the friction's scale.
+    ``matrix`` K (r, 13 J + E) maps standard to base parameters, ``values`` the unconstrained
+    base estimate (r,), ``normal`` its normal matrix A (r, r), ``prior`` the nominal arm's
+    theta, ``effort`` [N m] and ``velocity`` [rad/s] the joints' limits (J,), the friction's
+    scale. The E extra parameters after the 13 J (the joints' own friction, torque biases)
+    are measured in ``extra_units`` (E,) and kept >= 0 unless ``extra_free`` (E,) says so.
     ConsistencyError when the solver fails or finds no physical arm.
     """
     import cvxpy as cp
 
-    joints = len(prior) // 13
+    joints = len(effort)
+    extra_units = np.asarray(extra_units, float)
+    extra_free = np.asarray(extra_free, bool)
     scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
     scaled = normal * np.outer(scale, scale)
     root = np.linalg.cholesky(scaled + 1e-12 * np.eye(len(scaled))).T
     # theta in units of its prior's magnitude per link, so that the ridge weighs links alike;
     # the data's cost |M x - c|^2 is the fit's: one unit is about one standard error squared
-    unit = _units(prior, np.asarray(effort, float), np.asarray(velocity, float))
+    unit = np.concatenate((_units(prior[:13 * joints], np.asarray(effort, float),
+                                  np.asarray(velocity, float)), extra_units))
     data = root @ (matrix * unit / scale[:, None])
     target = root @ (values / scale)
     theta = cp.Variable(len(prior))
     real = cp.multiply(unit, theta)
     cost = cp.sum_squares(data @ theta - target) + REGULARISATION * cp.sum_squares(
         theta - prior / unit)
-    constraints = [real[10 * joints:] >= 0.0]
+    bounded = np.flatnonzero(np.concatenate((np.zeros(10 * joints, bool),
+                                             np.ones(3 * joints, bool), ~extra_free)))
+    constraints = [real[bounded] >= 0.0]
     for i in range(joints):
         p = real[10 * i:10 * i + 10]
         m, h = p[0], p[1:4]

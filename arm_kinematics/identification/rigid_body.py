@@ -18,9 +18,11 @@ a relative tolerance; the independent columns' parameters absorb the dependent o
 theta_k + sum_d beta_kd theta_d`` (:meth:`BaseParameters.describe` prints each combination).
 For this arm 42 base parameters remain; the README lists what each combines.
 
-The equation is fitted at window centres every window / SG_OUTPUTS_PER_WINDOW samples, after the
-same segmenting at gaps as the per-joint model (:mod:`~arm_kinematics.identification.filters`):
-q, qd and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) from the position,
+The equation is fitted at window centres every window / SG_OUTPUTS_PER_WINDOW samples of each
+segment between gaps (a step over HOLE_GAP_FACTOR median steps: jitter and holes of up to
+HOLE_SAMPLES missing samples do not cut, :mod:`~arm_kinematics.identification.timing`): q, qd
+and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) from the position, on
+the samples' true times where the steps are uneven,
 tau and sign(qd) (the log's velocity or the central difference) are smoothed by the same
 window's order-0 kernel, so every term sees one filter. Then weighted least squares, each
 joint's rows weighted by the inverse of its residual variance (two passes); optionally Huber
@@ -42,11 +44,13 @@ from typing import Callable, Iterator, Optional, Sequence
 from arm_kinematics.core.config import ArmConfig, default_config, finite_or_none
 from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
 from arm_kinematics.dynamics.rigid_body import build_model, GRAVITY_M_S2
-from arm_kinematics.identification.consistent import consistent_parameters
+from arm_kinematics.identification.consistent import consistent_parameters, UNIT_SHARE
 from arm_kinematics.identification.filters import (
-    fill_dropped_samples, filter_decimate, filter_full, GAP_FACTOR, make_segment,
-    MIN_DEGREES_OF_FREEDOM, sample_states, savgol_kernel, Segment, SG_ORDER, SG_WINDOW,
-    split_segments)
+    filter_decimate, filter_full, GAP_FACTOR, make_segment, MIN_DEGREES_OF_FREEDOM,
+    savgol_kernel, Segment, SG_ORDER, SG_WINDOW, split_segments)
+from arm_kinematics.identification.timing import (
+    centre_states, HOLE_GAP_FACTOR, is_uniform, log_states, states_on_samples)
+from arm_kinematics.identification.transmission import complete, Transmission
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pinocchio as pin
@@ -54,6 +58,8 @@ import scipy.linalg
 
 LINK_PARAMETERS = ('m', 'mx', 'my', 'mz', 'ixx', 'ixy', 'iyy', 'ixz', 'iyz', 'izz')
 JOINT_PARAMETERS = ('armature', 'damping', 'friction')
+OWN_FRICTION = ('own_damping', 'own_friction')   # a joint's output-side friction
+BIAS = 'bias'                 # a joint's constant torque [N m] (sensor or current offset)
 MODEL_NAME = 'rigid-body'
 SIGN_VELOCITY = 1e-3          # [rad/s]: slower, the sign of qd (and so Coulomb) is unknown
 BASE_SAMPLES = 400            # random states whose stacked regressor gives the base parameters
@@ -154,39 +160,105 @@ def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> 
     """
     count = len(joint_names)
     mass, com, inertia = zip(*link_inertials(theta, count))
-    joints = np.asarray(theta[10 * count:], float).reshape(3, count)
+    joints = np.asarray(theta[10 * count:13 * count], float).reshape(3, count)
     return ArmInertials(tuple(joint_names), mass, com, inertia,
                         *(tuple(float(v) for v in row) for row in joints))
 
 
 class Regressor:
-    """The full regressor Y (J, 13 J) of a Pinocchio model, per sample."""
+    """
+    The full regressor Y (J, n) of a Pinocchio model and its drives, per sample.
 
-    def __init__(self, model: pin.Model) -> None:
+    Columns (:attr:`names`): the links' 10 J; per actuator its rotor inertia (unless
+    ``armature=False``), viscous and Coulomb friction through the transmission, R^T (I_a R qdd
+    + F_v R qd + F_s sign(R qd)); the joints' own viscous and Coulomb friction where an
+    actuator does not drive the joint alone (there they are the actuator's); with ``bias``, a
+    constant torque per joint. Without a transmission R = 1 and the actuators are the joints
+    (today's ``<joint>.armature`` etc.); with one, ``<actuator>.armature`` etc., in the
+    actuator's own units (rotor inertia [kg m^2] at the motor).
+    """
+
+    def __init__(self, model: pin.Model, transmission: Optional[Transmission] = None, *,
+                 bias: bool = False, armature: bool = True) -> None:
         self.model = model
         self.data = model.createData()
         self.joint_names = tuple(model.names[1:])
-        self.names = standard_names(model)
+        joints = len(self.joint_names)
+        self.transmission = (None if transmission is None
+                             else complete(transmission, self.joint_names))
+        if self.transmission is None:
+            self.reduction, self.actuators = np.eye(joints), self.joint_names
+        else:
+            self.reduction = self.transmission.reduction
+            self.actuators = self.transmission.actuators
+        alone = [np.count_nonzero(row) == 1 for row in self.reduction]
+        self.own = np.array([j for j in range(joints) if not any(
+            a and self.reduction[k, j] != 0 for k, a in enumerate(alone))], dtype=int)
+        self.bias, self.armature = bool(bias), bool(armature)
+        kinds = JOINT_PARAMETERS if self.armature else JOINT_PARAMETERS[1:]
+        self.names = tuple(
+            [f'{link}.{p}' for link in link_names(model) for p in LINK_PARAMETERS]
+            + [f'{a}.{p}' for p in kinds for a in self.actuators]
+            + [f'{self.joint_names[j]}.{p}' for p in OWN_FRICTION for j in self.own]
+            + ([f'{j}.{BIAS}' for j in self.joint_names] if self.bias else []))
+        # actuator velocity in joint units (R_a qd / max|R_a|) below SIGN_VELOCITY: slow
+        self._scale = np.max(np.abs(self.reduction), axis=1)
+
+    def signs(self, velocity: np.ndarray) -> np.ndarray:
+        """Return each Coulomb column's sign (N, A + own) of joint velocities (N, J) [rad/s]."""
+        velocity = np.atleast_2d(velocity)
+        return np.hstack((np.sign(velocity @ self.reduction.T), np.sign(velocity[:, self.own])))
+
+    def slow(self, velocity: np.ndarray) -> np.ndarray:
+        """
+        (N, J) whether a joint's equation has a Coulomb term of unknown sign at each sample.
+
+        Its own velocity, or that of an actuator driving it, slower than SIGN_VELOCITY
+        (actuator velocities over the largest reduction of their row: in joint units).
+        """
+        velocity = np.atleast_2d(velocity)
+        slow_actuator = np.abs(velocity @ self.reduction.T) / self._scale < SIGN_VELOCITY
+        out = np.abs(velocity) < SIGN_VELOCITY
+        return out | ((slow_actuator.astype(float) @ (self.reduction != 0)) > 0)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                  sign: Optional[np.ndarray] = None) -> np.ndarray:
         """
-        Return Y (N, J, 13 J) at N states (each (N, J)).
+        Return Y (N, J, n) at N states (each (N, J)).
 
-        ``sign`` (N, J) is the Coulomb column, sign(qd) unless given (a smoothed sign).
+        ``sign`` (N, A + own) are the Coulomb columns (:meth:`signs` of qd unless given: a
+        smoothed sign).
         """
         q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
         count, joints = q.shape
-        out = np.zeros((count, joints, 13 * joints))
+        out = np.zeros((count, joints, len(self.names)))
         links = 10 * joints
         for k in range(count):
             out[k, :, :links] = pin.computeJointTorqueRegressor(
                 self.model, self.data, q[k], qd[k], qdd[k])
-        diagonal = np.arange(joints)
-        out[:, diagonal, links + diagonal] = qdd
-        out[:, diagonal, links + joints + diagonal] = qd
-        out[:, diagonal, links + 2 * joints + diagonal] = np.sign(qd) if sign is None else sign
+        sign = self.signs(qd) if sign is None else np.atleast_2d(sign)
+        reduction, actuators = self.reduction, len(self.actuators)
+        column = links
+        terms = ([qdd] if self.armature else []) + [qd]
+        for motion in terms:        # R^T diag(R x): joint row j, actuator column a
+            out[:, :, column:column + actuators] = (
+                reduction.T[None] * (motion @ reduction.T)[:, None, :])
+            column += actuators
+        out[:, :, column:column + actuators] = reduction.T[None] * sign[:, None, :actuators]
+        column += actuators
+        own = len(self.own)
+        rows = self.own
+        out[:, rows, column + np.arange(own)] = qd[:, rows]
+        column += own
+        out[:, rows, column + np.arange(own)] = sign[:, actuators:]
+        column += own
+        if self.bias:
+            out[:, np.arange(joints), column + np.arange(joints)] = 1.0
         return out
+
+    def settings(self) -> dict:
+        """Return the regressor's choices, as a fit's settings record them."""
+        return {'bias': self.bias, 'armature': self.armature}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -282,14 +354,19 @@ class _Chunk:
 
 
 def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Optional[np.ndarray],
-            seg: Segment, smoother: np.ndarray):
-    """q, qd, qdd, S[sign qd], S[tau], known (each (n, J)) at the segment's window centres."""
+            seg: Segment, smoother: np.ndarray, regressor: Regressor):
+    """
+    Return the filtered states, signs, torque and known rows at the segment's window centres.
+
+    q, qd, qdd, S[signs], S[tau], known: each (n, J), signs (n, A + own), the regressor's
+    Coulomb columns.
+    """
     if velocity is None:    # the SG velocity where it exists, the central difference at ends
         velocity = np.gradient(position, seg.dt, axis=0)
         velocity[seg.half:len(position) - seg.half] = np.column_stack(
             [filter_full(np.ascontiguousarray(c), seg.first) for c in position.T])
-    sign = np.sign(velocity)
-    slow = (np.abs(velocity) < SIGN_VELOCITY).astype(float)
+    sign = regressor.signs(velocity)
+    slow = regressor.slow(velocity).astype(float)
 
     def apply(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
         return np.column_stack([filter_decimate(np.ascontiguousarray(c), weights, seg.step)
@@ -300,6 +377,21 @@ def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Option
     known = apply(slow, np.ones(len(smoother))) < 0.5
     return (q, qd, qdd, apply(sign, smoother),
             None if effort is None else apply(effort, smoother), known)
+
+
+def _states_on_times(times: np.ndarray, position: np.ndarray, velocity: Optional[np.ndarray],
+                     effort: np.ndarray, seg: Segment, order: int, regressor: Regressor):
+    """:func:`_states` of an uneven stretch: the same windows (rows), on the true times."""
+    if velocity is None:
+        velocity = states_on_samples(times, position, seg.half, order)[1]
+    slow = regressor.slow(velocity).astype(float)
+    q, qd, qdd, (sign, tau) = centre_states(times, position, [regressor.signs(velocity), effort],
+                                            seg.half, seg.step, order)
+    width = 2 * seg.half + 1
+    total = np.vstack((np.zeros((1, slow.shape[1])), np.cumsum(slow, axis=0)))
+    starts = seg.step * np.arange(len(q))
+    known = (total[starts + width] - total[starts]) < 0.5
+    return q, qd, qdd, sign, tau, known
 
 
 def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: BaseParameters,
@@ -313,9 +405,14 @@ def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: 
         while start + width <= stop:
             end = min(stop, start + span + width - 1)
             rows = slice(start, end)
-            q, qd, qdd, sign, tau, known = _states(
-                log.position[rows], None if log.velocity is None else log.velocity[rows],
-                log.effort[rows], seg, smoother)
+            velocity = None if log.velocity is None else log.velocity[rows]
+            if is_uniform(log.times[rows]):
+                q, qd, qdd, sign, tau, known = _states(
+                    log.position[rows], velocity, log.effort[rows], seg, smoother, regressor)
+            else:           # jitter or holes: the same windows on the true times
+                q, qd, qdd, sign, tau, known = _states_on_times(
+                    log.times[rows], log.position[rows], velocity, log.effort[rows], seg,
+                    order, regressor)
             centres = start + seg.half + seg.step * np.arange(len(q))
             y = regressor(q, qd, qdd, sign)[:, :, base.independent]
             yield _Chunk(log.times[centres], y, tau, number, known)
@@ -372,6 +469,7 @@ class RigidBodyFit:
     settings: dict
     warnings: tuple[str, ...] = ()
     standard: Optional[np.ndarray] = None
+    transmission: Optional[Transmission] = None
 
     method = 'wls'
     model = MODEL_NAME
@@ -394,13 +492,80 @@ class RigidBodyFit:
             'settings': dict(self.settings), 'warnings': list(self.warnings),
             'standard_parameters': None if self.standard is None else dict(
                 zip(self.base.names, (float(v) for v in self.standard))),
+            'drives': {'bias': bool(self.settings.get('bias', False)),
+                       'armature': bool(self.settings.get('armature', True)),
+                       'transmission': (None if self.transmission is None
+                                        else self.transmission.to_dict()),
+                       'terms': drive_report(self)},
         }
+
+    def reduction(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """Return the actuators' names and R (A, J) of the fit (1:1 without a transmission)."""
+        if self.transmission is None:
+            return self.joint_names, np.eye(len(self.joint_names))
+        return self.transmission.actuators, self.transmission.reduction
+
+
+def joint_side_drives(fit: 'RigidBodyFit', theta: np.ndarray) -> tuple[np.ndarray, ...]:
+    """
+    Return each joint's armature, viscous and Coulomb friction (J,) as a URDF holds them.
+
+    Armature [kg m^2], viscous [N m s/rad] and Coulomb friction [N m] of standard parameters
+    theta (the fit's names).
+
+    The drives seen on each joint alone: sum_a R_aj^2 I_a, sum_a R_aj^2 F_v, sum_a |R_aj| F_s
+    plus the joint's own friction; a coupled actuator's cross terms (R_aj R_ak, j != k) have no
+    place in a URDF and are left out.
+    """
+    names = list(fit.base.names)
+    actuators, reduction = fit.reduction()
+
+    def values(kind: str, owners) -> np.ndarray:
+        return np.array([theta[names.index(f'{o}.{kind}')] if f'{o}.{kind}' in names else 0.0
+                         for o in owners])
+    squares = reduction ** 2
+    armature = values('armature', actuators) @ squares
+    damping = values('damping', actuators) @ squares + values('own_damping', fit.joint_names)
+    friction = (values('friction', actuators) @ np.abs(reduction)
+                + values('own_friction', fit.joint_names))
+    return armature, damping, friction
+
+
+def drive_report(fit: 'RigidBodyFit') -> list[dict]:
+    """
+    Return the drive terms a fit identified apart, each with its 95 % interval.
+
+    Rotor inertias (actuator side, with the value each joint sees, R_aj^2 I_a, beside it),
+    frictions and torque biases, each a base parameter of
+    its own column with its 95 % interval; ``combines`` says when other columns share it.
+    """
+    actuators, reduction = fit.reduction()
+    leading = {fit.base.names[c]: k for k, c in enumerate(fit.base.independent)}
+    texts = fit.base.describe()
+    out = []
+    for name, k in leading.items():
+        owner, _, kind = name.rpartition('.')
+        if kind not in JOINT_PARAMETERS + OWN_FRICTION + (BIAS,):
+            continue
+        value, stderr = float(fit.values[k]), float(fit.stderr[k])
+        entry = {'name': name, 'value': finite_or_none(value), 'stderr': finite_or_none(stderr),
+                 'ci95': [finite_or_none(value - Z95 * stderr),
+                          finite_or_none(value + Z95 * stderr)],
+                 'alone': texts[k] == name, 'combines': texts[k]}
+        if kind == 'armature' and owner in actuators:
+            row = reduction[actuators.index(owner)]
+            entry['side'] = 'actuator'
+            entry['reflected'] = {j: finite_or_none(r * r * value)
+                                  for j, r in zip(fit.joint_names, row) if r}
+        out.append(entry)
+    return out
 
 
 def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
                    window: float = SG_WINDOW, order: int = SG_ORDER,
-                   gap_factor: float = GAP_FACTOR, robust: bool = False,
-                   consistent: bool = False,
+                   gap_factor: float = HOLE_GAP_FACTOR, robust: bool = False,
+                   consistent: bool = False, transmission: Optional[Transmission] = None,
+                   bias: bool = True, armature: bool = True,
                    progress: Optional[Callable[[float], None]] = None) -> RigidBodyFit:
     """
     Fit the whole arm's base parameters to a log of every joint (module docstring).
@@ -408,18 +573,25 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     ``model``: the kinematics (:func:`arm_model` of the packaged arm by default, or
     :func:`urdf_model`); its inertials are the prior of the consistent fit only. The log must
     hold every joint of the model, in any order (LogError naming them otherwise). Dropped
-    samples are filled as for the per-joint model. consistent=True constrains every link to be
-    physical (:mod:`~arm_kinematics.identification.consistent`). LogError when the log cannot
-    support the fit (too short, too few samples for the parameters).
+    samples are not filled: the differentiator works on the true times. consistent=True
+    constrains every link to be physical (:mod:`~arm_kinematics.identification.consistent`).
+    ``transmission``: how actuators drive the joints (:class:`Regressor`; None: each joint
+    its own 1:1 drive); ``bias``: fit a constant torque per joint; ``armature=False``: no
+    rotor inertia (a link-side torque sensor does not see it). TransmissionError when the
+    transmission names a joint the model does not have; LogError when the log cannot support
+    the fit (a joint missing, too short, too few samples for the parameters).
     """
     model = model or arm_model()
-    regressor = Regressor(model)
+    regressor = Regressor(model, transmission, bias=bias, armature=armature)
     names = regressor.joint_names
     missing = [n for n in names if n not in log.joint_names]
     if missing:
+        driven = [f'{n} (driven by '
+                  f'{", ".join(a for a, r in zip(regressor.actuators, column) if r)})'
+                  for n, column in zip(names, regressor.reduction.T) if n in missing]
         raise LogError(f'the rigid-body model needs every joint of the arm ({", ".join(names)}); '
-                       f'the log has no {", ".join(missing)}')
-    log = fill_dropped_samples(log if log.joint_names == names else log.select(names))
+                       f'the log has no {", ".join(driven)}')
+    log = log if log.joint_names == names else log.select(names)
     warnings: list[str] = []
     segments = _segments(log, window, order, gap_factor, warnings)
     base = base_parameters(regressor)
@@ -466,14 +638,44 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
     standard = None
     if consistent:
-        standard = consistent_parameters(base.matrix(), theta, normal, model_parameters(model),
-                                         model.effortLimit, model.velocityLimit)
+        standard = _consistent(regressor, base, theta, normal)
         theta = base.project(standard)
     settings = {'window': window, 'order': order, 'gap_factor': gap_factor, 'robust': robust,
-                'segments': len(segments)}
+                'segments': len(segments), **regressor.settings()}
     return RigidBodyFit(names, base, theta, np.sqrt(np.maximum(np.diag(covariance), 0.0)),
                         covariance, condition, rmse, r2, sigma, samples, settings,
-                        tuple(warnings), standard)
+                        tuple(warnings), standard, regressor.transmission)
+
+
+def _consistent(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
+                normal: np.ndarray) -> np.ndarray:
+    """
+    Return the consistent fit's standard parameters (:attr:`Regressor.names` order).
+
+    The solver's layout is 13 J then the extras (own friction >= 0, biases free); without
+    armature its armature columns are zero (no torque), so the ridge holds them at 0.
+    """
+    model, joints = regressor.model, len(regressor.joint_names)
+    own, biases = 2 * len(regressor.own), joints if regressor.bias else 0
+    layout = list(range(10 * joints))            # solver column of each regressor column
+    drives = 3 if regressor.armature else 2
+    first = 10 * joints + (0 if regressor.armature else joints)
+    layout += list(range(first, first + drives * joints))
+    layout += list(range(13 * joints, 13 * joints + own + biases))
+    matrix = np.zeros((base.count, 13 * joints + own + biases))
+    matrix[:, layout] = base.matrix()
+    prior = model_parameters(model)
+    if regressor.transmission is not None:       # the model's drives are joint side
+        prior[10 * joints:] = 0.0
+    prior = np.concatenate((prior, np.zeros(own + biases)))
+    effort = np.asarray(model.effortLimit, float)
+    velocity = np.asarray(model.velocityLimit, float)
+    share = UNIT_SHARE * effort
+    units = np.concatenate((share[regressor.own] / velocity[regressor.own], share[regressor.own],
+                            share if regressor.bias else np.zeros(0)))
+    free = np.concatenate((np.zeros(own, bool), np.ones(biases, bool)))
+    solved = consistent_parameters(matrix, theta, normal, prior, effort, velocity, units, free)
+    return solved[layout]
 
 
 def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
@@ -486,7 +688,7 @@ def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
     their scale is each joint's MAD; samples without a prediction stay as they are. Also the
     number of samples clipped.
     """
-    q, qd, qdd = sample_states(log, window, order, gap_factor)
+    q, qd, qdd = log_states(log.times, log.position, log.velocity, window, order, gap_factor)
     rows = np.all(np.isfinite(q), axis=1)
     predicted = regressor(q[rows], qd[rows], qdd[rows])[:, :, base.independent] @ theta
     residual = log.effort[rows] - predicted
@@ -575,15 +777,18 @@ def predict_log(fit: RigidBodyFit, log: JointLog,
     """
     Return the predicted joint torques (N, J) [N m] at every sample of the log, joint order.
 
-    NaN where no acceleration can be formed: half a window at each segment's ends and segments
-    shorter than a window. q, qd, qdd are the fit's Savitzky-Golay estimates (qd the log's
-    velocity when it has one); Coulomb friction takes the sign of qd at the sample.
+    q, qd, qdd are the fit's Savitzky-Golay estimates on the log's true times, one-sided at a
+    segment's ends (:func:`~arm_kinematics.identification.timing.log_states`; qd the log's
+    velocity when it has one); NaN only in segments too short to differentiate. Coulomb
+    friction takes the sign of qd at the sample.
     """
     log = log.select(fit.joint_names)
-    regressor = Regressor(model or arm_model())
     settings = fit.settings
-    q, qd, qdd = sample_states(log, settings['window'], settings['order'],
-                               settings['gap_factor'])
+    regressor = Regressor(model or arm_model(), fit.transmission,
+                          bias=settings.get('bias', False),
+                          armature=settings.get('armature', True))
+    q, qd, qdd = log_states(log.times, log.position, log.velocity, settings['window'],
+                            settings['order'], settings['gap_factor'])
     out = np.full(q.shape, np.nan)
     rows = np.all(np.isfinite(q), axis=1)
     # the instantaneous torque: friction by the sign of the velocity at the sample
@@ -610,8 +815,11 @@ class LiveRigidBodyFit:
     """
 
     def __init__(self, model: Optional[pin.Model] = None, *, window: float = SG_WINDOW,
-                 order: int = SG_ORDER, gap_factor: float = GAP_FACTOR) -> None:
-        self.regressor = Regressor(model or arm_model())
+                 order: int = SG_ORDER, gap_factor: float = GAP_FACTOR,
+                 transmission: Optional[Transmission] = None, bias: bool = True,
+                 armature: bool = True) -> None:
+        self.regressor = Regressor(model or arm_model(), transmission, bias=bias,
+                                   armature=armature)
         self.base = base_parameters(self.regressor)
         self.joint_names = self.regressor.joint_names
         self.window, self.order, self.gap_factor = window, order, gap_factor
@@ -677,7 +885,8 @@ class LiveRigidBodyFit:
             return
         position, effort = self._pending[1], self._pending[2]
         velocity = self._pending[3] if len(self._pending) > 3 else None
-        q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother)
+        q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother,
+                                               self.regressor)
         y = self.regressor(q, qd, qdd, sign)[:, :, self.base.independent]
         weighted = y * known[:, :, None]
         self.normal += np.einsum('njr,njs->jrs', weighted, y)
@@ -722,12 +931,14 @@ class LiveRigidBodyFit:
         scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
         condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
         settings = {'window': self.window, 'order': self.order, 'gap_factor': self.gap_factor,
-                    'robust': False, 'segments': None, 'live': True}
+                    'robust': False, 'segments': None, 'live': True,
+                    **self.regressor.settings()}
         return RigidBodyFit(self.joint_names, self.base, theta,
                             np.sqrt(np.maximum(np.diag(covariance), 0.0)), covariance,
                             condition, np.sqrt(squares / rows),
                             1.0 - squares / rows / np.maximum(variance, np.finfo(float).tiny),
-                            sigma, self.samples, settings)
+                            sigma, self.samples, settings,
+                            transmission=self.regressor.transmission)
 
     def _check_excitation(self) -> None:
         """

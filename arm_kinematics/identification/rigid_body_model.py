@@ -18,6 +18,7 @@ from arm_kinematics.core.config import finite_or_none
 from arm_kinematics.identification import rigid_body as rb
 from arm_kinematics.identification.model_kind import (
     filter_settings, IdentifiedModel, ModelFileError)
+from arm_kinematics.identification.transmission import from_dict, TransmissionError
 from arm_kinematics.logs.joint_log import JointLog
 import numpy as np
 import pinocchio as pin
@@ -36,7 +37,7 @@ class RigidBodyModel:
     summary = "the whole arm's base parameters (every joint)"
     whole_arm = True
     methods = ()
-    options = frozenset({'urdf', 'consistent'})
+    options = frozenset({'urdf', 'consistent', 'transmission', 'no_bias', 'no_armature'})
 
     def kinematics(self, arm: Any, urdf: Optional[str] = None) -> pin.Model:
         """Return the kinematics to fit on: the URDF's (ValueError), else the arm config's."""
@@ -78,6 +79,10 @@ class RigidBodyModel:
         if fit.standard is not None:
             out['standard_parameters'] = {n: float(v) for n, v in
                                           zip(fit.base.names, fit.standard)}
+        out['drives'] = {       # the regressor's terms and the transmission (issue 18)
+            'bias': bool(fit.settings.get('bias', False)),
+            'armature': bool(fit.settings.get('armature', True)),
+            'transmission': None if fit.transmission is None else fit.transmission.to_dict()}
         return out
 
     def from_file(self, path: Any, data: dict, names: tuple[str, ...],
@@ -100,6 +105,19 @@ class RigidBodyModel:
         for k, (text, value, stderr) in enumerate(zip(result.base.describe(), result.values,
                                                       result.stderr)):
             lines.append(f'  base_{k:<3} {value: .6g} ± {stderr:.2g}: {text}')
+        terms = rb.drive_report(result)
+        if terms:
+            lines.append('drives (value, 95 % interval; rotor inertia at the actuator, the '
+                         "joints' reflected value beside it):")
+        for term in terms:
+            low, high = (math.nan if v is None else v for v in term['ci95'])
+            line = f'  {term["name"]:<24} {term["value"]: .6g} [{low:.4g}, {high:.4g}]'
+            if 'reflected' in term:
+                line += ' (reflected: ' + ', '.join(
+                    f'{j} {v:.4g}' for j, v in term['reflected'].items()) + ')'
+            if not term['alone']:
+                line += f', combined: {term["combines"]}'
+            lines.append(line)
         return lines
 
     def torque(self, result: rb.RigidBodyFit, identified: IdentifiedModel, log: JointLog):
@@ -159,7 +177,17 @@ def _rigid_fit(path, model: pin.Model, names: tuple, settings: dict,
     if tuple(model.names[1:]) != names:
         raise ModelFileError(f'{path}: its kinematics are of joints {tuple(model.names[1:])}, '
                              f'its joint_names {names}')
-    base = rb.base_parameters(rb.Regressor(model))
+    # a file without drives: no bias, rotor inertias, no transmission (before issue 18)
+    drives = data.get('drives') or {}
+    try:
+        transmission = (None if drives.get('transmission') is None
+                        else from_dict(drives['transmission'], f'{path}: drives.transmission'))
+        regressor = rb.Regressor(model, transmission, bias=bool(drives.get('bias', False)),
+                                 armature=bool(drives.get('armature', True)))
+    except TransmissionError as error:
+        raise ModelFileError(str(error)) from None
+    settings = {**settings, **regressor.settings()}
+    base = rb.base_parameters(regressor)
     entries = data['base_parameters']
     columns = [str(e['column']) for e in entries]
     expected = [base.names[c] for c in base.independent]
@@ -174,4 +202,4 @@ def _rigid_fit(path, model: pin.Model, names: tuple, settings: dict,
         standard = np.array([float(standard[n]) for n in base.names])
     nan = np.full(len(names), math.nan)
     return rb.RigidBodyFit(names, base, values, stderr, np.diag(stderr ** 2), math.nan, nan,
-                           nan, nan, 0, dict(settings), (), standard)
+                           nan, nan, 0, dict(settings), (), standard, regressor.transmission)
