@@ -47,10 +47,13 @@ bench: setup
 	@$(ENV) && tools/bootstrap.sh bench && python bench/run.py
 
 # The load of test/test_load.py, longer (fk_node 60 s at 1 kHz, ik_node 100 000 requests):
-# figures printed, exit 1 when a check fails. SOAK_ARGS, e.g. --fk-seconds 600.
+# figures printed, exit 1 when a check fails. SOAK_ARGS, e.g. --fk-seconds 600. Then the
+# many tries that make test keeps few of: the rigid-body 95 % intervals over 200 repetitions.
 SOAK_ARGS ?=
 soak: setup
-	@$(ENV) && python test/soak_load.py $(SOAK_ARGS)
+	@$(ENV) && python test/soak_load.py $(SOAK_ARGS) && \
+	  ARM_KINEMATICS_COVERAGE_REPETITIONS=200 python -m pytest -q -p no:cacheprovider \
+	    test/test_rigid_body_identification.py -k 95_percent
 
 lint: setup
 	@$(ENV) && python -m pytest test -m linter $(PYTEST_ARGS)
