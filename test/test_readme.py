@@ -302,10 +302,14 @@ def test_graph_table_lists_the_nodes_of_the_bring_up():
 
 
 def test_base_parameter_count_is_what_the_code_finds():
+    """The arm's base parameters, and the fits' with a torque bias per joint, as quoted."""
     from arm_kinematics.identification import rigid_body
-    count = rigid_body.base_parameters(rigid_body.Regressor(rigid_body.arm_model())).count
-    quotes = [int(n) for n in quoted(r'(\d+)\s+base\s+parameters')]
-    assert set(quotes) == {count}, f'the README says {quotes}, the arm has {count}'
+    model = rigid_body.arm_model()
+    count = rigid_body.base_parameters(rigid_body.Regressor(model)).count
+    biased = rigid_body.base_parameters(rigid_body.Regressor(model, bias=True)).count
+    quotes = {int(n) for n in quoted(r'(\d+)\s+base\s+parameters')}
+    assert count in quotes and quotes <= {count, biased}, (
+        f'the README says {sorted(quotes)}; the arm has {count}, {biased} with the biases')
     docstring = ast.get_docstring(ast.parse(text(PACKAGE / 'identification' / 'rigid_body.py')))
     assert [int(n) for n in re.findall(r'(\d+) base parameters', docstring)] == [count]
 
