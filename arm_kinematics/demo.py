@@ -9,9 +9,9 @@ to settle, and prints the target, the joint solution ik_node commanded, and fk_n
 with its reason and nothing moves.
 
 Then it identifies the arm: a fresh mock in simulated time (10x real time) and sysid_node,
-whose ``/sysid/run_experiments`` action drives the arm through the derivation's three
+whose ``/sysid/run_experiments`` action drives the arm through doc/derivation.md's three
 experiments and a Fourier excitation, and prints each joint's I, B and G by both methods
-beside the mock's true values (read from the running mock) and the derivation's figures.
+beside the mock's true values (read from the running mock) and doc/derivation.md's figures.
 
 Last, the whole arm: ``sysid record --excite`` records the optimised excitation and an unseen
 one on the rigid-body mock, and a table shows how well the per-joint and the rigid-body model,
@@ -65,7 +65,7 @@ WHOLE_ARM_NODES = (
 )
 # Seeds of the whole arm's excitation: the one fitted, the unseen one predicted.
 WHOLE_ARM_SEEDS = (0, 7)
-# The joint the derivation identifies.
+# The joint doc/derivation.md identifies.
 IDENTIFIED_JOINT = 'shoulder'
 # Wall time the experiments may take [s] (about 10 s at 10x real time).
 IDENTIFY_TIMEOUT_S = 180.0
@@ -137,7 +137,7 @@ class Demo:
 
 @dataclasses.dataclass(frozen=True)
 class ComparisonRow:
-    """One parameter of one joint: the truth, the derivation's figure, both estimates."""
+    """One parameter of one joint: the truth, doc/derivation.md's figure, both estimates."""
 
     joint: str
     parameter: str            # one of PARAMETER_NAMES[:4]
@@ -156,7 +156,7 @@ class ComparisonRow:
 def comparison_rows(response: RunExperiments.Result, truth: ArmDynamics,
                     joint_names: Optional[Sequence[str]] = None) -> list[ComparisonRow]:
     """
-    Return a run's estimates beside the truth and the derivation, a row per joint and parameter.
+    Return a run's estimates beside the truth and doc/derivation.md, a row per joint and parameter.
 
     ``truth``: e.g. :meth:`~arm_kinematics.ros.mock_truth.MockTruth.per_joint` of the mock, in
     ``joint_names`` order (default: the packaged arm's). Rows for the joints the run answered,
@@ -226,7 +226,7 @@ def move_the_arm(ros: RosSession) -> int:
 
 def identify_the_arm(ros: RosSession) -> int:
     """
-    Run the derivation's protocol on the shoulder of the physical (rigid-body) mock.
+    Run doc/derivation.md's protocol on the shoulder of the physical (rigid-body) mock.
 
     The shoulder moves alone, the others held at the hold pose (every joint at 0); prints its
     figures by both methods beside the truth there (holding torque, B, M_11 + armature) and the

@@ -6,7 +6,7 @@ Figures, not asserts. What is measured, all in one process on the default arm
 
 * FK, one call: :func:`fk_base_to_tool` on one fixed joint vector, timed with
   ``timeit.repeat(number=FK_NUMBER, repeat=FK_REPEAT)``; the median run / FK_NUMBER is the time
-  per call. :func:`fk_seed_product` (numpy product of the derivation's twelve matrices) is a
+  per call. :func:`fk_seed_product` (numpy product of doc/derivation.md's twelve matrices) is a
   reference row. Each peer computes the tool0 pose of the generated URDF (written to a temp
   file): ikpy ``Chain.forward_kinematics``, Pinocchio ``forwardKinematics`` +
   ``updateFramePlacement`` (``data.oMf``), roboticstoolbox ``ETS.eval``. The max error of an FK

@@ -4,7 +4,7 @@
 # arm_kinematics.core.inertials.load_inertials). Units: SI (metres, radians, kilograms).
 # Frame: base_link.
 #
-# Chain (from the derivation in the package's README):
+# Chain (doc/derivation.md §Chain):
 #   T = Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4)
 /**:
   ros__parameters:
@@ -17,7 +17,7 @@
       d1: 0.02   # lateral offset at the elbow and again at the wrist, along y [m]
       d2: 0.03   # tool point offset normal to the tool axis, along z [m]
     joint_limits:
-      # Position limits per joint, in joint_names order [rad]. The derivation gives none:
+      # Position limits per joint, in joint_names order [rad]. doc/derivation.md gives none:
       # these allow a full turn on every joint; narrow them to your arm.
       lower: [-3.141592653589793, -3.141592653589793, -3.141592653589793, -3.141592653589793, -3.141592653589793]
       upper: [3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793]
@@ -39,7 +39,7 @@
     # frame (its joint's frame: x along the link at q = 0, as in the chain above); the inertia
     # is about the COM in axes parallel to that frame.
     #
-    # Chosen so that the derivation's shoulder protocol (shoulder horizontal, q = 0, every
+    # Chosen so that doc/derivation.md's shoulder protocol (shoulder horizontal, q = 0, every
     # other joint held still at 0) gives its figures: holding torque g_shoulder = -0.882 N m
     # (9.81 m/s^2 x the 0.0899083 kg m of mass moment beyond the shoulder; negative: a positive
     # shoulder angle tips the arm down, so the motor holds it up with a negative torque),
@@ -64,7 +64,7 @@
       # shoulder share a motor and gearbox.
       armature: [0.0223455971, 0.0223455971, 0.012, 0.003, 0.001]
       damping: [0.05, 0.079994, 0.04, 0.01, 0.005]   # viscous friction B [N m s/rad]
-      # Coulomb friction Fc [N m]. Zero, as in the derivation's model: with Fc > 0 its
+      # Coulomb friction Fc [N m]. Zero, as in doc/derivation.md's model: with Fc > 0 its
       # constant-velocity experiment measures B + Fc / speed.
       friction: [0.0, 0.0, 0.0, 0.0, 0.0]
     # Collision bodies (arm_kinematics.core.collision_geometry; the URDF's <collision>, the

@@ -6,15 +6,15 @@
 #     inertial.* and joint_dynamics.* in config/arm.yaml; by default the same values, so the
 #     mock is the nominal arm; change them here for a truth that differs from it):
 #       (M(q) + armature) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
-#   per_joint: the derivation's model, each joint alone, from dynamics.{inertia, damping,
+#   per_joint: doc/derivation.md's model, each joint alone, from dynamics.{inertia, damping,
 #     gravity_cos, gravity_sin, coulomb} below (unused by rigid_body):
 #       tau = I*qdd + B*qd + G(q) + Fc*sign(qd),   G(q) = gc*cos(q) + gs*sin(q)
 #     G is the torque that holds the joint still. Under the chain's axes a positive shoulder,
 #     elbow or wrist pitch angle tips its link down, so gravity pulls towards positive q and
 #     the holding torque of a level link is negative: gc < 0 (the shoulder: -0.882 N m at its
-#     horizontal hold pose q = 0; the derivation reports its magnitude, 0.882).
+#     horizontal hold pose q = 0; doc/derivation.md reports its magnitude, 0.882).
 #
-# Both plants give the derivation's shoulder figures at its hold pose (every joint at 0, the
+# Both plants give doc/derivation.md's shoulder figures at its hold pose (every joint at 0, the
 # shoulder moving alone, the others held still): |G| = 0.882 N m, B = 0.08 (per_joint) /
 # 0.079994 (rigid_body) N m s/rad, I = 0.052 (per_joint) / M_11 + armature = 0.052051
 # (rigid_body) kg m^2. The per_joint values of the other joints are rough point-mass estimates

@@ -1,5 +1,5 @@
 """
-Independent references for the motion tests: the derivation's literal chain, capsule distances.
+Independent references for the motion tests: doc/derivation.md's literal chain, capsule distances.
 
 Nothing here uses the package's kinematics or collision code: the chain is the product of the
 derivation's elementary matrices, written out with plain numpy, and the capsule distances are
@@ -44,7 +44,7 @@ def rz(a):
 
 def chain_frames(q, g):
     """
-    Frames of the derivation's chain, each factor a literal matrix.
+    Frames of doc/derivation.md's chain, each factor a literal matrix.
 
     T = Dz(l0)Rz(q0) . Ry(q1) . Dx(l1)Ry(q2) . Dy(d1)Dx(l2)Ry(q3) . Dy(d1)Dz(d2)Dx(l3)Rx(q4).
     Returns the poses in base_link of the shoulder, elbow, wrist pitch and tool frames; ``g`` is
@@ -114,7 +114,7 @@ def _axis_rotation(axis, angle):
 
 def newton_euler(q, qd, qdd, g, links):
     """
-    Joint torques [N m] of the derivation's chain by the recursive Newton-Euler equations.
+    Joint torques [N m] of doc/derivation.md's chain by the recursive Newton-Euler equations.
 
     ``links``: one dict per joint (chain order) with mass [kg], com (3,) [m] and inertia
     (3, 3) [kg m^2] about the COM in the joint's frame, armature [kg m^2], damping [N m s/rad]

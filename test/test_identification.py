@@ -1,7 +1,7 @@
 """
 System identification: accuracy on simulated logs, honest intervals, bad data named.
 
-Simulated data are exact: q, qd, qdd of a Fourier excitation (or of the derivation's three
+Simulated data are exact: q, qd, qdd of a Fourier excitation (or of doc/derivation.md's three
 experiments, in closed form) and tau = ArmDynamics.torque, then seeded white noise. The
 figures the tests print (pytest -s) are the ones quoted in the sysid reports.
 """
@@ -30,9 +30,9 @@ EFFORT_NOISE = 1e-3                   # sigma_tau [N m]
 NOISELESS_TOLERANCE = 1e-3            # relative, the issue's 0.1 %
 NOISY_TOLERANCE = 0.02                # relative, the issue's 2 %
 ZERO_TOLERANCE = 1e-6                 # [N m] for parameters whose true value is 0, noiseless
-SEED_TABLE = {'G': 0.882, 'B': 0.079994, 'I': 0.052051}   # the derivation's shoulder figures
+SEED_TABLE = {'G': 0.882, 'B': 0.079994, 'I': 0.052051}   # doc/derivation.md's shoulder figures
 # (G is a magnitude there: on this chain the holding torque of the level shoulder is -0.882 N m)
-SEED_STEP_TORQUE = 1.0                # the derivation's T_I [N m]
+SEED_STEP_TORQUE = 1.0                # doc/derivation.md's T_I [N m]
 Z999 = 3.2905267314919255             # two-sided 99.9 % quantile of the normal distribution
 
 
@@ -72,7 +72,7 @@ def experiment_log(dynamics=DYNAMICS, *, rate=RATE, speed=None, step_torque=None
                    ramp=0.2, cruise=1.0, rest=0.5, step=0.2, position_noise=0.0,
                    effort_noise=0.0, velocity=True, seed=0):
     """
-    Return the derivation's three experiments on every joint at once, in closed form.
+    Return doc/derivation.md's three experiments on every joint at once, in closed form.
 
     Hold at q = 0 (label hold); a cosine ramp to ``speed`` [rad/s], ``cruise`` s at it and a
     ramp down (velocity: ramp up and cruise); rest; then from rest tau = G(q) + T_I
@@ -329,15 +329,15 @@ def test_result_json_schema(excitation):
 
 
 # ---------------------------------------------------------------------------------------------
-# The derivation's three experiments
+# doc/derivation.md's three experiments
 # ---------------------------------------------------------------------------------------------
 
 def test_experiments_reproduce_the_derivations_table():
     """
-    Noiseless experiments on the mock's shoulder, T_I = 1.0 N m as in the derivation.
+    Noiseless experiments on the mock's shoulder, T_I = 1.0 N m as in doc/derivation.md.
 
     G and B come out exact. I = T_I / qdd(0) is high by about B / I * window / 2, the damping
-    that slows the joint inside the initial-acceleration window: the derivation's 0.052051 (+0.098
+    that slows the joint inside the acceleration window: doc/derivation.md's 0.052051 (+0.098
     %) is that bias for a window of 1.27 ms (it does not state its rate or window), lying between
     what the method gives over 0.4 ms and over 4 ms at 10 kHz. Its B (0.079994) is 7.5e-5 below
     the true 0.08, which exact steady-state data do not reproduce (nor the method's bias, which

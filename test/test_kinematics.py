@@ -1,4 +1,4 @@
-"""Property tests of the kinematics core: FK against the derivation, IK by round trips."""
+"""Property tests of the kinematics core: FK against doc/derivation.md, IK by round trips."""
 
 import doctest
 import math
@@ -33,7 +33,7 @@ def random_joints(count, seed=0):
 # --- forward kinematics -------------------------------------------------------------------------
 
 def test_matrices_are_the_derivations():
-    """Dx, Dy, Dz, Rx, Ry, Rz exactly as written in the derivation."""
+    """Dx, Dy, Dz, Rx, Ry, Rz exactly as written in doc/derivation.md."""
     a = 0.7
     c, s = math.cos(a), math.sin(a)
     d = 0.3
@@ -145,7 +145,7 @@ def test_the_derivations_formulas_equal_the_front_elbow_up_branch():
         x2 = x * math.cos(theta0) + y * math.sin(theta0) - d2
         z2 = z - l0 + l3
         r = math.hypot(x2, z2)
-        if x2 <= 0:   # the derivation's atan(z''/x'') assumes the wrist ahead of the shoulder
+        if x2 <= 0:   # doc/derivation.md's atan(z''/x'') assumes the wrist ahead of the shoulder
             continue
         alpha = -math.atan(z2 / x2)
         beta = -math.acos((l1 ** 2 + r ** 2 - l2 ** 2) / (2 * l1 * r))

@@ -1,7 +1,7 @@
 """
 Collision geometry and the collision model, against capsule distances computed by hand.
 
-The references (test/motion_reference.py) share no code with the package: the derivation's
+The references (test/motion_reference.py) share no code with the package: doc/derivation.md's
 literal chain for the bodies' segments, Ericson's segment-segment distance for the capsules.
 """
 

@@ -1,7 +1,7 @@
 """
 PTP and LIN plans against independent references.
 
-The tool path by the derivation's literal matrices, velocities and accelerations by this test's
+The tool path by doc/derivation.md's literal matrices, velocities and accelerations by this test's
 own finite differences, efforts by a hand-written Newton-Euler recursion, collisions by hand
 capsule distances (test/motion_reference.py): none of them shares code with the planner.
 """

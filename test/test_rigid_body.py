@@ -27,7 +27,7 @@ MODEL = RigidBodyArm(ARM, INERTIALS)
 BASE_YAW, SHOULDER, ELBOW, WRIST_PITCH, WRIST_ROLL = range(5)
 # An arm whose joints turn freely (no hard stop within reach of a 10 s run).
 FREE_ARM = ARM.replace(lower=(-1e3,) * 5, upper=(1e3,) * 5)
-# The derivation's shoulder figures (seed Q3), at its hold pose: the shoulder horizontal, every
+# doc/derivation.md's shoulder figures (seed Q3), at its hold pose: the shoulder horizontal, every
 # other joint at 0 and held still.
 HOLD_POSE = np.zeros(5)
 DERIVATION = {'holding torque': 0.882, 'damping': 0.079994, 'inertia': 0.052051}

@@ -116,7 +116,7 @@ def test_an_unseen_motion_is_predicted_within_half_a_percent(motions):
     """
     The issue's goal, at its noise: 64 s of training at 200 Hz, a different excitation after.
 
-    Beside it the derivation's per-joint model, fitted by least squares on the same log: it
+    Beside it doc/derivation.md's per-joint model, fitted by least squares on the same log: it
     cannot hold the coupling, and says so only through its prediction error.
     """
     training, unseen = motions

@@ -45,8 +45,8 @@ both_plants = pytest.mark.parametrize('model', PLANT_MODELS)
 def test_the_packaged_plants_and_the_derivations_shoulder():
     assert load_plant_model() == RIGID_BODY == DEFAULT_PLANT_MODEL
     assert load_true_inertials() == nominal_inertials()          # the truth is the nominal arm
-    # per_joint: I, B as the derivation's plant; the holding torque negative (the sign
-    # physics gives: the arm tips down at positive angles), of the derivation's magnitude.
+    # per_joint: I, B as doc/derivation.md's plant; the holding torque negative (the sign
+    # physics gives: the arm tips down at positive angles), of doc/derivation.md's magnitude.
     assert DYNAMICS.inertia[SHOULDER] == 0.052 and DYNAMICS.damping[SHOULDER] == 0.08
     assert gravity(np.zeros(5))[SHOULDER] == pytest.approx(-0.882)
     rigid = simulation()

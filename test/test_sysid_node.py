@@ -180,9 +180,9 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
 
 def assert_the_derivations_shoulder(estimate: dict, truth: ArmDynamics) -> None:
     """
-    Assert the shoulder's I, B, gc by the experiments (``estimate``) those of the derivation.
+    Assert the shoulder's I, B, gc by the experiments (``estimate``) those of doc/derivation.md.
 
-    ``truth``: the rigid body's per-joint equivalent, which has the derivation's gc and I; the
+    ``truth``: the rigid body's per-joint equivalent, which has doc/derivation.md's gc and I; the
     experiments' I is allowed its predicted bias. Also test_runner's, for the runner alone.
     """
     index = NAMES.index('shoulder')
@@ -196,7 +196,7 @@ def assert_the_derivations_shoulder(estimate: dict, truth: ArmDynamics) -> None:
 
 def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_shoulder(ros):
     """
-    Run the derivation's experiments on the shoulder alone, the others held (effort_joints).
+    Run doc/derivation.md's experiments on the shoulder alone, the others held (effort_joints).
 
     On the physical arm that gives |G| 0.882 N m, B 0.079994 N m s/rad and I = M_11 + armature
     0.052051 kg m^2 (plus the method's own bias).

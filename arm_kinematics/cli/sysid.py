@@ -2,7 +2,7 @@
 ``arm-kinematics sysid``: identify the arm's dynamics from a log, predict with it, or record one.
 
 ``sysid fit LOG`` reads a rosbag2 (mcap or sqlite3; a directory or a file) or a CSV log. With
-``--model per-joint`` (the default, the derivation's model) it prints per joint ``inertia`` [kg
+``--model per-joint`` (the default, doc/derivation.md's model) it prints per joint ``inertia`` [kg
 m^2], ``damping`` [N m s/rad], ``gravity_cos`` and ``gravity_sin`` [N m] (and ``coulomb`` [N m]
 with ``--coulomb``), each with its standard error, plus ``r2``, ``rmse`` [N m], the
 cross-validated error and ``samples``, and a ``coupling:`` warning when other joints moved.

@@ -35,7 +35,7 @@ from typing import Callable, NamedTuple, Optional, Sequence
 from arm_kinematics.core.config import ArmConfig
 import numpy as np
 
-# Approach pitch that points the tool straight down (the derivation's case) [rad].
+# Approach pitch that points the tool straight down (doc/derivation.md's case) [rad].
 TOOL_DOWN_PITCH = math.pi / 2
 # A target this close outside the reachable set (|cos(elbow)| - 1) is taken as on its boundary.
 REACH_TOLERANCE = 1e-12
@@ -209,19 +209,19 @@ def translation(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
 
 
 def rotation_x(angle: float) -> np.ndarray:
-    """Homogeneous rotation Rx(angle) (4, 4) [rad], as written in the derivation."""
+    """Homogeneous rotation Rx(angle) (4, 4) [rad], as written in doc/derivation.md."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array(((1, 0, 0, 0), (0, c, -s, 0), (0, s, c, 0), (0, 0, 0, 1.0)))
 
 
 def rotation_y(angle: float) -> np.ndarray:
-    """Homogeneous rotation Ry(angle) (4, 4) [rad], as written in the derivation."""
+    """Homogeneous rotation Ry(angle) (4, 4) [rad], as written in doc/derivation.md."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array(((c, 0, s, 0), (0, 1, 0, 0), (-s, 0, c, 0), (0, 0, 0, 1.0)))
 
 
 def rotation_z(angle: float) -> np.ndarray:
-    """Homogeneous rotation Rz(angle) (4, 4) [rad], as written in the derivation."""
+    """Homogeneous rotation Rz(angle) (4, 4) [rad], as written in doc/derivation.md."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array(((c, -s, 0, 0), (s, c, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1.0)))
 

@@ -1,5 +1,5 @@
 """
-Per-joint dynamics of the arm, the derivation's model (plain numpy, no ROS).
+Per-joint dynamics of the arm, doc/derivation.md's model (plain numpy, no ROS).
 
 Each joint i, independently::
 
@@ -14,10 +14,10 @@ Sign of G: G is the motor torque that holds the joint, so gravity's own torque o
 A positive shoulder, elbow or wrist pitch angle tips its link down (the chain's ``Ry`` turns x
 towards -z), so gravity pulls those joints towards positive q and a level link needs a
 negative holding torque: gc < 0 (the packaged shoulder: gc = -0.882 N m, G(0) = -0.882 N m;
-the derivation reports the magnitude 0.882). With zero torque, qdd = -G / I > 0 at q = 0: the
+doc/derivation.md reports the magnitude 0.882). With zero torque, qdd = -G / I > 0 at q = 0: the
 arm falls towards positive q, as the rigid-body model (:mod:`.rigid_body`) and the URDF say.
 Under this model each joint is alone (no coupling); it is the mock's alternative plant
-(``dynamics.model: per_joint``) and the model the derivation's experiments are exact on.
+(``dynamics.model: per_joint``) and the model doc/derivation.md's experiments are exact on.
 
 Arrays: per-joint parameters have shape (5,); states (5,) or (N, 5), in joint_names order.
 """
@@ -179,7 +179,7 @@ def load_dynamics(path: str | pathlib.Path | None = None,
 
 class PerJointPlant:
     """
-    The mock's plant ``per-joint``: the derivation's model, each joint alone (PerJointArm).
+    The mock's plant ``per-joint``: doc/derivation.md's model, each joint alone (PerJointArm).
 
     Its truth is an :class:`ArmDynamics`, the mock's parameters ``dynamics.inertia``,
     ``damping``, ``gravity_cos``, ``gravity_sin`` and ``coulomb``.

@@ -16,7 +16,7 @@ motor torques [N m]. Pinocchio computes every term but friction, which ABA and R
 
 Sign of gravity: a positive shoulder, elbow or wrist pitch angle tips its link down (``Ry`` turns
 x towards -z), so gravity pulls those joints towards positive angles and the torque that holds
-a link level is negative. At the hold pose of the derivation's protocol (every joint at 0: the
+a link level is negative. At the hold pose of doc/derivation.md's protocol (every joint at 0: the
 arm horizontal) the packaged arm needs g_shoulder = -0.882 N m.
 
 The model is built from :class:`~arm_kinematics.core.config.ArmConfig` and
@@ -112,7 +112,7 @@ def build_model(arm: ArmConfig, inertials: ArmInertials) -> pin.Model:
 
 
 class JointFigures(NamedTuple):
-    """What each joint alone feels at a pose, the others held: the derivation's three figures."""
+    """What each joint alone feels at a pose, the others held: doc/derivation.md's figures."""
 
     holding_torque: np.ndarray    # g(q) [N m]
     damping: np.ndarray           # B [N m s/rad]
@@ -201,9 +201,9 @@ class RigidBodyArm:
 
     def per_joint_equivalent(self, pose: Optional[Sequence[float]] = None) -> ArmDynamics:
         """
-        Return the derivation's per-joint model that this arm is exactly, joint by joint.
+        Return doc/derivation.md's per-joint model that this arm is exactly, joint by joint.
 
-        Joint i moving alone about ``pose`` (default: every joint at 0, the derivation's hold
+        Joint i moving alone about ``pose`` (default: every joint at 0, doc/derivation.md's hold
         pose), the others held there, obeys ``tau = I qdd + B qd + gc cos q + gs sin q + Fc
         sign(qd)`` exactly: I = M_ii + armature_i (M_ii does not depend on q_i), B and Fc the
         joint's friction, and gravity's torque about the joint a sinusoid of q_i, so that gc

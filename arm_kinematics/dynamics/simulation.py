@@ -9,7 +9,7 @@ The plant (``model``, one of :data:`~arm_kinematics.dynamics.plants.PLANTS`, eit
 
       (M(q) + armature) qdd + C(q, qd) qd + g(q) + B qd + Fc sign(qd) = tau
 
-* ``per-joint``: the derivation's model, each joint alone
+* ``per-joint``: doc/derivation.md's model, each joint alone
   (:class:`~arm_kinematics.dynamics.per_joint.PerJointArm`, from
   :class:`~arm_kinematics.dynamics.per_joint.ArmDynamics`)::
 
@@ -62,7 +62,7 @@ Per-joint command modes: ``command_positions`` and ``command_efforts`` take ``jo
 only those joints change kind, the others keep theirs. With some joints under effort and others
 held or tracking, the controlled joints' torques come from the partitioned model
 (``M_ee a_e = tau_e - n_e - M_ep a_p``; ``tau_p = M_pe a_e + M_pp a_p + n_p``), so they follow
-their references whatever the effort joints do: the derivation's shoulder protocol (the shoulder
+their references whatever the effort joints do: doc/derivation.md's shoulder protocol (the shoulder
 under effort, the rest held) sees ``M_11 + armature`` as the shoulder's inertia. ``mode`` is the
 kind every joint shares, or MIXED; ``modes`` gives each joint's.
 
@@ -184,7 +184,7 @@ def format_ground_truth(dynamics: ArmDynamics, arm: ArmConfig,
     Return a text report of the true dynamics: the plant, its parameters and the controller.
 
     Each plant's report whose truth is given (``dynamics``: the per-joint table of I, B, gc,
-    gs, Fc; ``inertials``: the rigid body's table with, at the derivation's hold pose, every
+    gs, Fc; ``inertials``: the rigid body's table with, at doc/derivation.md's hold pose, every
     joint's holding torque, damping and effective inertia M_ii + armature; another plant's by
     its keyword in ``truths``). ``model`` (the plant in use) comes first, the others marked as
     not in use; without it, the per-joint table first.

@@ -3,12 +3,12 @@ The schedule of the identification experiments: what to command when, and the ph
 
 Plain numpy, no ROS: :mod:`arm_kinematics.identification.runner` runs what this module plans
 (sysid_node sends its commands over ros2_control's topics) and labels what it records with
-these windows. The derivation's
+these windows. From doc/derivation.md §Identification, the
 three experiments, on every moving joint at once (the model is per joint), from rest at a
 centre pose c [rad] (J,):
 
 1. hold still at c + each of ``hold_offsets`` (label ``hold``): G. Several poses separate
-   gc from gs; one pose gives the holding torque there, as in the derivation;
+   gc from gs; one pose gives the holding torque there, as in doc/derivation.md;
 2. constant velocity (label ``velocity``): from c - D/2 at ``speed_fraction`` of each speed
    limit to c + D/2 and back, D = speed (ramp_time + cruise_time): B;
 3. a torque step from rest at c (label ``torque_step``): the holding torque plus
@@ -45,8 +45,8 @@ MOVE_PEAK_FACTOR = 1.5          # a rest-to-rest cubic peaks at 1.5 x its mean s
 STEP_RESPONSE_SHARE = 0.5       # a sample shows the step once its torque moved this share of T_I
 EXCITATION_KNOT_PERIOD = 0.02   # knots of the excitation trajectory [s] (Hermite: error ~1e-8 rad)
 TIME_EPSILON = 1e-9             # [s], for comparing planned times
-# The derivation's table (Q3), the shoulder held horizontal: |G| = 0.882 N m (gc, at q = 0),
-# B = 0.079994 N m s/rad, I = 0.052051 kg m^2 (from a T_I = 1.0 N m step). The derivation gives
+# doc/derivation.md's table (Q3), the shoulder held horizontal: |G| = 0.882 N m (gc, at q = 0),
+# B = 0.079994 N m s/rad, I = 0.052051 kg m^2 (from a T_I = 1.0 N m step). doc/derivation.md gives
 # G's magnitude; under the chain's axes gravity pulls a level shoulder towards positive q, so
 # the torque that holds it is negative: gc = -0.882 N m.
 DERIVATION_TABLE = {'shoulder': {'gravity_cos': -0.882, 'damping': 0.079994,

@@ -29,7 +29,7 @@ of ``arm-kinematics sysid fit --json``):
   parameter the data do not excite above its noise floor is not fitted: its value and stderr are
   NaN (None in JSON), ``identifiable`` is False and a warning names it. R^2 and rmse are of the
   filtered torque.
-* :func:`fit_experiments`, the derivation's three experiments as it does them, from a log whose
+* :func:`fit_experiments`, doc/derivation.md's three experiments as it does them, from a log whose
   samples carry phase labels: ``hold`` (still: G = tau), ``velocity`` (constant speed: B =
   (tau - G(q)) / qd at steady state) and ``torque_step`` (a torque step from rest: I = T_I /
   qdd(0), T_I the torque beyond gravity and damping at the start, qdd(0) the initial
@@ -585,7 +585,7 @@ def _physical(estimates: dict, cov: np.ndarray, chosen: list, names: Sequence[st
 
 
 # ---------------------------------------------------------------------------------------------
-# The derivation's three experiments
+# doc/derivation.md's three experiments
 # ---------------------------------------------------------------------------------------------
 
 def fit_experiments(log: JointLog, joints: Optional[Sequence[str]] = None, *,
@@ -594,7 +594,7 @@ def fit_experiments(log: JointLog, joints: Optional[Sequence[str]] = None, *,
                     order: int = SG_ORDER, gap_factor: float = GAP_FACTOR,
                     progress: Optional[Callable[[float], None]] = None) -> FitResult:
     """
-    Fit every joint by the derivation's experiments (module docstring) from phase labels.
+    Fit every joint by doc/derivation.md's experiments (module docstring) from phase labels.
 
     The log needs samples labelled PHASE_HOLD, PHASE_VELOCITY and PHASE_TORQUE_STEP, all joints
     doing the experiments at once (the model is per joint): hold still (one pose as in the

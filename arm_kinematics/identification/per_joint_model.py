@@ -1,5 +1,5 @@
 """
-The identification model ``per-joint``: the derivation's model, each joint alone (no ROS).
+The identification model ``per-joint``: doc/derivation.md's model, each joint alone (no ROS).
 
 ``tau = I qdd + B qd + gc cos q + gs sin q [+ Fc sign(qd)]`` per joint, fitted by
 :func:`~arm_kinematics.identification.per_joint.fit_log` (least squares over any motion, or the

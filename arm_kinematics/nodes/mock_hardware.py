@@ -26,7 +26,7 @@ than asked (no catch-up bursts).
 The true dynamics are read-only parameters ``dynamics.*`` (defaults: config/mock_hardware.yaml):
 ``dynamics.model`` picks the plant (:data:`~arm_kinematics.dynamics.plants.PLANTS`, spelled
 ``rigid-body`` or ``rigid_body``), ``rigid-body`` (``dynamics.inertial.*`` and
-``dynamics.joint_dynamics.*``) or the derivation's ``per-joint`` model (``dynamics.inertia``,
+``dynamics.joint_dynamics.*``) or doc/derivation.md's ``per-joint`` model (``dynamics.inertia``,
 ``damping``, ``gravity_cos``, ``gravity_sin``, ``coulomb``); every plant's truth is declared.
 ``effort_joints`` names the joints that ``forward_effort_controller/commands`` drives
 (ros2_control: that controller's ``joints``); the others keep their last command, so a joint

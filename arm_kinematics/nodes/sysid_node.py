@@ -31,7 +31,7 @@ A service and an action:
   per-joint (``method`` 'ls' when empty) or rigid-body (answered in ``rigid_body``); ``topic``
   in a bag; success=false with the reason for a bad log or option. In a worker thread, awaited,
   so the single-threaded executor goes on taking in the joint states.
-* ``sysid/run_experiments`` (action RunExperiments): the derivation's experiments, optionally
+* ``sysid/run_experiments`` (action RunExperiments): doc/derivation.md's experiments, optionally
   a Fourier excitation, run by an
   :class:`~arm_kinematics.identification.runner.ExperimentRunner` (which says what to command
   when, records, and fits both ways: see it). This node only wires it up: each joint state

@@ -29,7 +29,7 @@ class MockTruth(NamedTuple):
         Return the per-joint model the plant is, each joint alone at the hold pose (all 0).
 
         The per-joint plant's own parameters; for the rigid body its exact per-joint special
-        case (:meth:`RigidBodyArm.per_joint_equivalent`): what the derivation's experiments
+        case (:meth:`RigidBodyArm.per_joint_equivalent`): what doc/derivation.md's experiments
         identify, one joint moving and the others held.
         """
         kind = PLANTS.get(self.model)
