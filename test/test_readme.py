@@ -233,7 +233,7 @@ def test_links_land(path):
 def test_cited_sections_of_the_derivation_exist():
     """``doc/derivation.md §IK`` in the README and the code names a heading that exists."""
     titles = {title for _, title in headings(text(REPO / 'doc' / 'derivation.md'))}
-    sources = [README, *sorted(PACKAGE.rglob('*.py'))]
+    sources = [README, *sorted(PACKAGE.rglob('*.py')), *sorted((REPO / 'config').glob('*.yaml'))]
     cited = {name for source in sources
              for name in re.findall(r'derivation\.md §([\w-]+)', text(source))}
     assert cited, 'nothing cites a section of doc/derivation.md'
@@ -359,3 +359,16 @@ def test_the_derivations_figures_are_the_codes():
         assert ours.startswith((f'{value:g} ', f'gc = {value:g} ')), (symbol, ours, value)
     initial = constant('arm_kinematics/identification/per_joint.py', 'INITIAL_WINDOW')
     assert f'over the first {initial:g} s' in derivation
+
+
+def test_every_file_citing_the_derivation_names_doc_derivation_md():
+    """'the derivation' was once cited 67 times and was nowhere: each file citing it says where."""
+    roots = ('arm_kinematics', 'test', 'bench', 'tools', 'launch', 'config')
+    sources = [README, *(path for root in roots for path in sorted((REPO / root).rglob('*'))
+                         if path.suffix in ('.py', '.yaml', '.sh', '.md'))]
+    citing = [path for path in sources
+              if re.search(r'\bthe derivation\b', text(path), flags=re.IGNORECASE)]
+    assert citing, 'nothing cites the derivation: drop this test'
+    silent = [str(path.relative_to(REPO)) for path in citing
+              if 'doc/derivation.md' not in text(path)]
+    assert not silent, f'these cite "the derivation" without naming doc/derivation.md: {silent}'
