@@ -49,10 +49,11 @@ from typing import Callable, NamedTuple, Optional
 
 from arm_kinematics.core.config import ArmConfig, default_config
 from arm_kinematics.core.kinematics import (CHUNK_ROWS, fk_base_to_tool, fk_base_to_tool_batch,
-                                            fk_seed_product, ik, ik_batch, TOOL_DOWN_PITCH)
+                                            ik, ik_batch, TOOL_DOWN_PITCH)
 from arm_kinematics.core.names import BASE_FRAME, TOOL_FRAME
 from arm_kinematics.core.urdf import arm_urdf
 import numpy as np
+from reference import fk_seed_product
 
 SEED = 20240611
 FK_NUMBER = 2000             # single FK calls per timeit run

@@ -17,7 +17,8 @@ MODULES = ('kinematics_bench', 'nodes_bench', 'mock_bench', 'sysid_bench', 'view
 
 def main() -> None:
     """Import and run each benchmark module in MODULES, in order."""
-    sys.path[:0] = [str(BENCH_DIR), str(BENCH_DIR.parent)]
+    # test/ for its references (test/reference.py), shared with the tests.
+    sys.path[:0] = [str(BENCH_DIR), str(BENCH_DIR.parent), str(BENCH_DIR.parent / 'test')]
     for name in MODULES:
         importlib.import_module(name).main()
         print()

@@ -29,8 +29,9 @@ from typing import Callable
 
 from arm_kinematics.dynamics.per_joint import load_dynamics
 from arm_kinematics.identification import per_joint as idf
-from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.logs.joint_log import read_bag, write_bag
+from reference import excitation_log
 
 FIT_SAMPLES = 1_000_000
 FIT_RATE = 1000.0         # [Hz]
@@ -94,7 +95,8 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
     import numpy as np
 
     from arm_kinematics.identification import rigid_body as rb
-    from arm_kinematics.identification.excitation import rigid_body_log, whole_arm_excitation
+    from arm_kinematics.identification.excitation import whole_arm_excitation
+    from reference import rigid_body_log
 
     truth = rigid_truth()
     design = whole_arm_excitation(seed=0)

@@ -7,7 +7,7 @@ noise (a real arm is not its CAD: its masses, centres of mass, inertias and fric
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.inertials import nominal_inertials
-from arm_kinematics.identification.excitation import rigid_body_log
+from reference import rigid_body_log
 
 ARM = default_config()
 NAMES = ARM.joint_names

@@ -4,10 +4,11 @@ import json
 
 from arm_kinematics.cli import main as cli
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.logs.joint_log import JointLog, write_bag, write_csv
 import numpy as np
 import pytest
+from reference import excitation_log
 from rigid_logs import exact_log, TRUE
 
 TRUTH = load_dynamics()

@@ -14,10 +14,11 @@ from arm_kinematics.core.config import default_config
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex, filters, per_joint as idf
 from arm_kinematics.identification.excitation import (
-    EXCITATION_ACCELERATION_LIMIT, excitation_log, EXCITATION_MARGIN, fourier_excitation)
+    EXCITATION_ACCELERATION_LIMIT, EXCITATION_MARGIN, fourier_excitation)
 from arm_kinematics.logs.joint_log import JointLog, LogError, read_bag, write_bag
 import numpy as np
 import pytest
+from reference import excitation_log
 
 DYNAMICS = load_dynamics()
 ARM = default_config()

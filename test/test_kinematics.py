@@ -7,10 +7,11 @@ from arm_kinematics.core import kinematics
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import (
     Branch, fk_base_to_tool, fk_base_to_tool_batch, fk_position, fk_position_quaternion,
-    fk_position_quaternion_batch, fk_seed_product, ik, ik_batch, IKStatus, quaternion_to_matrix,
-    rotation_x, rotation_y, rotation_z, TOOL_DOWN_PITCH, translation)
+    fk_position_quaternion_batch, ik, ik_batch, IKStatus, quaternion_to_matrix, rotation_x,
+    rotation_y, rotation_z, TOOL_DOWN_PITCH, translation)
 import numpy as np
 import pytest
+from reference import fk_seed_product
 
 ARM = default_config()
 CASES = 3000

@@ -18,6 +18,7 @@ from arm_kinematics.identification.per_joint import fit_log
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pytest
+from reference import inertials_from_parameters
 from rigid_logs import (
     ARM, CARRYING, EFFORT_NOISE, exact_log, NAMES, NOMINAL, POSITION_NOISE, PREDICTION_GOAL,
     RATE, SECONDS, TRUE)
@@ -75,7 +76,7 @@ def test_the_regressor_times_the_standard_parameters_is_rnea_plus_friction(regre
 
 
 def test_standard_parameters_round_trip_through_inertials():
-    back = rb.inertials_from_parameters(NAMES, rb.standard_parameters(TRUE))
+    back = inertials_from_parameters(NAMES, rb.standard_parameters(TRUE))
     for field in ('mass', 'com', 'inertia', 'armature', 'damping', 'friction'):
         np.testing.assert_allclose(np.array(getattr(back, field)),
                                    np.array(getattr(TRUE, field)), rtol=1e-12, atol=1e-15)
@@ -169,7 +170,7 @@ def test_the_consistent_fit_gives_a_physical_arm_that_predicts_as_well(motions):
                         seed=21)
     free = rb.fit_rigid_body(log)
     fit = rb.fit_rigid_body(log, consistent=True)
-    inertials = rb.inertials_from_parameters(NAMES, fit.standard)    # raises if not physical
+    inertials = inertials_from_parameters(NAMES, fit.standard)    # raises if not physical
     assert all(m > 0 for m in inertials.mass)
     np.testing.assert_allclose(fit.values, fit.base.project(fit.standard), rtol=1e-12)
     test_log, truth, velocity = exact_log(unseen, position_noise=POSITION_NOISE,
@@ -249,7 +250,7 @@ def test_the_per_joint_model_warns_of_coupling_and_its_cv_error_shows_it(motions
     far above the rigid-body model's on the same log; on its own plant (no coupling) the
     cross-validated error is at the noise.
     """
-    from arm_kinematics.identification.excitation import excitation_log
+    from reference import excitation_log
 
     training, unseen = motions
     log, *_ = exact_log(training, position_noise=POSITION_NOISE, effort_noise=EFFORT_NOISE,

@@ -22,7 +22,7 @@ from arm_kinematics.dynamics.per_joint import (
     ArmDynamics, load_dynamics, PARAMETER_NAMES, PerJointPlant)
 from arm_kinematics.dynamics.simulation import ControlMode
 from arm_kinematics.identification import experiments as ex
-from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.identification.per_joint import fit_log, INITIAL_WINDOW
 from arm_kinematics.logs.joint_log import read_log, write_bag
 from arm_kinematics.nodes.sysid_node import (
@@ -39,6 +39,7 @@ import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import Parameter
+from reference import excitation_log
 from ros_harness import DEADLINE_S, mock_arguments, start_mock
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory

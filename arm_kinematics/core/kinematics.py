@@ -181,26 +181,6 @@ def quaternion_to_matrix(quat: Sequence[float]) -> np.ndarray:
     ))
 
 
-def fk_seed_product(q: Sequence[float], arm: ArmConfig) -> np.ndarray:
-    """
-    T_base_tool (4, 4) as the literal product of the derivation's twelve matrices.
-
-    Slow reference for tests and benchmarks; :func:`fk_base_to_tool` is the closed form.
-    """
-    q0, q1, q2, q3, q4 = (float(v) for v in q)
-    chain = (
-        translation(z=arm.l0), rotation_z(q0),
-        rotation_y(q1),
-        translation(x=arm.l1), rotation_y(q2),
-        translation(y=arm.d1), translation(x=arm.l2), rotation_y(q3),
-        translation(y=arm.d1), translation(z=arm.d2), translation(x=arm.l3), rotation_x(q4),
-    )
-    pose = np.eye(4)
-    for matrix in chain:
-        pose = pose @ matrix
-    return pose
-
-
 def translation(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
     """Homogeneous translation D (4, 4) [m]."""
     matrix = np.eye(4)

@@ -3,9 +3,11 @@ Excitation for the identification: a finite Fourier series within the arm's limi
 
 :func:`fourier_excitation` designs a Swevers-style :class:`FourierExcitation` per joint, from
 rest at a start pose, scaled within a share of each position range, velocity, acceleration and
-torque limit and chosen for the best conditioned regressor; :func:`excitation_log` gives the
-per-joint model's exact response to it as a :class:`~arm_kinematics.logs.joint_log.JointLog`,
-with optional white noise. Units: rad, rad/s, rad/s^2, N m, s, Hz.
+torque limit and chosen for the best conditioned regressor; :func:`whole_arm_excitation` one
+for every joint at once, for the rigid-body fit, kept in a cache whose key covers this module's
+and the regressor's source (a changed algorithm never reuses a stale design). The synthetic
+logs of an excitation (the models' exact responses) are the tests' (test/reference.py).
+Units: rad, rad/s, rad/s^2, N m, s, Hz.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from typing import Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, default_config
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics, regressor
-from arm_kinematics.logs.joint_log import JointLog
 import numpy as np
 
 EXCITATION_HARMONICS = 5
@@ -181,29 +182,6 @@ def _excitation_scale(unit: FourierExcitation, start: np.ndarray, t: np.ndarray,
     return np.where(within(scale), scale, 0.0)
 
 
-def excitation_log(excitation: FourierExcitation, dynamics: Optional[ArmDynamics] = None, *,
-                   joint_names: Optional[Sequence[str]] = None, rate: float = 1000.0,
-                   seconds: float = 60.0, position_noise: float = 0.0,
-                   effort_noise: float = 0.0, velocity: bool = True,
-                   seed: int = 0) -> JointLog:
-    """
-    Return the model's exact response to the excitation as a log, with optional white noise.
-
-    Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, tau from
-    ArmDynamics.torque; then N(0, position_noise^2) [rad] added to q and N(0, effort_noise^2)
-    [N m] to tau, seeded. velocity=False leaves the velocity out (it is then differentiated).
-    """
-    dynamics = dynamics or load_dynamics()
-    times = np.arange(int(round(seconds * rate))) / rate
-    q, qd, qdd = excitation.evaluate(times)
-    tau = dynamics.torque(q, qd, qdd)
-    rng = np.random.default_rng(seed)
-    q = q + position_noise * rng.standard_normal(q.shape)
-    tau = tau + effort_noise * rng.standard_normal(tau.shape)
-    return JointLog(times, tuple(joint_names or default_config().joint_names), q,
-                    qd if velocity else None, tau)
-
-
 # ---------------------------------------------------------------------------------------------
 # The whole arm's excitation: the rigid body's base regressor, as well conditioned as can be
 # ---------------------------------------------------------------------------------------------
@@ -214,6 +192,19 @@ WHOLE_ARM_STEP = 0.3              # a perturbation's size, relative to the coeff
 WHOLE_ARM_SAMPLES = 400           # samples of one period for the condition and the torque
 CACHE_VERSION = 1
 CRITERIA = ('d-optimal', 'condition')
+
+
+def _algorithm() -> str:
+    """Return a digest of the design's code: this module's source and the regressor's."""
+    import hashlib
+    import pathlib
+
+    from arm_kinematics.identification import rigid_body as rb
+
+    digest = hashlib.sha256()
+    for source in (__file__, rb.__file__):
+        digest.update(pathlib.Path(source).read_bytes())
+    return digest.hexdigest()
 
 
 def default_cache() -> str:
@@ -261,7 +252,7 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
     model = model or rb.arm_model()
     start, low, high = _band(np.array(model.lowerPositionLimit),
                              np.array(model.upperPositionLimit), start, margin)
-    key = hashlib.sha256(repr((CACHE_VERSION, rb.standard_names(model), str(model),
+    key = hashlib.sha256(repr((CACHE_VERSION, _algorithm(), rb.standard_names(model), str(model),
                                rb.model_parameters(model).tolist(), seed, harmonics,
                                base_frequency, start.tolist(), acceleration_limit, margin,
                                candidates, refinements, criterion)).encode()).hexdigest()[:16]
@@ -345,29 +336,3 @@ def whole_arm_excitation(model=None, *, seed: int = 0, harmonics: int = EXCITATI
         np.savez(path, base_frequency=best.base_frequency, offset=best.offset, a=best.a,
                  b=best.b)
     return best
-
-
-def rigid_body_log(excitation: FourierExcitation, inertials, arm: Optional[ArmConfig] = None,
-                   *, rate: float = 1000.0, seconds: float = 60.0,
-                   position_noise: float = 0.0, effort_noise: float = 0.0,
-                   velocity: bool = False, seed: int = 0) -> tuple[JointLog, np.ndarray]:
-    """
-    Return the rigid arm's exact response to the excitation as a log, and its true torque.
-
-    Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, the torque by
-    Pinocchio's RNEA of ``inertials`` (an ArmInertials) plus B qd + Fc sign(qd); then seeded
-    white noise on q [rad] and the torque [N m]. Returns (log, noiseless torque (N, J)).
-    """
-    from arm_kinematics.dynamics.rigid_body import RigidBodyArm
-
-    arm = arm or default_config()
-    times = np.arange(int(round(seconds * rate))) / rate
-    q, qd, qdd = excitation.evaluate(times)
-    body = RigidBodyArm(arm, inertials)
-    tau = np.array([body.inverse_dynamics(*state) for state in zip(q, qd, qdd)])
-    tau += body.friction(qd)
-    rng = np.random.default_rng(seed)
-    noisy_q = q + position_noise * rng.standard_normal(q.shape)
-    noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
-    return JointLog(times, tuple(arm.joint_names), noisy_q, qd if velocity else None,
-                    noisy_tau), tau

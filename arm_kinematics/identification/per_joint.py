@@ -43,7 +43,7 @@ keeps live samples for :func:`fit_window`. Units: rad, rad/s, rad/s^2, N m, s.
 Elsewhere: the differentiator, the segments, the noise level and the filling of dropped samples
 (SG_*, GAP_FACTOR, ...) are in :mod:`arm_kinematics.identification.filters`; the Fourier
 excitation (:func:`~arm_kinematics.identification.excitation.fourier_excitation`,
-:func:`~arm_kinematics.identification.excitation.excitation_log`) in
+test/reference.py's ``excitation_log``) in
 :mod:`arm_kinematics.identification.excitation`.
 """
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
-from typing import Callable, Iterator, Optional, Sequence
+from typing import Callable, Iterator, Optional
 
 from arm_kinematics.core.config import ArmConfig, default_config, finite_or_none
 from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inertials
@@ -149,20 +149,6 @@ def link_inertials(theta: np.ndarray, joints: int) -> list[tuple[float, tuple, t
                     (matrix[0, 0], matrix[0, 1], matrix[0, 2], matrix[1, 1], matrix[1, 2],
                      matrix[2, 2])))
     return out
-
-
-def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> ArmInertials:
-    """
-    Return the ArmInertials of standard parameters (inverse of :func:`standard_parameters`).
-
-    ConfigError (from ArmInertials) when a link is not physical: mass <= 0, an inertia not
-    positive definite or breaking the triangle inequality, negative friction.
-    """
-    count = len(joint_names)
-    mass, com, inertia = zip(*link_inertials(theta, count))
-    joints = np.asarray(theta[10 * count:13 * count], float).reshape(3, count)
-    return ArmInertials(tuple(joint_names), mass, com, inertia,
-                        *(tuple(float(v) for v in row) for row in joints))
 
 
 class Regressor:
