@@ -42,8 +42,6 @@ SECOND_SIGNAL_S = (0.05, 0.5)
 UP_STOP_GOAL_S = 1.0
 # How long a trial waits at most for every process of the group to be gone [s].
 TRIAL_DEADLINE_S = 15.0
-# A node signalled while its modules load finishes loading them first (1-3 s on a busy machine).
-LOADING_DEADLINE_S = 10.0
 # How long a node, and ``up``'s nodes, may take to come up on a loaded machine [s] (sysid_node
 # took 8 s at a load average of 14 on 2 cores).
 START_TIMEOUT_S = 30.0
@@ -166,7 +164,7 @@ def node_trial(ros: RosSession, executable: str, second_after: Optional[float],
 
 
 def early_trial(executable: str, second_after: Optional[float],
-                deadline: float = LOADING_DEADLINE_S) -> Trial:
+                deadline: float = soak_load.STOP_DEADLINE_S) -> Trial:
     """Give a node a group SIGINT (and maybe a second) as soon as its console script runs."""
     trial = Trial(f'{executable} while loading (second SIGINT {_after(second_after)})')
     node = setsid_node(executable)
@@ -281,7 +279,8 @@ def terminal_trials(tries: int, seed: int = 0) -> list[str]:
             for kind, run, goal in (
                     ('running, under load', lambda d: node_trial(ros, executable, d),
                      soak_load.STOP_DEADLINE_S),
-                    ('while loading', lambda d: early_trial(executable, d), LOADING_DEADLINE_S)):
+                    ('while loading', lambda d: early_trial(executable, d),
+                     soak_load.STOP_DEADLINE_S)):
                 trials = [run(d if d is not None else 0.1) for d in delays]
                 print(f'[terminal] {executable} {kind}, two group SIGINTs: '
                       f'{summary(trials, goal)}', flush=True)

@@ -58,7 +58,8 @@ def test_a_node_under_load_survives_two_group_sigints(ros, executable):
 
 @pytest.mark.parametrize('executable', soak_load.STOP_NODES)
 def test_a_node_signalled_while_its_modules_load_exits_0(executable):
-    trials = [terminal_stop.early_trial(executable, after) for after in (None, 0.1)]
+    trials = [terminal_stop.early_trial(executable, after, GROUP_DEADLINE_S)
+              for after in (None, 0.1)]
     problems = [t.problem for t in trials if t.problem]
     assert not problems, problems
 

@@ -5,8 +5,8 @@ SIGINT and SIGTERM alike; "later" lasts until the process has exited.
 
 No ROS import, nothing heavy: the console scripts come here first (:func:`node_entry`), so that
 a signal arriving while rclpy and the node's modules still load (a second or more) is a clean
-stop too. Two root causes make "later ones are ignored" a disposition of the process, SIG_IGN,
-rather than a Python handler that does nothing:
+stop too: exit 0 at once, since nothing has started. Two root causes make "later ones are
+ignored" a disposition of the process, SIG_IGN, rather than a Python handler that does nothing:
 
 * a terminal's Ctrl-C reaches the whole foreground process group, and the launcher
   (``ros2 launch``, ``arm-kinematics up``) may send one more: a node gets two signals;
@@ -34,6 +34,7 @@ NODES_PACKAGE = 'arm_kinematics.nodes'
 
 _received: list[int] = []
 _installed = False
+_loading = False        # a console script is importing its node: nothing has started yet
 
 
 def install() -> None:
@@ -51,6 +52,8 @@ def _on_signal(signum: int, _frame: object) -> None:
     # into the same call by CPython, one after it finds SIG_IGN.
     ignore()
     _received.append(signum)
+    if _loading:        # no context, no DDS: nothing to stop, and the imports take seconds
+        os._exit(0)
 
 
 def ignore() -> None:
@@ -94,10 +97,12 @@ def node_entry(name: str) -> Callable[[], int]:
     (module ``__getattr__``), so the node list stays where it is written.
     """
     def main() -> int:
+        global _loading
         install()
-        if requested():
-            return 0     # a signal before the handlers were even needed: nothing to stop
-        exit_now(importlib.import_module(f'{NODES_PACKAGE}.{name}').main())
+        _loading = True
+        module = importlib.import_module(f'{NODES_PACKAGE}.{name}')
+        _loading = False
+        exit_now(module.main())
     main.__name__ = main.__qualname__ = name
     main.__doc__ = f'Entry point of ``{name}``: stop signals handled, then {name}.main().'
     return main
