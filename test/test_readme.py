@@ -234,10 +234,11 @@ def test_cited_sections_of_the_derivation_exist():
     """``doc/derivation.md §IK`` in the README and the code names a heading that exists."""
     titles = {title for _, title in headings(text(REPO / 'doc' / 'derivation.md'))}
     sources = [README, *sorted(PACKAGE.rglob('*.py')), *sorted((REPO / 'config').glob('*.yaml'))]
-    cited = {name for source in sources
-             for name in re.findall(r'derivation\.md §([\w-]+)', text(source))}
+    cited = [after for source in sources
+             for after in re.findall(r'derivation\.md §([^\n]{0,40})', text(source))]
     assert cited, 'nothing cites a section of doc/derivation.md'
-    assert cited <= titles, f'cited sections that do not exist: {sorted(cited - titles)}'
+    unknown = [after for after in cited if not any(after.startswith(t) for t in titles)]
+    assert not unknown, f'cited sections that do not exist: {unknown}'
 
 
 # ---------------------------------------------------------------------------------------------
