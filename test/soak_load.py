@@ -649,6 +649,9 @@ def ik_load(requests: int, clients: int = 4, depth: int = CLIENT_DEPTH) -> IKLoa
 STOP_DEADLINE_S = 1.0
 # The load runs this long before the signal [s].
 LOAD_BEFORE_STOP_S = 0.5
+# How long a node may take to come up on a loaded machine [s] (sysid_node took 8 s at a load
+# average of 14 on 2 cores, and DEADLINE_S failed its stop trials as "did not come up").
+START_TIMEOUT_S = 30.0
 # Each node under its load: its ROS arguments and the children that load it.
 STOP_NODES = tuple(spec.executable for spec in NODES)
 
@@ -690,7 +693,7 @@ def stop_trial(ros: RosSession, executable: str, signum: int,
     ros_args, load = node_load(executable)
     node = Child.node(executable, *ros_args)
     try:
-        up = ros.spin_until(lambda: executable in ros.node.get_node_names(), DEADLINE_S)
+        up = ros.spin_until(lambda: executable in ros.node.get_node_names(), START_TIMEOUT_S)
         if not up:
             return f'{executable} did not come up: {node.stderr()[-500:]}'
         for child in load:                 # the IK client waits for its go

@@ -42,9 +42,7 @@ SECOND_SIGNAL_S = (0.05, 0.5)
 UP_STOP_GOAL_S = 1.0
 # How long a trial waits at most for every process of the group to be gone [s].
 TRIAL_DEADLINE_S = 15.0
-# How long a node, and ``up``'s nodes, may take to come up on a loaded machine [s] (sysid_node
-# took 8 s at a load average of 14 on 2 cores).
-START_TIMEOUT_S = 30.0
+# How long ``up``'s nodes may take to come up on a loaded machine [s].
 UP_START_TIMEOUT_S = 60.0
 # How long ``up`` is left idle before its stop in the quiet trial [s].
 IDLE_S = 30.0
@@ -145,7 +143,8 @@ def node_trial(ros: RosSession, executable: str, second_after: Optional[float],
     ros_args, load = soak_load.node_load(executable)
     node = setsid_node(executable, *ros_args)
     try:
-        if not ros.spin_until(lambda: executable in ros.node.get_node_names(), START_TIMEOUT_S):
+        if not ros.spin_until(lambda: executable in ros.node.get_node_names(),
+                              soak_load.START_TIMEOUT_S):
             trial.problem = f'{executable} did not come up: {node.stderr()[-500:]}'
             return trial
         for child in load:                 # the IK client waits for its go
