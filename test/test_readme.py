@@ -302,6 +302,27 @@ def test_graph_table_lists_the_nodes_of_the_bring_up():
     assert listed == {spec.name for spec in bringup.NODES}
 
 
+def test_every_interface_and_ros_name_is_in_the_tables():
+    """Each .msg/.srv/.action has its row; each topic, service, action of core/names.py its own."""
+    markdown = text(README)
+    interface_table = next(table for table in tables(markdown)
+                           if cells(table[0][1])[:2] == ['interface', 'kind'])
+    listed = {cells(row)[0].strip('`') for _, row in interface_table[2:]}
+    files = {path.stem for kind in ('msg', 'srv', 'action')
+             for path in INTERFACES.glob(f'{kind}/*.{kind}')}
+    assert files and listed == files, (sorted(files - listed), sorted(listed - files))
+    graph = next(table for table in tables(markdown)
+                 if cells(table[0][1])[:3] == ['node', 'kind', 'name'])
+    in_graph = {cells(row)[2].strip('`') for _, row in graph[2:]}
+    tree = ast.parse(text(PACKAGE / 'core' / 'names.py'))
+    names = {node.targets[0].id: node.value.value for node in tree.body
+             if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+             and node.targets[0].id.endswith(('_TOPIC', '_SERVICE', '_ACTION'))}
+    assert names, 'core/names.py names no topic'
+    missing = {name: value for name, value in names.items() if value not in in_graph}
+    assert not missing, f'in core/names.py, not in the graph table: {missing}'
+
+
 def test_base_parameter_count_is_what_the_code_finds():
     """The arm's base parameters, and the fits' with a torque bias per joint, as quoted."""
     from arm_kinematics.identification import rigid_body
