@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RigidBodyEstimates.msg"
   "msg/TorqueComparison.msg"
   "action/RunExperiments.action"
+  "action/MoveTo.action"
   DEPENDENCIES action_msgs geometry_msgs sensor_msgs std_msgs
 )
 
