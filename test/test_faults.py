@@ -3,7 +3,7 @@
 import math
 
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
-from arm_kinematics.identification.excitation import excitation_log, fourier_excitation
+from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.identification.per_joint import fit_log, fit_window, SampleWindow
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from reference import excitation_log
 
 from sensor_msgs.msg import JointState
 

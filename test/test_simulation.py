@@ -4,12 +4,14 @@ import math
 
 from arm_kinematics.core.config import ConfigError, default_config
 from arm_kinematics.core.inertials import nominal_inertials
+from arm_kinematics.dynamics.faults import PublishFaults
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
+from arm_kinematics.dynamics.report import format_ground_truth
 from arm_kinematics.dynamics.rigid_body import load_true_inertials
 from arm_kinematics.dynamics.simulation import (
     ArmSimulation, CommandError, computed_torque_gains, ControlMode, DEFAULT_PLANT_MODEL,
-    format_ground_truth, load_plant_model, NATURAL_FREQUENCY_RAD_S, Noise, PER_JOINT,
-    PLANT_MODELS, PublishFaults, RIGID_BODY, Trajectory)
+    load_plant_model, NATURAL_FREQUENCY_RAD_S, Noise, PER_JOINT, PLANT_MODELS, RIGID_BODY,
+    Trajectory)
 import numpy as np
 import pytest
 

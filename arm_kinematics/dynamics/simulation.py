@@ -1,6 +1,9 @@
 """
 The mock arm's simulation core: the plant, its controllers and sensor noise (numpy, no ROS).
 
+Its text report is :mod:`~arm_kinematics.dynamics.report`'s, the faults injected into what the
+mock publishes :mod:`~arm_kinematics.dynamics.faults`'.
+
 The plant (``model``, one of :data:`~arm_kinematics.dynamics.plants.PLANTS`, either spelling):
 
 * ``rigid-body`` (default): the arm as linked rigid bodies on Pinocchio
@@ -77,12 +80,10 @@ Units: [rad], [rad/s], [rad/s^2], [N m], [s]; arrays (5,) in joint_names order.
 from __future__ import annotations
 
 import bisect
-import collections
-import dataclasses
 import enum
 import math
 import pathlib
-from typing import Any, Deque, NamedTuple, Optional, Sequence
+from typing import Any, NamedTuple, Optional, Sequence
 
 from arm_kinematics.core.config import ArmConfig, is_real_number, load_parameter_file
 from arm_kinematics.core.inertials import ArmInertials
@@ -100,8 +101,6 @@ PHYSICS_RATE_HZ = 1000.0
 NATURAL_FREQUENCY_RAD_S = 25.0
 # Semi-implicit Euler is stable for wn * dt < 2; keep well inside (the step is 1 ms by default).
 MAX_FREQUENCY_STEP = 0.5
-# Fault-injection draws come from their own stream, so faults never shift the noise sequence.
-FAULT_STREAM = 1
 # The plants' names (dynamics.plants.PLANTS; either spelling is taken, rigid_body as rigid-body).
 RIGID_BODY = RigidBodyPlant.name
 PER_JOINT = PerJointPlant.name
@@ -174,34 +173,6 @@ def load_plant_model(path: str | pathlib.Path | None = None,
     """
     params = load_parameter_file(path or default_dynamics_path(), node_key=node_key)
     return PLANTS.get(params.get(MODEL_PARAMETER, DEFAULT_PLANT_MODEL)).name
-
-
-def format_ground_truth(dynamics: ArmDynamics, arm: ArmConfig,
-                        natural_frequency: float = NATURAL_FREQUENCY_RAD_S,
-                        inertials: Optional[ArmInertials] = None,
-                        model: Optional[str] = None, **truths: Any) -> str:
-    """
-    Return a text report of the true dynamics: the plant, its parameters and the controller.
-
-    Each plant's report whose truth is given (``dynamics``: the per-joint table of I, B, gc,
-    gs, Fc; ``inertials``: the rigid body's table with, at doc/derivation.md's hold pose, every
-    joint's holding torque, damping and effective inertia M_ii + armature; another plant's by
-    its keyword in ``truths``). ``model`` (the plant in use) comes first, the others marked as
-    not in use; without it, the per-joint table first.
-    """
-    kp, kd = computed_torque_gains(natural_frequency)
-    given = {'dynamics': dynamics, 'inertials': inertials, **truths}
-    sections = {kind.name: kind.report(arm, given[kind.truth]) for kind in PLANTS
-                if given.get(kind.truth) is not None}
-    model = PLANTS.get(model).name if model else None
-    order = sorted(sections, key=lambda name: name != (model or PER_JOINT))
-    lines = [f'plant: {model}'] if model else []
-    for name in order:
-        unused = ' (not in use)' if model and name != model else ''
-        lines += [f'{name} plant{unused}:', *sections[name], '']
-    lines.append(f'controllers: computed torque, Kp = wn^2 = {kp:g} 1/s^2, Kd = 2 wn = {kd:g} '
-                 f'1/s (wn {natural_frequency:g} rad/s, critically damped)')
-    return '\n'.join(lines)
 
 
 class Trajectory:
@@ -740,44 +711,3 @@ class ArmSimulation:
         return Sample(self.time, self.q + self.noise.position * noise[0],
                       self.qd + self.noise.velocity * noise[1],
                       self.effort + self.noise.effort * noise[2])
-
-
-@dataclasses.dataclass
-class PublishFaults:
-    """
-    Fault injection on published samples: drops, freezes and latency (all off by default).
-
-    Each offered item is dropped with probability ``drop_fraction`` (a seeded draw per item, made
-    even when off, so the sequence repeats), dropped while ``frozen`` or before
-    ``frozen_until`` [s], else released ``latency`` [s] after its time.
-    """
-
-    seed: int = 0
-    drop_fraction: float = 0.0
-    latency: float = 0.0            # [s]
-    frozen: bool = False
-    frozen_until: float = -math.inf  # [s]
-    dropped: int = 0
-    _pending: Deque[tuple[float, Any]] = dataclasses.field(default_factory=collections.deque)
-
-    def __post_init__(self) -> None:
-        self._rng = np.random.default_rng([self.seed, FAULT_STREAM])
-
-    def freeze_for(self, now: float, duration: float) -> None:
-        """Drop every item from ``now`` [s] for ``duration`` [s]."""
-        self.frozen_until = now + duration
-
-    def offer(self, time: float, item: Any) -> None:
-        """Queue an item of time ``time`` [s] for release, unless a fault drops it."""
-        draw = self._rng.random()
-        if self.frozen or time < self.frozen_until or draw < self.drop_fraction:
-            self.dropped += 1
-            return
-        self._pending.append((time + self.latency, item))
-
-    def release(self, now: float) -> list[Any]:
-        """Return, oldest first, the queued items due at ``now`` [s]."""
-        due = []
-        while self._pending and self._pending[0][0] <= now:
-            due.append(self._pending.popleft()[1])
-        return due

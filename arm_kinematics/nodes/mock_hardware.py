@@ -44,9 +44,10 @@ from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.names import (
     CLOCK_TOPIC, EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
     POSITION_COMMAND_TOPIC, stamp_ns, stamp_seconds, TRAJECTORY_TOPIC)
+from arm_kinematics.dynamics.faults import PublishFaults
 from arm_kinematics.dynamics.plants import MODEL_PARAMETER, PLANTS
 from arm_kinematics.dynamics.simulation import (
-    ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, PublishFaults, Sample)
+    ArmSimulation, CommandError, load_plant_model, Noise, PHYSICS_RATE_HZ, Sample)
 from arm_kinematics.ros.common import (
     COMMAND_QOS, declare_arm_parameters, declare_parameter, JOINT_STATE_QOS, overridable,
     run_node, steady_clock, WARN_THROTTLE_S)
