@@ -38,6 +38,11 @@ class StreamMonitor:
         self._reported_at: Optional[float] = None
         self._good_at_report = 0
 
+    @property
+    def last_good(self) -> Optional[float]:
+        """Return when the latest good message came [s], or None."""
+        return self._last_good
+
     def good(self, now: float) -> None:
         """Note a message that was used, received at ``now`` [s]."""
         self.good_count += 1

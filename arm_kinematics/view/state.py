@@ -19,6 +19,8 @@ import dataclasses
 import threading
 from typing import Any, Generic, Optional, TypeVar
 
+from arm_kinematics.core.monitor import StreamMonitor
+
 import numpy as np
 
 T = TypeVar('T')
@@ -62,34 +64,34 @@ class Latest(Generic[T]):
             return value
 
 
-class Freshness:
+class Freshness(StreamMonitor):
     """
     Arrival of one stream: :meth:`seen` per message, :meth:`describe` for the page.
 
-    Stale after ``stale_after_s`` [s] without a message. The rate is counted over windows of at
-    least ``rate_window_s`` [s].
+    A :class:`~arm_kinematics.core.monitor.StreamMonitor` (stale after ``stale_after_s`` [s]
+    without a message, as fk_node's diagnostics say), with the page's rate, counted over
+    windows of at least ``rate_window_s`` [s], and its sentence.
     """
 
     def __init__(self, topic: str, stale_after_s: float, rate_window_s: float = 1.0) -> None:
-        if not stale_after_s > 0.0:
-            raise ValueError(f'stale_after_s must be > 0 s, got {stale_after_s}')
-        self.topic = topic
-        self.stale_after_s = stale_after_s
+        super().__init__(topic, stale_after_s)
         self.rate_window_s = rate_window_s
-        self.count = 0
-        self.last: Optional[float] = None
         self._window_start: Optional[float] = None
         self._window_count = 0
         self.rate_hz = 0.0
 
-    def seen(self, now: float) -> None:
-        """Note one message received at ``now`` [s] (cheap: called for every message)."""
-        self.count += 1
-        self.last = now
+    # One message received at ``now`` [s] (cheap: called for every message).
+    seen = StreamMonitor.good
 
-    def is_stale(self, now: float) -> bool:
-        """Return True when nothing came yet or for longer than ``stale_after_s``."""
-        return self.last is None or now - self.last > self.stale_after_s
+    @property
+    def count(self) -> int:
+        """Return how many messages came."""
+        return self.good_count
+
+    @property
+    def last(self) -> Optional[float]:
+        """Return when the latest message came [s], or None."""
+        return self.last_good
 
     def update_rate(self, now: float) -> float:
         """Return the arrival rate [Hz], recounted once a window has passed."""
