@@ -245,6 +245,28 @@ class IKResult(NamedTuple):
 _BRANCH_PAIRS = ((Branch.FRONT_UP, Branch.FRONT_DOWN), (Branch.BACK_UP, Branch.BACK_DOWN))
 
 
+def whole_turns_off(angle: float | np.ndarray) -> float | np.ndarray:
+    """
+    Return ``angle`` [rad] less its whole turns, in [-pi, pi], exactly (fmod is exact).
+
+    One function for :func:`ik` and :func:`ik_batch`, so that both solve the same pitch and
+    roll: a float gives a float, an array an array; inf and NaN give NaN.
+
+    >>> whole_turns_off(-0.5) == -0.5 and whole_turns_off(7.0) == 7.0 - TWO_PI
+    True
+    """
+    if isinstance(angle, float):
+        if not math.isfinite(angle):
+            return math.nan
+        turned = math.fmod(angle, TWO_PI)
+        return (turned - TWO_PI if turned > math.pi else turned + TWO_PI if turned < -math.pi
+                else turned)
+    with np.errstate(invalid='ignore'):
+        turned = np.fmod(angle, TWO_PI)
+        return np.where(turned > math.pi, turned - TWO_PI,
+                        np.where(turned < -math.pi, turned + TWO_PI, turned))
+
+
 def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
        roll: float = 0.0, seed: Optional[Sequence[float]] = None,
        all_branches: bool = True) -> IKResult:
@@ -270,7 +292,7 @@ def ik(target: Sequence[float], arm: ArmConfig, pitch: float = TOOL_DOWN_PITCH,
         if len(seed) != 5 or not all(map(math.isfinite, seed)):
             raise ValueError(f'seed must be 5 finite joint values [rad], got {seed!r}')
     # Whole turns off first (exactly): a huge pitch would take the wrist angle's digits with it.
-    pitch, roll = math.remainder(pitch, TWO_PI), math.remainder(roll, TWO_PI)
+    pitch, roll = whole_turns_off(pitch), whole_turns_off(roll)
     side = 2.0 * arm.d1
     radius_sq = x * x + y * y
     if radius_sq < side * side * (1.0 - REACH_TOLERANCE):
@@ -560,8 +582,7 @@ def ik_batch(targets: np.ndarray, arm: ArmConfig, pitch: float | np.ndarray = TO
     count = targets.shape[0]
     pitch = _scalar_or_rows(pitch, count, 'pitch')
     roll = _scalar_or_rows(roll, count, 'roll')
-    with np.errstate(invalid='ignore'):   # whole turns off, as in ik(); inf stays NaN
-        pitch, roll = np.remainder(pitch, TWO_PI), np.remainder(roll, TWO_PI)
+    pitch, roll = whole_turns_off(pitch), whole_turns_off(roll)    # as ik() does
     solutions = np.empty((count, BRANCH_COUNT, 5))
     valid = np.empty((count, BRANCH_COUNT), dtype=bool)
     status = np.empty(count, dtype=np.int8)
