@@ -16,6 +16,12 @@ plane ``2*d1`` to the side of the base axis.
 Arrays: one joint vector has shape (5,), a batch (N, 5); a pose is (4, 4), a batch (N, 4, 4);
 positions [m] are (3,) or (N, 3); quaternions are (x, y, z, w) as in geometry_msgs.
 
+Batched, public API: :func:`fk_base_to_tool_batch`, :func:`fk_position_quaternion_batch` and
+:func:`ik_batch` answer (N, ...) arrays as their single-case twins answer one (the same
+numbers: the tests compare them), in chunks of CHUNK_ROWS rows on one shared thread pool
+(numpy releases the GIL). The motion planner's LIN solves its path with :func:`ik_batch`;
+``make bench`` measures them.
+
 Worked example (default arm, every joint at zero; these numbers are a test case)::
 
     >>> from arm_kinematics.core.config import default_config
