@@ -13,7 +13,8 @@ import pathlib
 from typing import Optional
 
 from arm_kinematics.core.names import (
-    ARM_CONFIG, CLOCK_TOPIC, FK_NODE, IK_NODE, MOCK_CONFIG, MOCK_HARDWARE_NODE, SYSID_NODE)
+    ARM_CONFIG, CLOCK_TOPIC, FK_NODE, IK_NODE, MOCK_CONFIG, MOCK_HARDWARE_NODE, MOTION_NODE,
+    SYSID_NODE)
 
 PACKAGE = 'arm_kinematics'
 # The nodes' modules: each executable runs <NODES_MODULE>.<executable>:main.
@@ -40,6 +41,7 @@ NODES = (
     NodeSpec(FK_NODE, FK_NODE),
     NodeSpec(IK_NODE, IK_NODE),
     NodeSpec(SYSID_NODE, SYSID_NODE),
+    NodeSpec(MOTION_NODE, MOTION_NODE),
 )
 
 # Launch arguments (and arm-kinematics up options), with their defaults and meaning.

@@ -25,12 +25,13 @@ def test_up_brings_the_arm_up_and_stops_it_cleanly(ros, children, signum):
     up = Child([INSTALL_LIB / 'arm-kinematics', 'up'])
     children.append(up)
     poses = ros.collect(PoseStamped, 'ee_pose')
-    assert ros.spin_until(lambda: poses, 2 * DEADLINE_S), up.stderr()
+    # Five nodes load at once (motion_node's planner alone imports toppra, scipy, matplotlib).
+    assert ros.spin_until(lambda: poses, 3 * DEADLINE_S), up.stderr()
     answer = ros.call(ros.client(SolveIK, 'solve_ik'),
                       SolveIK.Request(target=Point(x=0.25, y=0.05, z=0.05)))
     assert answer.success
     started = {spec.name for spec in bringup.NODES}
-    assert ros.spin_until(lambda: started <= set(ros.node.get_node_names()))
+    assert ros.spin_until(lambda: started <= set(ros.node.get_node_names()), 3 * DEADLINE_S)
     code = up.stop(signum)
     assert code == 0, up.stderr()
     assert 'Traceback' not in up.stderr()
@@ -40,7 +41,7 @@ def test_up_brings_the_arm_up_and_stops_it_cleanly(ros, children, signum):
 
 def test_up_without_the_mock_starts_the_rest_only():
     specs = bringup.nodes(use_mock=False)
-    assert [s.name for s in specs] == ['fk_node', 'ik_node', 'sysid_node']
+    assert [s.name for s in specs] == ['fk_node', 'ik_node', 'sysid_node', 'motion_node']
     args = bringup.ros_arguments(specs[0], SHARE, use_sim_time=True, namespace='arm')
     assert args[:4] == ['-r', '__node:=fk_node', '-r', '__ns:=/arm']
     assert args[-2:] == ['-p', 'use_sim_time:=true']

@@ -72,8 +72,9 @@ if ! stamp_ok venv "$venv_key" || [ ! -f "$stamps/venv-id" ]; then
 fi
 
 # (d) The colcon build, against the venv prefix only.
-build_key="$(inputs_hash package.xml setup.py setup.cfg resource config msg_examples \
-  arm_kinematics_interfaces tools/bootstrap.sh)-$(cat "$stamps/venv-id")"
+# bringup.py: setup.py's console scripts come from its node list.
+build_key="$(inputs_hash package.xml setup.py arm_kinematics/bringup.py setup.cfg resource \
+  config msg_examples arm_kinematics_interfaces tools/bootstrap.sh)-$(cat "$stamps/venv-id")"
 exe="install/arm_kinematics/lib/arm_kinematics/arm-kinematics"
 if ! stamp_ok build "$build_key" || [ ! -f install/setup.sh ] || [ ! -f "$exe" ]; then
   missing=()

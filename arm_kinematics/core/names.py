@@ -11,6 +11,7 @@ MOCK_HARDWARE_NODE = 'mock_hardware'
 FK_NODE = 'fk_node'
 IK_NODE = 'ik_node'
 SYSID_NODE = 'sysid_node'
+MOTION_NODE = 'motion_node'
 
 # Parameter files, relative to the package's source or share directory: the arm's (every node
 # reads it) and the mock arm's true dynamics.
@@ -46,6 +47,9 @@ SYSID_TORQUE_TOPIC = 'sysid/torque'
 SYSID_PHASE_TOPIC = 'sysid/phase'
 SYSID_FIT_SERVICE = 'sysid/fit'
 SYSID_RUN_ACTION = 'sysid/run_experiments'   # an action (RunExperiments)
+
+# motion_node.
+MOVE_TO_ACTION = 'move_to'                   # an action (MoveTo)
 
 # Nanoseconds per second: ROS stamps are (sec, nanosec) pairs.
 NS_PER_S = 1_000_000_000

@@ -107,3 +107,20 @@ def move_trajectory(joint_names: Sequence[str], positions: Sequence[float],
         positions=[float(v) for v in positions], velocities=[0.0] * len(positions),
         time_from_start=duration_message(seconds)))
     return message
+
+
+def planned_trajectory(joint_names: Sequence[str], start: float, times: Sequence[float],
+                       positions: Any, velocities: Any, accelerations: Any) -> JointTrajectory:
+    """
+    Build a JointTrajectory of planned points, stamped at ``start`` [s] (the stream's time).
+
+    times (N,) [s] from ``start``; positions, velocities, accelerations (N, J) [rad, rad/s,
+    rad/s^2], as a joint_trajectory_controller takes them.
+    """
+    message = JointTrajectory(joint_names=list(joint_names))
+    message.header.stamp = time_message(start)
+    for t, q, qd, qdd in zip(times, positions, velocities, accelerations):
+        message.points.append(JointTrajectoryPoint(
+            positions=[float(v) for v in q], velocities=[float(v) for v in qd],
+            accelerations=[float(v) for v in qdd], time_from_start=duration_message(t)))
+    return message
