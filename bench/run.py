@@ -12,7 +12,7 @@ import sys
 
 BENCH_DIR = pathlib.Path(__file__).resolve().parent
 MODULES = ('kinematics_bench', 'nodes_bench', 'mock_bench', 'sysid_bench', 'view_bench',
-           'pace_bench', 'motion_bench')
+           'pace_bench', 'motion_bench', 'tx40_bench')
 
 
 def main() -> None:

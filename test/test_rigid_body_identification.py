@@ -341,7 +341,9 @@ def test_the_95_percent_intervals_cover_the_truth_in_95_percent_of_repetitions()
         log = JointLog(clean.times, clean.joint_names,
                        clean.position + POSITION_NOISE * rng.standard_normal(torque.shape),
                        None, torque + EFFORT_NOISE * rng.standard_normal(torque.shape))
-        fit = rb.fit_rigid_body(log)
+        # the differentiator and the Coulomb model fixed (the defaults on this arm): the
+        # intervals' coverage, 200 fits without the data-driven choices' cost
+        fit = rb.fit_rigid_body(log, window=rb.SG_WINDOW, friction_velocity=0.0)
         if true is None:
             true = fit.base.project(with_biases(rb.standard_parameters(TRUE)))
         z.append((fit.values - true) / fit.stderr)

@@ -274,3 +274,14 @@ def test_a_log_missing_an_actuated_joint_is_refused_naming_it(coupled, tmp_path,
     code, _, err = run(capsys, 'sysid', 'fit', train, '--model', 'rigid-body',
                        '--transmission', wrist)
     assert code == 2 and 'wrist_roll' in err, err
+
+
+def test_a_continuous_joint_is_refused_naming_it(tmp_path):
+    """Pinocchio's continuous joint is (cos, sin): refused by name, never a broadcast error."""
+    path = tmp_path / 'c.urdf'
+    path.write_text('<robot name="c"><link name="a"/><link name="b"><inertial><mass value="1"/>'
+                    '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>'
+                    '</link><joint name="spin" type="continuous"><parent link="a"/>'
+                    '<child link="b"/><axis xyz="0 0 1"/></joint></robot>')
+    with pytest.raises(ValueError, match='spin are continuous'):
+        rb.urdf_model(path)

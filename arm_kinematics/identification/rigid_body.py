@@ -24,10 +24,13 @@ HOLE_SAMPLES missing samples do not cut, :mod:`~arm_kinematics.identification.ti
 and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) from the position, on
 the samples' true times where the steps are uneven,
 tau and sign(qd) (the log's velocity or the central difference) are smoothed by the same
-window's order-0 kernel, so every term sees one filter. Then weighted least squares, each
-joint's rows weighted by the inverse of its residual variance (two passes); optionally Huber
-(robust=True) on the raw torque samples: each clipped to the model's torque +- HUBER_K robust
-scales before the filter spreads it, and the fit repeated. The filtered residuals are
+window's order-0 kernel, so every term sees one filter. The data choose the window (held-out
+prediction of the raw torque, :func:`choose_window`: a noisy 5 kHz drive moving fast needs a
+shorter one than the simulated arm) and the Coulomb model (a sharp sign, or tanh(v / v_s)
+where the friction reverses gradually, :func:`_friction_velocity`). Then weighted least
+squares, each joint's rows weighted by the inverse of its residual variance (two passes);
+optionally Huber (robust=True) on the raw torque samples: each clipped to the model's torque
++- HUBER_K robust scales before the filter spreads it, and the fit repeated. The filtered residuals are
 correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S summed over
 the lags the window spans (exact support, nothing beyond). The normal equations are
 accumulated chunk by chunk: memory does not grow with the log. Units: rad, rad/s, rad/s^2,
@@ -66,6 +69,18 @@ BASE_SAMPLES = 400            # random states whose stacked regressor gives the 
 BASE_SEED = 0
 RANK_TOLERANCE = 1e-8         # |R_kk| / |R_00| below this: column k depends on the others
 BETA_ZERO = 1e-10             # |beta| below this is printed as no contribution
+# The smooth Coulomb model's candidate reversal velocities [rad/s] (0: sign), and the share
+# of the weighted residual a smooth one must save to be chosen.
+FRICTION_VELOCITIES = (0.0, 0.01, 0.03, 0.1)
+FRICTION_GAIN = 0.01
+# The differentiator's candidate windows [s] (the data choose, :func:`choose_window`), the
+# blocks of the log they are cross-validated on, and the share of the held-out error a
+# window other than SG_WINDOW must save to be chosen.
+WINDOW_CANDIDATES = (SG_WINDOW, SG_WINDOW / 2, SG_WINDOW / 4)
+WINDOW_BLOCKS = 16
+WINDOW_BLOCK_WINDOWS = 2
+WINDOW_SCORE_SAMPLES = 4000    # held-out samples scored at most (evenly spread)
+WINDOW_GAIN = 0.02
 LIVE_GAP_FACTOR = 1.5         # the live fit: a step over this many median steps is a gap
 CHUNK_CENTRES = 4096          # window centres per chunk of the normal equations
 HUBER_K = 1.345               # Huber threshold [residual scales]
@@ -99,6 +114,12 @@ def urdf_model(path: str | pathlib.Path) -> pin.Model:
     if several or model.njoints < 2:
         raise ValueError(f'the URDF {path} must be a chain of revolute or prismatic joints'
                          + (f'; {", ".join(several)} are not 1-DoF' if several else ''))
+    # A continuous joint is (cos, sin) in Pinocchio (nq 2, nv 1): the logs hold one angle.
+    continuous = [model.names[i] for i in range(1, model.njoints) if model.joints[i].nq != 1]
+    if continuous:
+        raise ValueError(f'the URDF {path}: joint(s) {", ".join(continuous)} are continuous '
+                         '(no limits); the rigid-body model takes revolute or prismatic joints: '
+                         'give them type="revolute" and limits')
     model.gravity = pin.Motion(np.array((0.0, 0.0, -GRAVITY_M_S2)), np.zeros(3))
     return model
 
@@ -165,7 +186,8 @@ class Regressor:
     """
 
     def __init__(self, model: pin.Model, transmission: Optional[Transmission] = None, *,
-                 bias: bool = False, armature: bool = True) -> None:
+                 bias: bool = False, armature: bool = True,
+                 friction_velocity: float = 0.0) -> None:
         self.model = model
         self.data = model.createData()
         self.joint_names = tuple(model.names[1:])
@@ -181,6 +203,8 @@ class Regressor:
         self.own = np.array([j for j in range(joints) if not any(
             a and self.reduction[k, j] != 0 for k, a in enumerate(alone))], dtype=int)
         self.bias, self.armature = bool(bias), bool(armature)
+        # [rad/s] > 0: Coulomb friction as tanh(v / friction_velocity), a smooth reversal
+        self.friction_velocity = float(friction_velocity)
         kinds = JOINT_PARAMETERS if self.armature else JOINT_PARAMETERS[1:]
         self.names = tuple(
             [f'{link}.{p}' for link in link_names(model) for p in LINK_PARAMETERS]
@@ -193,7 +217,11 @@ class Regressor:
     def signs(self, velocity: np.ndarray) -> np.ndarray:
         """Return each Coulomb column's sign (N, A + own) of joint velocities (N, J) [rad/s]."""
         velocity = np.atleast_2d(velocity)
-        return np.hstack((np.sign(velocity @ self.reduction.T), np.sign(velocity[:, self.own])))
+        actuator = velocity @ self.reduction.T / self._scale      # joint units
+        own = velocity[:, self.own]
+        if self.friction_velocity > 0.0:
+            return np.tanh(np.hstack((actuator, own)) / self.friction_velocity)
+        return np.hstack((np.sign(actuator), np.sign(own)))
 
     def slow(self, velocity: np.ndarray) -> np.ndarray:
         """
@@ -244,7 +272,8 @@ class Regressor:
 
     def settings(self) -> dict:
         """Return the regressor's choices, as a fit's settings record them."""
-        return {'bias': self.bias, 'armature': self.armature}
+        return {'bias': self.bias, 'armature': self.armature,
+                'friction_velocity': self.friction_velocity}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -548,10 +577,11 @@ def drive_report(fit: 'RigidBodyFit') -> list[dict]:
 
 
 def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
-                   window: float = SG_WINDOW, order: int = SG_ORDER,
+                   window: Optional[float] = None, order: int = SG_ORDER,
                    gap_factor: float = HOLE_GAP_FACTOR, robust: bool = False,
                    consistent: bool = False, transmission: Optional[Transmission] = None,
                    bias: bool = True, armature: bool = True,
+                   friction_velocity: Optional[float] = None,
                    progress: Optional[Callable[[float], None]] = None) -> RigidBodyFit:
     """
     Fit the whole arm's base parameters to a log of every joint (module docstring).
@@ -563,7 +593,11 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     constrains every link to be physical (:mod:`~arm_kinematics.identification.consistent`).
     ``transmission``: how actuators drive the joints (:class:`Regressor`; None: each joint
     its own 1:1 drive); ``bias``: fit a constant torque per joint; ``armature=False``: no
-    rotor inertia (a link-side torque sensor does not see it). TransmissionError when the
+    rotor inertia (a link-side torque sensor does not see it); ``window`` [s]: the
+    differentiator's, None chosen from the data (:func:`choose_window`);
+    ``friction_velocity`` [rad/s]:
+    the Coulomb model's tanh(v / friction_velocity), 0 a sharp sign, None chosen from the
+    data (:func:`_friction_velocity`). TransmissionError when the
     transmission names a joint the model does not have; LogError when the log cannot support
     the fit (a joint missing, too short, too few samples for the parameters).
     """
@@ -579,13 +613,18 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
                        f'the log has no {", ".join(driven)}')
     log = log if log.joint_names == names else log.select(names)
     warnings: list[str] = []
+    if window is None:
+        window = choose_window(log, model, order=order, gap_factor=gap_factor,
+                               transmission=transmission, bias=bias, armature=armature,
+                               warnings=warnings)
     segments = _segments(log, window, order, gap_factor, warnings)
     base = base_parameters(regressor)
     total = sum(len(range(s.rows.start + s.half, s.rows.stop - s.half, s.step))
                 for s in segments)
     if total * len(names) < base.count + MIN_DEGREES_OF_FREEDOM:
         raise LogError(f'{total} window centres cannot fit {base.count} base parameters')
-    passes = 3 + (HUBER_ITERATIONS if robust else 0)
+    passes = (3 + (HUBER_ITERATIONS if robust else 0)
+              + (len(FRICTION_VELOCITIES) if friction_velocity is None else 0))
     done = [0]
 
     def tick() -> None:
@@ -600,6 +639,11 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     sigma = _residual_scale(log, segments, regressor, base, order, theta)
     tick()
     weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
+    if friction_velocity is None:
+        regressor.friction_velocity = _friction_velocity(log, segments, regressor, base, order,
+                                                         weights, warnings)
+    else:
+        regressor.friction_velocity = float(friction_velocity)
     theta, normal = _solve(log, segments, regressor, base, order, weights)
     if robust:      # Huber on the raw samples: outliers clipped before the filter spreads them
         raw = log
@@ -686,18 +730,123 @@ def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
     return dataclasses.replace(log, effort=effort), int(np.sum(clipped != residual))
 
 
-def _solve(log, segments, regressor, base, order, weights):
-    """Weighted least squares over every chunk: theta (r,), the normal matrix A (r, r)."""
+def choose_window(log: JointLog, model: pin.Model, *, order: int = SG_ORDER,
+                  gap_factor: float = HOLE_GAP_FACTOR, warnings: Optional[list] = None,
+                  **drives) -> float:
+    """
+    Choose the differentiator's window [s] from the data: held-out prediction of the torque.
+
+    The log is cut into WINDOW_BLOCKS blocks (each at least WINDOW_BLOCK_WINDOWS of the
+    largest candidate); each candidate of WINDOW_CANDIDATES is fitted on the even blocks
+    (sharp Coulomb sign, one least-squares pass) and predicts the raw torque of the odd ones,
+    and back (two folds),
+    each joint's error
+    variance over its torque variance on the same samples (the blocks' interiors, at most
+    WINDOW_SCORE_SAMPLES) for every candidate. The default SG_WINDOW wins unless a smaller window
+    predicts more than WINDOW_GAIN better (the geometric mean over the joints of the error
+    variance, so that no one joint decides): smoothing that the noise needs is kept, smoothing
+    that hides a fast arm's dynamics (a 5 kHz drive moving at 10 Hz and more) is not. A log
+    too short to split keeps SG_WINDOW.
+    """
+    span = log.times[-1] - log.times[0]
+    block = max(span / WINDOW_BLOCKS, WINDOW_BLOCK_WINDOWS * max(WINDOW_CANDIDATES))
+    which = np.floor((log.times - log.times[0]) / block).astype(int)
+    edge = max(WINDOW_CANDIDATES) / 2
+    begin = log.times[0] + which * block
+    interior = (log.times - begin > edge) & (begin + block - log.times > edge)
+    regressor = Regressor(model, **drives)
+    base = base_parameters(regressor)
+    scores = np.zeros(len(WINDOW_CANDIDATES))
+    for fold in (0, 1):                    # even blocks predict odd ones, and back
+        test = which % 2 != fold
+        train, held = log.rows(~test), log.rows(test)
+        inner = test & interior
+        rows = np.flatnonzero(inner[test])[::max(1, int(inner.sum() // WINDOW_SCORE_SAMPLES))]
+        if len(rows) == 0 or len(train) == 0:
+            return SG_WINDOW
+        measured = held.effort[rows]
+        variance = np.maximum(np.var(measured, axis=0), np.finfo(float).tiny)
+        for k, candidate in enumerate(WINDOW_CANDIDATES):  # one least-squares pass each
+            try:
+                segments = _segments(train, candidate, order, gap_factor, [])
+            except LogError:
+                scores[k] = math.inf
+                continue
+            theta, _ = _solve(train, segments, regressor, base, order, np.ones(len(variance)))
+            predicted = _predict_rows(regressor, base, theta, held, rows, candidate, order,
+                                      gap_factor)
+            error = np.nanmean((predicted - measured) ** 2, axis=0)
+            scores[k] += float(np.mean(np.log(np.maximum(error / variance,
+                                                         np.finfo(float).tiny)))) / 2
+    default = WINDOW_CANDIDATES.index(SG_WINDOW)
+    best = int(np.argmin(scores))
+    gain = math.exp(scores[best] - scores[default]) if math.isfinite(scores[best]) else 1.0
+    if gain > 1.0 - WINDOW_GAIN:
+        return SG_WINDOW
+    if warnings is not None:
+        warnings.append(f'differentiator window {WINDOW_CANDIDATES[best]:g} s chosen from the '
+                        f'data: held-out torque error variance {gain:.0%} of the '
+                        f"{SG_WINDOW:g} s window's (geometric mean over the joints)")
+    return float(WINDOW_CANDIDATES[best])
+
+
+def _predict_rows(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
+                  log: JointLog, rows: np.ndarray, window: float, order: int,
+                  gap_factor: float) -> np.ndarray:
+    """Return predict_log's torque at the rows ``rows`` (indices) only, states of the log."""
+    q, qd, qdd = log_states(log.times, log.position, log.velocity, window, order, gap_factor)
+    q, qd, qdd = q[rows], qd[rows], qdd[rows]
+    out = np.full(q.shape, np.nan)
+    good = np.all(np.isfinite(q), axis=1)
+    out[good] = regressor(q[good], qd[good], qdd[good])[:, :, base.independent] @ theta
+    return out
+
+
+def _friction_velocity(log, segments, regressor, base, order, weights, warnings) -> float:
+    """
+    Choose the Coulomb model's reversal velocity [rad/s] from the data (0: a sharp sign).
+
+    Each of FRICTION_VELOCITIES is fitted (weighted least squares, the same windows); the one
+    whose weighted residual is least wins, the sharp sign unless a smooth one is more than
+    FRICTION_GAIN better: a simulated Coulomb arm keeps its sign, a real drive whose friction
+    reverses gradually (pre-sliding, compliance) gets a tanh.
+    """
+    residuals = []
+    for candidate in FRICTION_VELOCITIES:
+        regressor.friction_velocity = candidate
+        theta, normal, rhs, squares = _solve(log, segments, regressor, base, order, weights,
+                                             squares=True)
+        residuals.append(squares - 2.0 * rhs @ theta + theta @ normal @ theta)
+    best = int(np.argmin(residuals))
+    if residuals[best] > (1.0 - FRICTION_GAIN) * residuals[0]:
+        return 0.0
+    warnings.append(f'Coulomb friction reverses smoothly: tanh(v / '
+                    f'{FRICTION_VELOCITIES[best]:g} rad/s), weighted residual '
+                    f"{residuals[best] / residuals[0]:.1%} of the sharp sign's")
+    return float(FRICTION_VELOCITIES[best])
+
+
+def _solve(log, segments, regressor, base, order, weights, squares: bool = False):
+    """
+    Weighted least squares over every chunk: theta (r,), the normal matrix A (r, r).
+
+    With ``squares``: also the right-hand side b (r,) and sum w tau^2 (the residual is
+    sum w tau^2 - 2 theta b + theta A theta).
+    """
     normal = np.zeros((base.count, base.count))
     rhs = np.zeros(base.count)
+    total = 0.0
     for chunk in _chunks(log, segments, regressor, base, order):
         w = weights * chunk.known
         weighted = chunk.y * w[:, :, None]
         normal += np.einsum('njr,njs->rs', weighted, chunk.y)
         rhs += np.einsum('njr,nj->r', weighted, chunk.tau)
+        total += float(np.sum(w * chunk.tau ** 2))
     scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
     scaled = normal * np.outer(scale, scale)
     theta = scale * np.linalg.lstsq(scaled, scale * rhs, rcond=None)[0]
+    if squares:
+        return theta, normal, rhs, total
     return theta, normal
 
 
@@ -772,14 +921,10 @@ def predict_log(fit: RigidBodyFit, log: JointLog,
     settings = fit.settings
     regressor = Regressor(model or arm_model(), fit.transmission,
                           bias=settings.get('bias', False),
-                          armature=settings.get('armature', True))
-    q, qd, qdd = log_states(log.times, log.position, log.velocity, settings['window'],
-                            settings['order'], settings['gap_factor'])
-    out = np.full(q.shape, np.nan)
-    rows = np.all(np.isfinite(q), axis=1)
-    # the instantaneous torque: friction by the sign of the velocity at the sample
-    out[rows] = regressor(q[rows], qd[rows], qdd[rows])[:, :, fit.base.independent] @ fit.values
-    return out
+                          armature=settings.get('armature', True),
+                          friction_velocity=settings.get('friction_velocity', 0.0))
+    return _predict_rows(regressor, fit.base, fit.values, log, np.arange(len(log)),
+                         settings['window'], settings['order'], settings['gap_factor'])
 
 
 # ---------------------------------------------------------------------------------------------

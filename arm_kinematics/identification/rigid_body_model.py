@@ -82,6 +82,7 @@ class RigidBodyModel:
         out['drives'] = {       # the regressor's terms and the transmission (issue 18)
             'bias': bool(fit.settings.get('bias', False)),
             'armature': bool(fit.settings.get('armature', True)),
+            'friction_velocity': float(fit.settings.get('friction_velocity', 0.0)),
             'transmission': None if fit.transmission is None else fit.transmission.to_dict()}
         return out
 
@@ -183,7 +184,8 @@ def _rigid_fit(path, model: pin.Model, names: tuple, settings: dict,
         transmission = (None if drives.get('transmission') is None
                         else from_dict(drives['transmission'], f'{path}: drives.transmission'))
         regressor = rb.Regressor(model, transmission, bias=bool(drives.get('bias', False)),
-                                 armature=bool(drives.get('armature', True)))
+                                 armature=bool(drives.get('armature', True)),
+                                 friction_velocity=float(drives.get('friction_velocity', 0.0)))
     except TransmissionError as error:
         raise ModelFileError(str(error)) from None
     settings = {**settings, **regressor.settings()}
