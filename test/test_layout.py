@@ -1,6 +1,8 @@
 """
-The architecture, checked: imports run down the layers only, the pure modules never import ROS,
-no node imports another, and fk_node and ik_node load nothing of identification or logs.
+The architecture, checked: imports run down the layers only.
+
+The pure modules never import ROS, no node imports another, and fk_node and ik_node load
+nothing of identification or logs.
 """
 
 import ast
