@@ -6,7 +6,8 @@ position), ``urdf`` (the configured arm as URDF), ``mock-params`` (the mock arm'
 dynamics), ``sysid fit`` (joint dynamics from a log,
 see :mod:`arm_kinematics.cli.sysid`); and, talking to running nodes over ROS (in
 place of ``ros2 service call`` / ``ros2 topic echo`` / ``ros2 action send_goal``): ``call-ik``,
-``echo-pose`` and ``sysid run`` (sysid_node's experiments, :mod:`arm_kinematics.cli.sysid_run`).
+``echo-pose``, ``move`` (motion_node's planned motions, :mod:`arm_kinematics.cli.move`) and
+``sysid run`` (sysid_node's experiments, :mod:`arm_kinematics.cli.sysid_run`).
 Units: metres and radians, frame base_link.
 Exit codes: 0 success, 1 no solution / the request failed, 2 bad arguments (a message names
 the problem on stderr).
@@ -20,7 +21,8 @@ import math
 import sys
 from typing import Optional, Sequence
 
-from arm_kinematics.cli import sysid as cli_sysid, up as cli_up, view as cli_view
+from arm_kinematics.cli import (
+    move as cli_move, sysid as cli_sysid, up as cli_up, view as cli_view)
 from arm_kinematics.cli.errors import (
     EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError)
 from arm_kinematics.core import kinematics
@@ -121,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     truth.add_argument('--json', action='store_true', help='machine-readable output')
     truth.set_defaults(run=run_mock_params)
 
+    cli_move.add_command(commands, parents=[common])
     cli_sysid.add_commands(commands, parents=[common])
     cli_up.add_command(commands, parents=[common])
     cli_view.add_command(commands, parents=[common])

@@ -55,7 +55,7 @@ def add_command(actions, parents: Sequence[argparse.ArgumentParser] = ()) -> Non
 
 def run_experiments(args: argparse.Namespace, arm) -> int:
     """Send the goal, show its feedback, print its result (see the module docstring)."""
-    from arm_kinematics.ros.session import ClientTimeout, RosSession
+    from arm_kinematics.ros.session import RosSession
     from arm_kinematics_interfaces.action import RunExperiments
 
     if not (math.isfinite(args.timeout) and args.timeout > 0):
@@ -68,15 +68,11 @@ def run_experiments(args: argparse.Namespace, arm) -> int:
     try:
         with RosSession('arm_kinematics_sysid_run', signal_handlers=False) as ros:
             client = ros.action_client(RunExperiments, SYSID_RUN_ACTION)
-            try:
-                handle = ros.send_goal(client, goal, show_feedback, args.timeout)
-            except ClientTimeout as error:
-                print(f'{PROG}: {SYSID_RUN_ACTION}: {error}', file=sys.stderr)
-                return EXIT_INTERRUPTED if interrupted else EXIT_FAILED
-            if not handle.accepted:
-                print(f'{PROG}: goal rejected: sysid_node runs one goal at a time, and one is '
-                      'going on', file=sys.stderr)
-                return EXIT_FAILED
+            handle = start_goal(ros, client, goal, show_feedback, args.timeout, interrupted,
+                                (PROG, SYSID_RUN_ACTION),
+                                'sysid_node runs one goal at a time, and one is going on')
+            if isinstance(handle, int):
+                return handle
             answer = follow(ros, client, handle, interrupted, args.timeout)
     finally:
         signal.signal(signal.SIGINT, previous)
@@ -89,20 +85,45 @@ def run_experiments(args: argparse.Namespace, arm) -> int:
     return EXIT_OK if answer.result.success else EXIT_FAILED
 
 
-def follow(ros, client, handle, interrupted: list, timeout: float):
+def start_goal(ros, client, goal, feedback, timeout: float, interrupted: list,
+               who: tuple[str, str], busy: str):
+    """
+    Send a goal; return its handle, or the exit code after saying why there is none.
+
+    ``who``: the program and the action, to name in the messages; ``busy`` says why a goal
+    was rejected.
+    """
+    prog, action = who
+    from arm_kinematics.ros.session import ClientTimeout
+
+    try:
+        handle = ros.send_goal(client, goal, feedback, timeout)
+    except ClientTimeout as error:
+        print(f'{prog}: {action}: {error}', file=sys.stderr)
+        return EXIT_INTERRUPTED if interrupted else EXIT_FAILED
+    if not handle.accepted:
+        print(f'{prog}: goal rejected: {busy}', file=sys.stderr)
+        return EXIT_FAILED
+    return handle
+
+
+CANCEL_NOTE = (f'{PROG}: cancelling the run: the arm holds (Ctrl-C again: quit without '
+               'waiting for what was recorded)')
+
+
+def follow(ros, client, handle, interrupted: list, timeout: float, note: str = CANCEL_NOTE):
     """
     Spin until the goal's result (status and result); the first Ctrl-C cancels the goal.
 
-    A second Ctrl-C stops waiting (KeyboardInterrupt). None when the server is gone for
-    ``timeout`` s.
+    ``note`` is said on stderr when it does. A second Ctrl-C stops waiting
+    (KeyboardInterrupt). None when the server is gone for ``timeout`` s.
     """
     result = handle.get_result_async()
     cancelling = False
     seen = time.monotonic()
     while not result.done():
         if interrupted and not cancelling:
-            print(f'{PROG}: cancelling the run: the arm holds (Ctrl-C again: quit without '
-                  'waiting for what was recorded)', file=sys.stderr, flush=True)
+            print(note, file=sys.stderr, flush=True)
             handle.cancel_goal_async()
             cancelling = True
             signal.signal(signal.SIGINT, signal.default_int_handler)
