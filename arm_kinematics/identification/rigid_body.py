@@ -31,8 +31,8 @@ where the friction reverses gradually, :func:`_friction_velocity`). Then weighte
 squares, each joint's rows weighted by the inverse of its residual variance (two passes);
 optionally Huber (robust=True) on the raw torque samples: each clipped to the model's torque
 +- HUBER_K robust scales before the filter spreads it, and the fit repeated. The filtered
-residuals are correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S summed over
-the lags the window spans (exact support, nothing beyond). The normal equations are
+residuals are correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S
+summed over the lags the window spans (exact support, nothing beyond). The normal equations are
 accumulated chunk by chunk: memory does not grow with the log. Units: rad, rad/s, rad/s^2,
 N m, s; frames as in the URDF (base_link, z up).
 """
