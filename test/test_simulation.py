@@ -387,6 +387,30 @@ def test_hermite_sampling_is_smooth_and_matches_the_given_velocities():
         np.testing.assert_allclose((qd_plus - qd_minus) / (2 * h), path.sample(t)[2], atol=1e-3)
 
 
+def test_with_accelerations_each_segment_is_the_quintic_through_both_ends():
+    # A quintic polynomial, given by its values at the knots, is reproduced exactly.
+    coefficients = np.array([0.1, -0.5, 2.0, 0.3, -1.2, 0.7])
+    times = np.array([0.0, 0.3, 0.7, 1.0])
+    powers = np.polynomial.polynomial
+    q, qd = powers.Polynomial(coefficients), powers.Polynomial(coefficients).deriv()
+    qdd = qd.deriv()
+    knots = [np.repeat(f(times)[:, None], 5, axis=1) for f in (q, qd, qdd)]
+    path = Trajectory(times, *knots)
+    for t in np.linspace(0.01, 0.99, 17):
+        for value, f in zip(path.sample(t), (q, qd, qdd)):
+            np.testing.assert_allclose(value, f(t), atol=1e-12)
+
+
+def test_the_simulation_follows_given_accelerations():
+    times, positions, velocities = hermite_trajectory()
+    sim = simulation()
+    accelerations = np.gradient(velocities, times, axis=0)
+    path = sim.command_trajectory(NAMES, times, positions, velocities,
+                                  accelerations=accelerations)
+    for t, a in zip(times[1:-1], accelerations[1:-1]):
+        np.testing.assert_allclose(path.sample(t + 1e-12)[2], a, atol=1e-6)
+
+
 def test_a_trajectory_stamped_in_the_future_starts_there():
     sim = simulation()
     sim.command_trajectory(NAMES, [1.0], [[0.5] * 5], [[]], start_time=2.0)

@@ -50,8 +50,8 @@ Controllers, per joint (the last command kind a joint accepted wins):
   each joint obeys ``q'' + Kd q' + Kp q = Kp r``: a double pole at ``-wn``, uncoupled, whose
   impulse response is positive, so from rest and below the torque limits a joint neither
   overshoots its target nor outruns the reference's speed;
-* trajectory: the same law tracks a :class:`Trajectory` (cubic Hermite between points when
-  velocities are given, else linear) with ``a = qdd_ref + Kp (q_ref - q) + Kd (qd_ref - qd)``
+* trajectory: the same law tracks a :class:`Trajectory` (quintic Hermite between points when
+  velocities and accelerations are given, cubic with velocities only, else linear) with ``a = qdd_ref + Kp (q_ref - q) + Kd (qd_ref - qd)``
   (inverse-dynamics feed-forward): the error obeys ``e'' + Kd e' + Kp e = 0``;
 * effort: the command is the motor torque (no compensation).
 
@@ -179,30 +179,48 @@ class Trajectory:
     """
     A joint trajectory through knots at absolute times [s], sampled as (q, qd, qdd) (5,) each.
 
-    times (K,) strictly increasing, positions (K, 5) [rad], velocities (K, 5) [rad/s] or None.
-    With velocities each segment is a cubic Hermite spline; without, positions are linear in
-    time. Before the first knot the first position is held, after the last knot the last one.
+    times (K,) strictly increasing, positions (K, 5) [rad], velocities (K, 5) [rad/s] or None,
+    accelerations (K, 5) [rad/s^2] or None (only with velocities). With velocities and
+    accelerations each segment is a quintic Hermite spline (position, velocity and acceleration
+    matched at both knots); with velocities only, a cubic Hermite spline; without, positions
+    are linear in time. Before the first knot the first position is held, after the last knot
+    the last one.
     Every sample is a new array (never a view of the knots). Each segment is kept as its
     polynomial in the time since its first knot, so a sample costs a few vector operations.
     """
 
     def __init__(self, times: np.ndarray, positions: np.ndarray,
-                 velocities: Optional[np.ndarray]) -> None:
+                 velocities: Optional[np.ndarray],
+                 accelerations: Optional[np.ndarray] = None) -> None:
         self.times, self.positions, self.velocities = times, positions, velocities
+        self.accelerations = accelerations
         self._knot_times = [float(t) for t in times]
         h = np.diff(times)[:, None]
         p0, p1 = positions[:-1], positions[1:]
+        zero = np.zeros_like(p0)
+        c4 = c5 = zero
         if velocities is None:
-            c1, c2, c3 = (p1 - p0) / h, np.zeros_like(p0), np.zeros_like(p0)
-        else:
+            c1, c2, c3 = (p1 - p0) / h, zero, zero
+        elif accelerations is None:
             v0, v1 = velocities[:-1], velocities[1:]
             c1 = v0
             c2 = (3.0 * (p1 - p0) / h - 2.0 * v0 - v1) / h
             c3 = (2.0 * (p0 - p1) / h + v0 + v1) / (h * h)
-        # Per segment: q = c0 + c1 u + c2 u^2 + c3 u^3, u = t - times[i], and the derivatives'
-        # coefficients 2 c2, 3 c3, 6 c3.
-        self._segments = [(a, b, c, d, 2.0 * c, 3.0 * d, 6.0 * d)
-                          for a, b, c, d in zip(p0, c1, c2, c3)]
+        else:    # quintic Hermite: q, qd, qdd given at both ends of each segment
+            v0, v1 = velocities[:-1], velocities[1:]
+            a0, a1 = accelerations[:-1], accelerations[1:]
+            dp = p1 - p0
+            c1, c2 = v0, a0 / 2.0
+            c3 = (20.0 * dp - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h ** 2) / (
+                2.0 * h ** 3)
+            c4 = (-30.0 * dp + (14.0 * v1 + 16.0 * v0) * h + (3.0 * a0 - 2.0 * a1) * h ** 2) / (
+                2.0 * h ** 4)
+            c5 = (12.0 * dp - 6.0 * (v1 + v0) * h - (a0 - a1) * h ** 2) / (2.0 * h ** 5)
+        # Per segment: q = sum_k c_k u^k (k = 0..5), u = t - times[i]; qd's and qdd's
+        # coefficients follow.
+        self._segments = [(c, (c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]),
+                           (2.0 * c[2], 6.0 * c[3], 12.0 * c[4], 20.0 * c[5]))
+                          for c in zip(p0, c1, c2, c3, c4, c5)]
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the reference position [rad], velocity [rad/s], acceleration [rad/s^2] at t."""
@@ -211,10 +229,16 @@ class Trajectory:
             zero = np.zeros(self.positions.shape[1])
             return self.positions[0 if t <= knots[0] else -1].copy(), zero, zero.copy()
         i = bisect.bisect_right(knots, t) - 1
-        c0, c1, c2, c3, c2x2, c3x3, c3x6 = self._segments[i]
         u = t - knots[i]
-        return (c0 + u * (c1 + u * (c2 + u * c3)), c1 + u * (c2x2 + u * c3x3),
-                c2x2 + u * c3x6)
+        return tuple(_horner(coefficients, u) for coefficients in self._segments[i])
+
+
+def _horner(coefficients: Sequence[np.ndarray], u: float) -> np.ndarray:
+    """Return sum_k coefficients[k] u^k (a new array)."""
+    value = coefficients[-1]
+    for c in coefficients[-2::-1]:
+        value = c + u * value
+    return value + 0.0
 
 
 class ArmSimulation:
@@ -346,13 +370,15 @@ class ArmSimulation:
     def command_trajectory(self, joint_names: Sequence[str], times_from_start: Sequence[float],
                            positions: Sequence[Sequence[float]],
                            velocities: Sequence[Sequence[float]],
-                           start_time: Optional[float] = None) -> Trajectory:
+                           start_time: Optional[float] = None,
+                           accelerations: Sequence[Sequence[float]] = ()) -> Trajectory:
         """
         Follow a trajectory; joints by name (every arm joint once, any order).
 
         times_from_start (K,) [s] after ``start_time`` [s] (None: now); positions (K, J) [rad];
-        velocities (K, J) [rad/s] or K empty rows (then linear). The path starts from the
-        current reference at the current time. Returns the trajectory followed.
+        velocities (K, J) [rad/s] or K empty rows (then linear); accelerations (K, J)
+        [rad/s^2] (with velocities: quintic) or empty rows or none (cubic). The path starts
+        from the current reference at the current time. Returns the trajectory followed.
         """
         order = self._joint_order(joint_names)
         start = self.time if start_time is None else float(start_time)
@@ -368,6 +394,14 @@ class ArmSimulation:
                                                f'trajectory point {k}')
                           for k, p in enumerate(positions)])
         slopes = self._trajectory_velocities(velocities, order)
+        curvatures = None
+        if slopes is not None and not all(len(a) == 0 for a in accelerations):
+            if len(accelerations) != len(times):
+                raise CommandError('accelerations', f'trajectory: {len(accelerations)} rows of '
+                                   f'accelerations for {len(times)} points')
+            curvatures = np.array([self._vector(a, f'trajectory point {k} accelerations',
+                                                len(order))[order]
+                                   for k, a in enumerate(accelerations)])
         times = start + times
         if times[-1] <= self.time:
             raise CommandError('time', f'trajectory ends at {times[-1]:.6g} s, before now '
@@ -377,7 +411,11 @@ class ArmSimulation:
             times = np.concatenate(([self.time], times))
             knots = np.vstack((self.q_ref, knots))
             slopes = None if slopes is None else np.vstack((self.qd_ref, slopes))
-        self.trajectory = Trajectory(times, knots, slopes)
+            if curvatures is not None:      # from the reference's acceleration now
+                now = (self.trajectory.sample(self.time)[2] if self.trajectory is not None
+                       else np.zeros(len(order)))
+                curvatures = np.vstack((now, curvatures))
+        self.trajectory = Trajectory(times, knots, slopes, curvatures)
         return self.trajectory
 
     def _trajectory_velocities(self, velocities: Sequence[Sequence[float]],

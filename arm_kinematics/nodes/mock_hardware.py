@@ -8,7 +8,8 @@ with ``qos_overrides./joint_states.publisher.reliability:=reliable``. Subscribes
 ``forward_position_controller/commands`` and ``forward_effort_controller/commands``
 (std_msgs/Float64MultiArray, joint order) and
 ``joint_trajectory_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory, joints by
-name, timed from header.stamp, or from now when it is zero). The last command kind accepted wins.
+name, timed from header.stamp, or from now when it is zero; with velocities a cubic Hermite
+spline, with accelerations too a quintic one). The last command kind accepted wins.
 A command of the wrong length, with NaN/inf, outside the limits or naming an unknown joint is
 refused with a warning naming the problem (throttled per topic and kind); the state is
 unaffected.
@@ -249,7 +250,7 @@ class MockHardware(Node):
         reference = self.sim.q_ref.copy()
         taken = self.command(TRAJECTORY_TOPIC, self.sim.command_trajectory, message.joint_names,
                              times, [p.positions for p in points], [p.velocities for p in points],
-                             start)
+                             start, [p.accelerations for p in points])
         late = self.sim.time - (start + times[0]) if taken and start is not None else 0.0
         if late > 0.0:      # joined in progress: from where it is now, not from the reference
             jump = float(np.max(np.abs(self.sim.trajectory.sample(self.sim.time)[0] - reference)))
