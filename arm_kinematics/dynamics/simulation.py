@@ -52,7 +52,8 @@ Controllers, per joint (the last command kind a joint accepted wins):
   overshoots its target nor outruns the reference's speed;
 * trajectory: the same law tracks a :class:`Trajectory` (quintic Hermite between points when
   velocities and accelerations are given, cubic with velocities only, else linear) with
-  ``a = qdd_ref + Kp (q_ref - q) + Kd (qd_ref - qd)`` (inverse-dynamics feed-forward): the error obeys ``e'' + Kd e' + Kp e = 0``;
+  ``a = qdd_ref + Kp (q_ref - q) + Kd (qd_ref - qd)`` (inverse-dynamics feed-forward): the
+  error obeys ``e'' + Kd e' + Kp e = 0``;
 * effort: the command is the motor torque (no compensation).
 
 While every joint is position- or trajectory-controlled and no torque saturates, the plant's

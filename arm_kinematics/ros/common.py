@@ -16,6 +16,7 @@ from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.core.config import (
     ArmConfig, ConfigError, default_config, OPTIONAL_PER_JOINT_KEYS)
+from arm_kinematics.ros import stopping
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor)
 import rclpy
