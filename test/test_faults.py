@@ -48,11 +48,11 @@ def test_a_frozen_mock_is_diagnosed_and_poses_resume_by_themselves(ros):
     frozen = len(poses)
     assert ros.spin_until(lambda: level() == DiagnosticStatus.OK, timeout=5.0)
     assert ros.spin_until(lambda: len(poses) > frozen + 20)
-    # No pose for input that is not there: none repeated (stamps strictly increasing) and
-    # none made up in the freeze (the 2 s of it stay a gap between the poses' stamps).
+    # No pose for input that is not there: each pose carries its joint state's stamp, so none
+    # repeated through the freeze (stamps strictly increasing). (Not the freeze's length in
+    # stamps: it is 2 s of wall time, and a loaded mock steps less sim time in it.)
     stamps = np.array([stamp_ns(pose) for pose in poses])
     assert np.all(np.diff(stamps) > 0)
-    assert np.diff(stamps).max() >= 1.5 * 10**9
     assert fk.input_monitor.refused_count == 0
 
 
