@@ -7,6 +7,7 @@ simulation integrating them (ABA, 1 kHz, controllers), then seeded white noise. 
 tests print (pytest -s) are the ones quoted in the README.
 """
 
+import dataclasses
 import math
 import os
 
@@ -396,3 +397,19 @@ def test_the_live_fit_starts_a_new_segment_at_a_dropped_sample(motions):
         live.add(log.times[piece], log.position[piece], log.effort[piece])
     result = live.result()
     assert np.all(np.abs(result.values - batch.values) <= 3.0 * batch.stderr)
+
+
+def test_a_negative_drive_term_is_named_as_outside_physics(motions):
+    log, *_ = exact_log(motions[0], seconds=20.0)
+    fit = rb.fit_rigid_body(log)
+    assert not [w for w in fit.warnings if 'outside physics' in w]
+    terms = [entry for entry in rb.drive_report(fit)
+             if entry['alone'] and entry['name'].endswith('.damping')]
+    assert terms, 'no damping identified alone'
+    name = terms[0]['name']
+    values = fit.values.copy()
+    values[[fit.base.names[c] for c in fit.base.independent].index(name)] = -0.25
+    found = rb.implausible_drives(dataclasses.replace(fit, values=values))
+    owner, _, kind = name.rpartition('.')
+    assert list(found) == [(owner, kind)]
+    assert f'{owner} damping -0.25 N m s/rad is negative' in found[owner, kind]

@@ -576,6 +576,30 @@ def drive_report(fit: 'RigidBodyFit') -> list[dict]:
     return out
 
 
+# Drive terms that physics keeps non-negative, with their units.
+NON_NEGATIVE_DRIVES = {'armature': 'kg m^2', 'damping': 'N m s/rad', 'friction': 'N m',
+                       'own_damping': 'N m s/rad', 'own_friction': 'N m'}
+
+
+def implausible_drives(fit: 'RigidBodyFit') -> dict[tuple[str, str], str]:
+    """
+    Return {(owner, term): warning} for each drive term identified alone that is negative.
+
+    A rotor inertia or a friction below zero is outside physics: each warning names the
+    joint (or actuator), the term and the value. Terms that share a base parameter with
+    link inertials are left out: their sum, not the term, is what the data fix.
+    """
+    found = {}
+    for entry in drive_report(fit):
+        owner, _, kind = entry['name'].rpartition('.')
+        value = entry['value']
+        if entry['alone'] and kind in NON_NEGATIVE_DRIVES and value is not None and value < 0:
+            found[owner, kind] = (
+                f'{owner} {kind} {value:.3g} {NON_NEGATIVE_DRIVES[kind]} is negative, outside '
+                f'physics (stderr {entry["stderr"]:.2g}): more excitation needed')
+    return found
+
+
 def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
                    window: Optional[float] = None, order: int = SG_ORDER,
                    gap_factor: float = HOLE_GAP_FACTOR, robust: bool = False,
@@ -672,9 +696,11 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
         theta = base.project(standard)
     settings = {'window': window, 'order': order, 'gap_factor': gap_factor, 'robust': robust,
                 'segments': len(segments), **regressor.settings()}
-    return RigidBodyFit(names, base, theta, np.sqrt(np.maximum(np.diag(covariance), 0.0)),
-                        covariance, condition, rmse, r2, sigma, samples, settings,
-                        tuple(warnings), standard, regressor.transmission)
+    fit = RigidBodyFit(names, base, theta, np.sqrt(np.maximum(np.diag(covariance), 0.0)),
+                       covariance, condition, rmse, r2, sigma, samples, settings,
+                       tuple(warnings), standard, regressor.transmission)
+    return dataclasses.replace(
+        fit, warnings=fit.warnings + tuple(implausible_drives(fit).values()))
 
 
 def _consistent(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
@@ -1064,12 +1090,13 @@ class LiveRigidBodyFit:
         settings = {'window': self.window, 'order': self.order, 'gap_factor': self.gap_factor,
                     'robust': False, 'segments': None, 'live': True,
                     **self.regressor.settings()}
-        return RigidBodyFit(self.joint_names, self.base, theta,
-                            np.sqrt(np.maximum(np.diag(covariance), 0.0)), covariance,
-                            condition, np.sqrt(squares / rows),
-                            1.0 - squares / rows / np.maximum(variance, np.finfo(float).tiny),
-                            sigma, self.samples, settings,
-                            transmission=self.regressor.transmission)
+        fit = RigidBodyFit(self.joint_names, self.base, theta,
+                           np.sqrt(np.maximum(np.diag(covariance), 0.0)), covariance,
+                           condition, np.sqrt(squares / rows),
+                           1.0 - squares / rows / np.maximum(variance, np.finfo(float).tiny),
+                           sigma, self.samples, settings,
+                           transmission=self.regressor.transmission)
+        return dataclasses.replace(fit, warnings=tuple(implausible_drives(fit).values()))
 
     def _check_excitation(self) -> None:
         """

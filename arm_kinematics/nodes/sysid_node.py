@@ -440,7 +440,8 @@ class SysIdNode(Node):
         except (LogError, ValueError) as error:
             self.warn_fit(error)
             return
-        self.note_fit(result)
+        self.note_fit({(fit.joint, name): text for fit in result.joints
+                       for name, text in implausible(fit).items()})
         if not self.stopping.is_set():
             self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
             self.publish_torque(PerJointModel.name, result.joints, times, measured, predicted)
@@ -460,7 +461,7 @@ class SysIdNode(Node):
             return
         if result is None or self.stopping.is_set():
             return
-        self.unfitted = None
+        self.note_fit(rb.implausible_drives(result))
         recent = log.rows(log.times >= log.times[-1] - TORQUE_SECONDS)
         predicted = rb.predict_log(result, recent, self.kinematics)
         self.rigid_publisher.publish(rigid_body_message(result, log.times[-1]))
@@ -485,11 +486,9 @@ class SysIdNode(Node):
             self.unfitted = str(error)
             self.get_logger().info(f'window not fitted yet: {error}')
 
-    def note_fit(self, result: FitResult) -> None:
-        """After a fit: log each estimate outside physics once, while it stays outside."""
+    def note_fit(self, found: dict[tuple[str, str], str]) -> None:
+        """After a fit: log each estimate outside physics ({(joint, term): text}) once."""
         self.unfitted = None
-        found = {(fit.joint, name): text for fit in result.joints
-                 for name, text in implausible(fit).items()}
         for key in found.keys() - self.implausible_logged:
             self.get_logger().warning(f'window fit: {found[key]}')
         self.implausible_logged = set(found)
