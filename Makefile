@@ -16,7 +16,7 @@ setup:
 # confinement, browser: they time things or watch the network). Fails when either fails.
 # pytest's exit code 5 (no test collected) is a failure like any other non-zero code: in either
 # run when PYTEST_ARGS is empty, else (e.g. -k picking tests of one run) when both collect none.
-TEST_WORKERS ?= 4
+TEST_WORKERS ?= 2
 test: setup
 	@$(ENV) && parallel=0 && serial=0 && \
 	  { python -m pytest test --part parallel -n $(TEST_WORKERS) $(PYTEST_ARGS) || parallel=$$?; } && \

@@ -11,8 +11,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_demo_runs_end_to_end():
+    # A guard against a hang, not a speed check (make bench times things): the demo's
+    # rigid-body fit alone takes half a minute on a loaded 2-core machine.
     done = subprocess.run([sys.executable, '-m', 'arm_kinematics.demo'], capture_output=True,
-                          text=True, timeout=6 * DEADLINE_S)
+                          text=True, timeout=30 * DEADLINE_S)
     assert done.returncode == 0, done.stdout + done.stderr
     assert 'demo: done' in done.stdout
     assert 'out of reach' in done.stdout          # the unreachable target is answered, not lost
