@@ -98,17 +98,23 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
     code, out_text, err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',
                               saved)
     assert code == 0, err
-    predicted = load_model(saved).predict(log)
+    model = load_model(saved)
+    predicted = model.predict(log)
+    # The truth at the states the fit differentiated with (it chooses its window from the
+    # data), and the torque the mock applied (noiseless: its effort is the plant's input).
     truth = RigidBodyArm(default_config(), load_true_inertials())
-    q, qd, qdd = sample_states(log)
-    rows = np.all(np.isfinite(predicted), axis=1) & np.all(np.abs(qd) > 1e-2, axis=1)
+    q, qd, qdd = sample_states(log, window=model.settings['window'])
+    rows = (np.all(np.isfinite(predicted), axis=1) & np.all(np.isfinite(qdd), axis=1)
+            & np.all(np.abs(qd) > 1e-2, axis=1))
+    assert rows.sum() > 1000
     true = np.array([truth.inverse_dynamics(*s) + truth.friction(s[1])
                      for s in zip(q[rows], qd[rows], qdd[rows])])
-    error = np.sqrt(np.mean((predicted[rows] - true) ** 2, axis=0))
-    rms = np.sqrt(np.mean(true ** 2, axis=0))
-    print('\nrecorded excitation, rigid-body fit against the truth: RMSE / RMS '
-          + ', '.join(f'{e:.3%}' for e in error / rms))
-    assert np.all((error / rms)[rms > 0.05] < 0.01), error / rms
+    for name, reference in (('the truth', true), ('the applied torque', log.effort[rows])):
+        error = np.sqrt(np.mean((predicted[rows] - reference) ** 2, axis=0))
+        rms = np.sqrt(np.mean(reference ** 2, axis=0))
+        print(f'\nrecorded excitation, rigid-body fit against {name}: RMSE / RMS '
+              + ', '.join(f'{e:.3%}' for e in error / rms))
+        assert np.all((error / rms)[rms > 0.05] < 0.01), (name, error / rms)
 
 
 def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):
@@ -117,8 +123,11 @@ def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):
     assert code == 0, err
     assert (out / 'metadata.yaml').is_file()
     log = read_log(out)
-    assert log.times[-1] - log.times[0] == pytest.approx(2.0, abs=1e-6)
-    assert f'{len(log)} joint states over 2.000 s written to {out}' in err
+    # It ends with the first state stamped 2 s or more after the first one (one more when a
+    # best-effort sample at 2.000 s was lost).
+    span = log.times - log.times[0]
+    assert span[-1] >= 2.0 - 1e-6 and span[-2] < 2.0 - 1e-6, span[-3:]
+    assert f'{len(log)} joint states over {span[-1]:.3f} s written to {out}' in err
 
 
 def test_ctrl_c_ends_the_recording_and_still_writes_the_bag(tmp_path, mock, children):
