@@ -87,12 +87,18 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
     assert out.is_file() and list(tmp_path.iterdir()) == [out]      # no staging left
     log = read_log(out)
     assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
-    assert abs(np.sum(log.phase == 'excitation') - 2000) <= 5       # two 10 s periods
     # Labelled by stream time (the stamps), however late the samples came: one run of
-    # samples, stamped over the 20 s of the window to within a sample.
+    # samples, stamped over the 20 s of the window (two 10 s periods) to within a sample. A
+    # sample count would also count the states a loaded machine lost (best effort), so the
+    # span is checked, allowing for states lost just outside the window's edges.
     excited = np.flatnonzero(log.phase == 'excitation')
-    assert np.all(np.diff(excited) == 1)
-    assert 20.0 - 2 * STEP_S < log.times[excited[-1]] - log.times[excited[0]] <= 20.0
+    assert len(excited) > 1000 and np.all(np.diff(excited) == 1)
+    first, last = excited[0], excited[-1]
+    assert 0 < first and last + 1 < len(log)
+    lost_at_edges = max(log.times[first] - log.times[first - 1],
+                        log.times[last + 1] - log.times[last]) - STEP_S
+    span = log.times[last] - log.times[first]
+    assert 20.0 - 2 * STEP_S - lost_at_edges < span <= 20.0, (span, lost_at_edges)
     assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1
     saved = tmp_path / 'model.yaml'
     code, out_text, err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',
