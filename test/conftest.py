@@ -3,6 +3,7 @@
 import fcntl
 import os
 import sys
+import tempfile
 
 import pytest
 
@@ -17,13 +18,13 @@ import pytest
 SERIAL_MODULES = frozenset({'test_load.py', 'test_stop.py', 'test_confinement.py',
                             'test_browser.py', 'test_demo.py', 'test_sysid_node.py'})
 # ROS domain ids of the tests: a block per pytest session, the session's own id first, then one
-# per xdist worker (gw0 takes base + 1, ...). Blocks are claimed with flock on a file in
-# /tmp held for the session, so concurrent runs on one machine never share a domain; 42 (the
-# default of tools/env.sh) and the benches' 100-229 are in none of them.
+# per xdist worker (gw0 takes base + 1, ...). Blocks are claimed with flock on a file in the
+# temporary directory (/tmp) held for the session, so concurrent runs on one machine never
+# share a domain; 42 (the default of tools/env.sh) and the benches' 100-229 are in none.
 DOMAIN_BLOCK = 8
 DOMAIN_BLOCKS = (10, 18, 26, 34, 43, 51, 59, 67, 75, 83, 91)
 MAX_WORKERS = DOMAIN_BLOCK - 1
-DOMAIN_LOCK = '/tmp/arm_kinematics_test_domains_{}.lock'
+DOMAIN_LOCK = os.path.join(tempfile.gettempdir(), 'arm_kinematics_test_domains_{}.lock')
 BASE_VARIABLE = 'ARM_KINEMATICS_TEST_DOMAIN_ID'
 _held_lock = None        # the claimed block's lock file, open for the whole session
 
