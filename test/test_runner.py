@@ -11,6 +11,7 @@ test_sysid_node's, where sysid_node runs the same runner over DDS.
 import concurrent.futures
 
 from arm_kinematics.core.config import default_config
+from arm_kinematics.core.monitor import COMMAND_TRANSIT_S, StreamPace
 from arm_kinematics.dynamics.per_joint import PARAMETER_NAMES
 from arm_kinematics.dynamics.simulation import ArmSimulation, Noise
 from arm_kinematics.identification import experiments as ex
@@ -34,6 +35,7 @@ SETTINGS = ex.ExperimentSettings()
 FIT_OPTIONS = {method: {'gap_factor': PARAMETERS['gap_factor'][0]}
                for method in ('experiments', 'ls')}
 HELD_RAD = 1e-6               # joints held while another is stepped stay this still [rad]
+PACE_FACTOR = 10.0            # Mock's pace: a stream in sim time at x10
 
 
 class Mock:
@@ -42,14 +44,17 @@ class Mock:
 
     ``take_efforts`` False: effort commands are dropped (no effort controller).
     ``trajectory_offset`` [rad] (J,): added to every trajectory's knots (an arm that misses).
+    ``pace``: a StreamPace fed each sample as if it arrived at its stamp / PACE_FACTOR.
     """
 
-    def __init__(self, model, noise=Noise(), take_efforts=True, trajectory_offset=None):
+    def __init__(self, model, noise=Noise(), take_efforts=True, trajectory_offset=None,
+                 pace=None):
         self.sim = ArmSimulation(ARM, model=model, noise=noise)
         self.take_efforts, self.trajectory_offset = take_efforts, trajectory_offset
         self.effort_joints = None         # the claimed joints; None: all
         self.phases, self.claims, self.commands = [], [], []
         self.done = []                    # each sample's share of the schedule done
+        self.pace = pace
 
     def apply(self, runner, step):
         """Apply a step's commands in order; answer each claim at once."""
@@ -76,6 +81,8 @@ class Mock:
         """Step the physics to the next sample, hand it to the runner, apply its answer."""
         self.sim.step(STEPS_PER_SAMPLE)
         sample = self.sim.sample()
+        if self.pace is not None:
+            self.pace.arrived(sample.time, sample.time / PACE_FACTOR)
         step = runner.on_sample(sample.time, sample.position, sample.velocity, sample.effort)
         self.done.append(runner.progress.done)
         self.apply(runner, step)
@@ -214,6 +221,23 @@ def test_an_excitation_designed_elsewhere_is_waited_for_at_rest():
     (start, command), = [(t, c) for t, c in mock.sent(TrajectoryCommand)[1:]]
     assert command.plan.start == pytest.approx(start)      # from the sample it was sent at
     assert runner.result().success
+
+
+def test_at_the_streams_pace_each_trajectory_leaves_its_transit_room():
+    """
+    Sim time at x10: a trajectory starts 10 COMMAND_TRANSIT_S of stream time after its sample.
+
+    So its trip to the controller (wall time) ends before its first point is due.
+    """
+    mock = Mock('per_joint', pace=StreamPace())
+    runner = new_runner(['wrist_pitch'], excitation=True, pace=mock.pace)
+    mock.run(runner)
+    assert runner.status is Status.SUCCEEDED, runner.reason
+    assert mock.phases == PHASES
+    sent = mock.sent(TrajectoryCommand)
+    assert len(sent) == 2
+    for at, command in sent:
+        assert command.plan.start == pytest.approx(at + PACE_FACTOR * COMMAND_TRANSIT_S)
 
 
 def test_an_arm_that_never_takes_an_effort_command_fails_in_stream_time():

@@ -6,6 +6,7 @@ test drives it through the whole arm's excitation over joint_trajectory_controll
 sysid/rigid_body_estimates and sysid/torque.
 """
 
+from arm_kinematics.core.monitor import COMMAND_TRANSIT_S
 from arm_kinematics.core.names import (
     JOINT_STATES_TOPIC, SYSID_FIT_SERVICE, SYSID_RIGID_BODY_TOPIC, SYSID_TORQUE_TOPIC,
     TRAJECTORY_TOPIC)
@@ -29,6 +30,7 @@ pytestmark = pytest.mark.ros
 
 CARRYING = 0.05               # [N m] RMS: joints whose torque error is held to the bound
 LIVE_ERROR = 0.02             # live fit's torque RMSE / RMS over the latest 10 s, noiseless
+REAL_TIME_FACTOR = 10.0       # the mock's simulated seconds per wall second
 
 
 def start_sysid(ros, **parameters):
@@ -41,7 +43,7 @@ def start_sysid(ros, **parameters):
 def test_the_live_rigid_body_fit_predicts_the_arm_it_watches(ros):
     """Two periods of the whole arm's excitation: the live fit's torque follows the measured."""
     mock = Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p',
-                      'real_time_factor:=10.0')
+                      f'real_time_factor:={REAL_TIME_FACTOR}')
     try:
         start_sysid(ros)
         estimates = ros.collect(RigidBodyEstimates, SYSID_RIGID_BODY_TOPIC, ESTIMATES_QOS)
@@ -50,8 +52,10 @@ def test_the_live_rigid_body_fit_predicts_the_arm_it_watches(ros):
         assert ros.spin_until(lambda: len(states) > 10)
         last = states[-1].header.stamp
         design = whole_arm_excitation(seed=0, cache=default_cache())
-        plan = ex.excitation_plan(design, ex.ExperimentSettings(),
-                                  last.sec + last.nanosec * 1e-9)
+        # Started as the package's senders start theirs, COMMAND_TRANSIT_S of wall time on: a
+        # trajectory arriving after its first point would join in progress, with a jump.
+        plan = ex.excitation_plan(design, ex.ExperimentSettings(), last.sec + last.nanosec * 1e-9
+                                  + REAL_TIME_FACTOR * COMMAND_TRANSIT_S)
         publisher = ros.node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
         ros.wait_for_subscribers(publisher)
         publisher.publish(trajectory_message(plan, list(states[-1].name)))

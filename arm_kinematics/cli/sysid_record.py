@@ -35,6 +35,7 @@ from typing import Callable, Optional, Sequence
 
 from arm_kinematics.cli.errors import EXIT_FAILED, EXIT_OK, UsageError
 from arm_kinematics.core.joint_state import JointStateError, select_positions
+from arm_kinematics.core.monitor import COMMAND_TRANSIT_S, StreamPace
 from arm_kinematics.core.names import (
     absolute, POSITION_COMMAND_TOPIC, stamp_seconds, TRAJECTORY_TOPIC)
 from arm_kinematics.identification import rigid_body as rb
@@ -94,6 +95,7 @@ class BagRecorder:
         self.first_stamp = self.latest_stamp = None
         self.latest = None              # the latest joint state (sensor_msgs), deserialized
         self.last_arrival = time.monotonic()
+        self.pace = StreamPace()        # stream time per wall time, for the excitation's start
         self.phase_marks: list[tuple[float, str]] = []    # (stream time [s], label), in order
         message_types = ros_message_types()
         for name, msgtype in {topic: JOINT_STATE_TYPE, **RECORD_TOPICS}.items():
@@ -126,6 +128,7 @@ class BagRecorder:
         self.last_arrival = time.monotonic()
         self.latest = deserialize_message(raw, JointState)
         self.latest_stamp = stamp_seconds(self.latest.header.stamp)
+        self.pace.arrived(self.latest_stamp, self.last_arrival)
         if self.first_stamp is None:
             self.first_stamp = self.latest_stamp
         # A phase's label goes in at this state's receive time: the bag's readers label the
@@ -278,17 +281,19 @@ def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
         raise RecordError(f'nothing subscribes to {TRAJECTORY_TOPIC} within {args.timeout:g} '
                           's: is the arm (mock_hardware) running?')
     settings = experiments.ExperimentSettings()
+    # From COMMAND_TRANSIT_S of wall time on, in stream time: in sim time at x10 that is ten
+    # times as much stream time, which a lead of stream time alone would not cover.
+    start = recorder.latest_stamp + recorder.pace.lead(COMMAND_TRANSIT_S)
     periods = EXCITE_PERIODS
     if args.seconds is not None:
-        room = (args.seconds - (recorder.latest_stamp - recorder.first_stamp)
-                - settings.lead_time - settings.settle_time)
+        overhead = start - recorder.latest_stamp + settings.lead_time + settings.settle_time
+        room = args.seconds - (recorder.latest_stamp - recorder.first_stamp) - overhead
         periods = math.floor(room / design.period)
         if periods < 1:
             raise RecordError(f'--seconds {args.seconds:g} leaves no room for one period of '
-                              f'the excitation ({design.period:g} s, plus '
-                              f'{settings.lead_time + settings.settle_time:g} s to start and '
-                              'stop)')
+                              f'the excitation ({design.period:g} s, plus {overhead:.3g} s to '
+                              'start and stop)')
     settings = experiments.ExperimentSettings(excitation_seconds=periods * design.period)
-    plan = experiments.excitation_plan(design, settings, recorder.latest_stamp)
+    plan = experiments.excitation_plan(design, settings, start)
     publisher.publish(trajectory_message(plan, arm.joint_names))
     return plan

@@ -47,6 +47,7 @@ import math
 from typing import Any, Callable, Generator, Mapping, Optional, Sequence, Union
 
 from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.monitor import COMMAND_TRANSIT_S, StreamPace
 from arm_kinematics.core.names import EFFORT_COMMAND_TOPIC
 from arm_kinematics.dynamics.per_joint import ArmDynamics, load_dynamics
 from arm_kinematics.identification import experiments as ex
@@ -184,7 +185,11 @@ class ExperimentRunner:
     excitation's design); ``claims``: the arm has an effort controller whose joints can be
     claimed (else every joint gets an effort command, the others their holding torque);
     ``submit(work, *args)`` runs the excitation's design and returns its future (default: at
-    once); ``nominal``: the model the design falls back on (default: the packaged one).
+    once); ``nominal``: the model the design falls back on (default: the packaged one);
+    ``pace``: the stream's (fed by the caller as samples arrive), so that each trajectory starts
+    COMMAND_TRANSIT_S of wall time after the latest sample, in stream time (sim time at x10:
+    ten times as long; the run waits until it is measured); None: at the latest sample
+    (offline, samples fed as fast as they come).
     ValueError naming unknown joints.
     """
 
@@ -193,7 +198,8 @@ class ExperimentRunner:
                  fit_options: Optional[Mapping[str, Mapping[str, Any]]] = None,
                  claims: bool = True,
                  submit: Callable[..., concurrent.futures.Future] = run_now,
-                 nominal: Optional[ArmDynamics] = None) -> None:
+                 nominal: Optional[ArmDynamics] = None,
+                 pace: Optional[StreamPace] = None) -> None:
         self.arm, self.settings, self.excitation = arm, settings, excitation
         self.names = list(arm.joint_names)
         self.joints = list(joints) or self.names
@@ -217,6 +223,7 @@ class ExperimentRunner:
         self._commands: list[Command] = []
         self._phases: list[str] = []
         self._claim_answered = False
+        self._pace = pace
         self._script = self._experiments()
 
     @property
@@ -360,10 +367,12 @@ class ExperimentRunner:
         self.progress.update(self.latest, len(self.times))
 
     def _experiments(self) -> Wait:
-        """Run the experiments from the first sample on (see the module docstring)."""
+        """Run the experiments from the first sample on (see the module docstring), paced."""
+        if self._pace is not None:
+            yield from self._until(lambda: self._pace.measured, "measuring the stream's pace")
         start, centre = self.latest, self.positions[-1]
         settings = self.settings
-        plan = ex.motion_plan(self.arm, centre, self.moving, settings, start)
+        plan = ex.motion_plan(self.arm, centre, self.moving, settings, self._plan_start())
         self._plan_progress(start, planned_seconds(plan, settings, self.excitation))
         yield from self._follow(plan, 'holds and velocity runs')
         if self.excitation:
@@ -372,11 +381,15 @@ class ExperimentRunner:
             yield from self._torque_step(centre, direction)
         if self.excitation:
             yield from self._until(design.done, 'designing the excitation')
-            plan = ex.excitation_plan(design.result(), settings, self.latest)
+            plan = ex.excitation_plan(design.result(), settings, self._plan_start())
             self._plan_progress(start, plan.end - start)
             yield from self._follow(plan, 'the excitation')
         self._send(PositionCommand(centre))
         self._plan_progress(start, self.latest - start)     # done: all of it
+
+    def _plan_start(self) -> float:
+        """Return when a trajectory sent now can start [s, stream time] (class docstring)."""
+        return self.latest + (0.0 if self._pace is None else self._pace.lead(COMMAND_TRANSIT_S))
 
     def _until(self, done: Callable[[], bool], what: str) -> Wait:
         """Wait until ``done()``, re-checked at each sample (and each claim answered)."""

@@ -5,8 +5,10 @@ Serves ``move_to`` (arm_kinematics_interfaces/action/MoveTo): a PTP or LIN motio
 a target, planned by :class:`~arm_kinematics.motion.planner.MotionPlanner` from the measured
 joints and carried out by :class:`~arm_kinematics.motion.execution.MoveExecution`. The plan goes
 to ``joint_trajectory_controller/joint_trajectory`` (trajectory_msgs/JointTrajectory: positions,
-velocities and accelerations every 10 ms), stamped LEAD_TIME_S of stream time after the latest
-``joint_states`` sample, so that the controller starts it on time from rest; feedback (progress,
+velocities and accelerations every 10 ms), stamped LEAD_TIME_S of wall time after the latest
+``joint_states`` sample, in stream time at the stream's pace (sim time at x10: ten times as
+long; :class:`~arm_kinematics.core.monitor.StreamPace`), so that the controller starts it on
+time from rest; feedback (progress,
 the measured tool point, the tracking error) and the result come from ``joint_states``.
 
 * **Reached** (success) means the measured tool point within 1 mm of the target, at rest.
@@ -30,6 +32,7 @@ import time
 from typing import Callable, Optional
 
 from arm_kinematics.core.joint_state import JointStateError, select_positions
+from arm_kinematics.core.monitor import StreamPace
 from arm_kinematics.core.names import (
     JOINT_STATES_TOPIC, MOTION_NODE, MOVE_TO_ACTION, stamp_seconds, TRAJECTORY_TOPIC)
 from arm_kinematics.motion.execution import Feedback, MoveExecution, MoveGoal, Result
@@ -50,8 +53,8 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-# A trajectory starts this long after the latest joint-state sample (stream time), so that it
-# reaches the controller before its first point is due [s].
+# A trajectory starts this long (wall time, at the stream's pace) after the latest joint-state
+# sample, so that it reaches the controller before its first point is due [s].
 LEAD_TIME_S = 0.2
 # Feedback at most this often (stream time) [s].
 FEEDBACK_PERIOD_S = 0.05
@@ -83,6 +86,7 @@ class MotionNode(Node):
         self.ended: Optional[Future] = None           # the execution's result
         self.latest: Optional[tuple[float, object, object]] = None   # (t [s], q, qd)
         self.last_sample = -math.inf      # monotonic time of the latest sample [s]
+        self.pace = StreamPace()          # of joint_states: when a trajectory starts
         self.waiting_since = math.inf     # monotonic time a goal started waiting [s]
         self.last_feedback = -math.inf    # stream time of the latest feedback [s]
         self.stop_reason: Optional[str] = None
@@ -109,6 +113,7 @@ class MotionNode(Node):
             return
         t = stamp_seconds(message.header.stamp)
         self.latest, self.last_sample = (t, q, qd), time.monotonic()
+        self.pace.arrived(t, self.last_sample)
         if self.sample_wanted is not None and not self.sample_wanted.done():
             self.sample_wanted.set_result(self.latest)
         if self.execution is None or self.ended.done():
@@ -185,7 +190,7 @@ class MotionNode(Node):
         if sample is None:
             return Result(MotionStatus.NOT_REACHED, self.no_samples())
         t, q, _ = sample
-        start = t + LEAD_TIME_S
+        start = t + self.pace.lead(LEAD_TIME_S)
         execution = MoveExecution(self.planner, move, q, start)
         if execution.result is not None:
             return execution.result
@@ -203,7 +208,7 @@ class MotionNode(Node):
 
     def stop(self, reason: Optional[str] = None) -> None:
         """
-        Stop the motion in progress along its path, from LEAD_TIME_S after the latest sample.
+        Stop the motion in progress along its path, LEAD_TIME_S (wall) after the latest sample.
 
         ``reason``: why, when it is not the client's cancel (the goal is then aborted with it,
         and no new goal is accepted).
@@ -213,7 +218,7 @@ class MotionNode(Node):
         execution = self.execution
         if execution is None or execution.canceled or self.ended is None or self.ended.done():
             return           # nothing moving: a goal still waiting sees the request itself
-        start = self.latest[0] + LEAD_TIME_S
+        start = self.latest[0] + self.pace.lead(LEAD_TIME_S)
         self.publish(start, execution.cancel(start))
 
     def on_watchdog(self) -> None:

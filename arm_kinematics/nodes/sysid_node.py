@@ -73,6 +73,7 @@ from typing import Any, Callable, Optional, Sequence
 
 from arm_kinematics.core.config import ConfigError
 from arm_kinematics.core.joint_state import JointStateError, NonFiniteJointError, select_positions
+from arm_kinematics.core.monitor import StreamPace
 from arm_kinematics.core.names import (
     EFFORT_COMMAND_TOPIC, JOINT_STATES_TOPIC, MOCK_HARDWARE_NODE, NS_PER_S,
     POSITION_COMMAND_TOPIC, stamp_seconds, SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE,
@@ -217,6 +218,7 @@ class SysIdNode(Node):
         self.unfitted: Optional[str] = None     # why the window cannot be fitted, once said
         self.implausible_logged: set[tuple[str, str]] = set()   # (joint, parameter) said
         self.window = SampleWindow(self.names, p['window_samples'])
+        self.pace = StreamPace()        # of joint_states: when a run's trajectories start
         self.commanded: Optional[np.ndarray] = None
         self.stopping = threading.Event()
         # A run of the experiments (all in the executor's thread but for its workers' parts).
@@ -396,6 +398,7 @@ class SysIdNode(Node):
                     f'{JOINT_STATES_TOPIC}: stamp {t:.9f} s is not after the last one; sample '
                     'ignored', throttle_duration_sec=WARN_THROTTLE_S)
                 return
+            self.pace.arrived(t, time.monotonic())
             if self.live is not None:
                 self.live_batch.append((t, q, tau, qd))
         if self.runner is not None and not self.runner.finished:
@@ -632,7 +635,8 @@ class SysIdNode(Node):
         runner = ExperimentRunner(
             self.arm, settings, list(request.joints), request.excitation,
             fit_options={method: self.fit_options(method) for method in METHODS},
-            claims=self.effort_joints_client is not None, submit=self.workers.submit)
+            claims=self.effort_joints_client is not None, submit=self.workers.submit,
+            pace=self.pace)
         if self.values['effort_from_command']:
             raise ValueError('effort_from_command is set: the experiments need JointState.effort')
         if request.record_path and pathlib.Path(request.record_path).exists():
