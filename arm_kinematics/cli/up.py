@@ -70,10 +70,14 @@ def run_up(args: argparse.Namespace, arm) -> NoReturn:
         print('arm-kinematics up: ' + ', '.join(c.label for c in children) +
               ' (Ctrl-C stops them)', file=sys.stderr, flush=True)
         failed = []
-        while not stopping.requested() and not failed:
+        while not failed:
             time.sleep(POLL_S)
+            # A signal first: the terminal's Ctrl-C reaches the nodes too, and one of them may
+            # be gone before this process (loaded, or asleep) ran its handler.
+            if stopping.requested():
+                break
             failed = [c for c in children if not c.alive()]
-        if not failed:
+        if stopping.requested():
             code = stop(children, stopping.requested())
         else:
             stopping.ignore()
