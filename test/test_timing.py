@@ -12,7 +12,8 @@ from arm_kinematics.cli.main import main
 from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.identification import model_file, rigid_body as rb, timing
 from arm_kinematics.identification.excitation import fourier_excitation
-from arm_kinematics.identification.filters import savgol_kernel, SG_ORDER, split_segments
+from arm_kinematics.identification.filters import (
+    sample_states, savgol_kernel, SG_ORDER, split_segments)
 from arm_kinematics.logs.joint_log import JointLog, write_csv
 import numpy as np
 import pytest
@@ -62,6 +63,24 @@ def test_derivatives_are_exact_for_polynomials_under_jitter_and_across_holes(win
     for estimate, truth in zip(estimates, (q, qd, qdd)):
         assert np.isfinite(estimate).all()
         np.testing.assert_allclose(estimate, truth, rtol=0, atol=EXACT * np.abs(truth).max())
+
+
+def test_sample_states_differentiate_a_log_with_a_dropped_sample_on_its_true_times():
+    """
+    sample_states (per-joint predictions) does not take an uneven stretch for an even grid.
+
+    A dropped sample leaves a step of two inside a stretch (no gap at GAP_FACTOR 3): the
+    estimates stay exact for a polynomial wherever a whole window fits, NaN only at the ends.
+    """
+    times = np.delete(np.arange(2000) / 100.0, [700, 1300])
+    q, qd, qdd = polynomial(times, seed=7)
+    log = JointLog(times, ('a', 'b'), q, None, np.zeros_like(q))
+    estimates = sample_states(log, window=0.2)
+    inner = slice(10, len(times) - 10)             # half a 0.2 s window at 100 Hz
+    for estimate, truth in zip(estimates, (q, qd, qdd)):
+        assert np.isnan(estimate[:10]).all() and np.isnan(estimate[-10:]).all()
+        np.testing.assert_allclose(estimate[inner], truth[inner], rtol=0,
+                                   atol=EXACT * np.abs(truth).max())
 
 
 def test_the_fits_window_centres_are_exact_on_true_times():

@@ -161,10 +161,13 @@ def sample_states(log: JointLog, window: float = SG_WINDOW, order: int = SG_ORDE
     """
     Return q [rad], qd [rad/s], qdd [rad/s^2] (N, J) at every sample, Savitzky-Golay estimates.
 
-    The fits' differentiator, centred on each sample of each stretch between gaps; qd is the
-    log's velocity when it has one. NaN where no window fits: half a window at each end of a
+    The fits' differentiator, centred on each sample of each stretch between gaps, on the
+    samples' true times where a stretch is uneven (jitter, a dropped sample); qd is the log's
+    velocity when it has one. NaN where no window fits: half a window at each end of a
     stretch, and stretches shorter than a window.
     """
+    from arm_kinematics.identification.timing import is_uniform, states_on_samples
+
     out = [np.full(log.position.shape, np.nan) for _ in range(3)]
     for rows in split_segments(log.times, gap_factor):
         seg = make_segment(log.times[rows], rows, window, order)
@@ -172,10 +175,17 @@ def sample_states(log: JointLog, window: float = SG_WINDOW, order: int = SG_ORDE
             continue
         inner = slice(rows.start + seg.half, rows.stop - seg.half)
         position = log.position[rows]
-        for values, weights in zip(out, (savgol_kernel(seg.half, order, 0, seg.dt), seg.first,
-                                         seg.second)):
-            values[inner] = np.column_stack(
-                [filter_full(np.ascontiguousarray(c), weights) for c in position.T])
+        times = log.times[rows]
+        if not is_uniform(times):
+            centred = np.arange(seg.half, len(times) - seg.half)
+            for values, part in zip(out, states_on_samples(times, position, seg.half, order,
+                                                           which=centred)):
+                values[inner] = part[centred]
+        else:
+            for values, weights in zip(out, (savgol_kernel(seg.half, order, 0, seg.dt),
+                                             seg.first, seg.second)):
+                values[inner] = np.column_stack(
+                    [filter_full(np.ascontiguousarray(c), weights) for c in position.T])
         if log.velocity is not None:
             out[1][inner] = log.velocity[inner]
     return out[0], out[1], out[2]
