@@ -85,6 +85,13 @@ def test_a_yaml_transmission_and_the_urdfs_merge_the_yaml_winning(tmp_path):
     assert len(warnings) == 1 and 'j5, j6' in warnings[0] and 'file wins' in warnings[0]
     whole = tr.complete(merged, ('j1', 'j2', 'j3', 'j4', 'j5', 'j6'))
     assert whole.actuators[-1] == 'j4_actuator' and whole.reduction[-1, 3] == 1.0
+    urdf = tmp_path / 'r.urdf'
+    urdf.write_text(URDF)
+    loaded = []                 # the files by path, as sysid fit and sysid_node read them
+    assert tr.load(path, urdf, loaded).to_dict() == merged.to_dict() and loaded == warnings
+    assert tr.load(None, urdf).joints == tr.from_urdf(URDF).joints and tr.load() is None
+    with pytest.raises(tr.TransmissionError, match='cannot read the URDF .*absent.urdf'):
+        tr.load(path, tmp_path / 'absent.urdf')
 
 
 @pytest.mark.parametrize('text, match', [

@@ -216,16 +216,10 @@ def drive_options(args: argparse.Namespace) -> dict:
         out['bias'] = False
     if args.no_armature:
         out['armature'] = False
-    described = tr.load_yaml(args.transmission) if args.transmission else None
-    if args.urdf:
-        try:
-            text = pathlib.Path(args.urdf).read_text()
-        except (OSError, UnicodeDecodeError) as error:
-            raise ValueError(f'cannot read the URDF {args.urdf}: {error}') from None
-        warnings: list[str] = []
-        described = tr.merge(described, tr.from_urdf(text, args.urdf), warnings)
-        for warning in warnings:
-            print(f'warning: {warning}', file=sys.stderr)
+    warnings: list[str] = []
+    described = tr.load(args.transmission, args.urdf, warnings)
+    for warning in warnings:
+        print(f'warning: {warning}', file=sys.stderr)
     if described is not None:
         out['transmission'] = described
     return out

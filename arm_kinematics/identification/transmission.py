@@ -32,6 +32,7 @@ Two sources, both giving :class:`Transmission`:
   - ``DifferentialTransmission``: R = [[na1 nj1, na1 nj2], [na2 nj1, -na2 nj2]];
   - ``FourBarLinkageTransmission``: R = [[nj1 na1, 0], [na2, na2 nj2]].
 
+:func:`load` reads and merges both (the file wins where both describe a joint);
 :func:`complete` gives the whole arm's R in the arm's joint order: joints no transmission
 names get a 1:1 drive of their own. Bad input raises :class:`TransmissionError` naming the
 problem: an unknown plugin, a joint that is not the arm's or named twice, a reduction of the
@@ -265,6 +266,25 @@ def merge(primary: Optional[Transmission], secondary: Optional[Transmission],
     reduction[len(primary.actuators):, p:] = secondary.reduction[np.ix_(keep_rows, keep_columns)]
     offsets = np.concatenate((primary.offsets, secondary.offsets[keep_columns]))
     return Transmission(joints, actuators, reduction, offsets)
+
+
+def load(path: Optional[str | pathlib.Path] = None, urdf: Optional[str | pathlib.Path] = None,
+         warnings: Optional[list] = None) -> Optional[Transmission]:
+    """
+    Return the transmission of a YAML file and a URDF's ros2_control ones, None if neither has.
+
+    Where both describe a joint the file wins, with a warning appended to ``warnings``
+    (:func:`merge`): ``sysid fit``'s --transmission and --urdf, sysid_node's transmission_path
+    and urdf_path. TransmissionError naming the file that cannot be read or used.
+    """
+    described = load_yaml(path) if path else None
+    if urdf:
+        try:
+            text = pathlib.Path(urdf).read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise TransmissionError(f'cannot read the URDF {urdf}: {error}') from None
+        described = merge(described, from_urdf(text, str(urdf)), warnings)
+    return described
 
 
 def complete(transmission: Optional[Transmission], joint_names: Sequence[str]) -> Transmission:
