@@ -1,9 +1,11 @@
 """
 The browser view (``arm-kinematics view``): its pure pieces and its command line.
 
-The scene from the URDF, the camera, freshness, decimation, one IK call in flight; a taken
-port exits 2, Ctrl-C exits 0. The tests in a real browser are in test/browser_view.py, run by
-test/test_browser.py in a network namespace with only loopback (see there why).
+The scene from the URDF, the camera, freshness, decimation, one IK call in flight, the
+planned path, one move_to goal at a time; over DDS with real nodes, waiting for solve_ik and
+move_to, and a goal that replaces the running one; a taken port exits 2, Ctrl-C exits 0. The
+tests in a real browser are in test/browser_view.py, run by test/test_browser.py in a network
+namespace with only loopback (see there why).
 """
 
 import math
@@ -14,16 +16,19 @@ import time
 import urllib.request
 
 from arm_kinematics.core.config import default_config
-from arm_kinematics.core.kinematics import fk_base_to_tool, quaternion_to_matrix
+from arm_kinematics.core.joint_state import select_positions
+from arm_kinematics.core.kinematics import fk_base_to_tool, fk_position, quaternion_to_matrix
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.child import Child
 from arm_kinematics.view.scene import (
-    ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, project, SceneError)
+    ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, PATH_STEP_RAD, PathError, planned_path, project,
+    SceneError)
 from arm_kinematics.view.state import (
-    estimates_table, Freshness, Latest, OneInFlight, Ticker)
+    estimates_table, Freshness, IKRequest, Latest, MoveGate, MoveReport, MoveRequest,
+    OneInFlight, Ticker)
 import numpy as np
 import pytest
-from ros_harness import DEADLINE_S, INSTALL_LIB
+from ros_harness import DEADLINE_S, INSTALL_LIB, start_mock
 
 # The view's process talks DDS (make test-fast skips these).
 pytestmark = pytest.mark.ros
@@ -131,35 +136,175 @@ def test_the_estimates_table_writes_not_identified_as_n_a():
     assert '| shoulder | 0.05205 | n/a | -0.882 | -0.0162 | 0.999 | 1200 |' in table
 
 
+def test_the_planned_path_is_fk_of_the_points_from_where_the_arm_is():
+    rng = np.random.default_rng(6)
+    q_now = rng.uniform(-0.5, 0.5, 5)
+    rows = q_now + np.linspace(0.0, 1.0, 50)[:, None] * rng.uniform(-0.4, 0.4, 5)  # dense
+    order = [3, 0, 4, 1, 2]                           # the message's own joint order
+    path = planned_path(ARM, [NAMES[i] for i in order], 12.5, np.linspace(0.0, 2.0, 50),
+                        rows[:, order], q_now, 12.3)
+    assert (path.start, path.end) == (12.5, 14.5)
+    np.testing.assert_allclose(path.points[0], fk_position(q_now, ARM), atol=1e-12)
+    np.testing.assert_allclose(path.points[-1], fk_position(rows[-1], ARM), atol=1e-12)
+    for row in rows[::7]:                             # every point is on the drawn path
+        assert np.linalg.norm(path.points - fk_position(row, ARM), axis=1).min() < 1e-12
+    assert path.segments().shape == (len(path.points) - 1, 2, 3)
+    assert path.describe(12.4) == f'planned path: {path.length:.3f} m in 2.00 s, starts in 0.10 s'
+    assert path.describe(13.5) == f'planned path: {path.length:.3f} m in 2.00 s, 50% done'
+    assert path.describe(14.5).endswith(', done')
+
+
+def test_a_one_point_trajectory_is_drawn_filled_in_from_where_the_arm_is():
+    q_now, q_end = np.zeros(5), np.array((1.0, -0.3, 0.5, 0.2, 0.0))
+    path = planned_path(ARM, NAMES, 0.0, [2.0], [q_end], q_now, 7.0)   # stamp 0: start now
+    assert (path.start, path.end) == (7.0, 9.0)
+    steps = math.ceil(1.0 / PATH_STEP_RAD)            # the widest joint step, base 1 rad
+    expected = [fk_position(f * q_end, ARM) for f in np.arange(steps + 1) / steps]
+    np.testing.assert_allclose(path.points, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize('names, times, rows, reason', [
+    (NAMES, [], [], 'no points'),
+    (NAMES[:4], [1.0], [[0.0] * 4], 'point 0: .*wrist_roll'),
+    (NAMES, [1.0, 0.5], [[0.0] * 5, [0.1] * 5], 'must not go back'),
+    (NAMES, [1.0], [[0.0, math.nan, 0.0, 0.0, 0.0]], 'point 0'),
+    (NAMES, [math.inf], [[0.0] * 5], 'finite'),
+])
+def test_a_trajectory_that_cannot_be_drawn_is_refused_naming_why(names, times, rows, reason):
+    with pytest.raises(PathError, match=reason):
+        planned_path(ARM, names, 0.0, times, rows, np.zeros(5), 0.0)
+
+
+def test_the_move_gate_cancels_the_running_goal_and_sends_the_newest_after_it():
+    first, second, third = (MoveRequest((0.2, 0.0, 0.1), 1.5, 0.0, serial=i) for i in range(3))
+    gate = MoveGate()
+    assert gate.offer(first) == ('send', first)
+    assert gate.offer(second) is None                  # no handle yet: cancel once accepted
+    assert gate.accepted() == ('cancel', None)
+    assert gate.offer(third) is None                   # cancelling already; third replaces
+    assert gate.ended() == ('send', third)             # the first ended (canceled)
+    assert gate.accepted() is None and gate.state == MoveGate.ACTIVE
+    assert gate.stop() == ('cancel', None) and gate.stop() is None
+    assert gate.ended() is None and gate.state == MoveGate.IDLE
+    assert gate.stop() is None                         # nothing to stop
+    assert gate.offer(first) == ('send', first)
+    assert gate.rejected() is None and gate.state == MoveGate.IDLE    # another client's
+
+
+def test_a_move_report_says_the_outcome_with_the_codes_name():
+    request = MoveRequest((0.25, 0.04, 0.05), 1.5, 0.0, 'LIN')
+    assert MoveReport(request, 'moving', progress=0.42, tracking_error=3e-4).describe() == \
+        'move_to: LIN to (0.250, 0.040, 0.050) m: **moving**, 42%, tracking error 0.30 mm'
+    assert MoveReport(request, 'ended', success=True, position_error=2e-4,
+                      duration=1.5).describe().endswith(
+        '**reached**, position error 0.20 mm after 1.50 s')
+    assert MoveReport(request, 'ended', code='COLLISION', message='wrist and ground').describe(
+        ).endswith('**not reached**: COLLISION: wrist and ground')
+    assert 'is motion_node running?' in MoveReport(request, 'unavailable').describe()
+
+
 # --- the ROS side ---------------------------------------------------------------------------
 
-def test_the_view_node_spins_in_its_session_thread_and_sends_a_move_as_a_trajectory(ros):
-    """RosThread: a RosSession spun in a thread; a trajectory Move is one point at rest."""
-    from arm_kinematics.core.names import NS_PER_S, TRAJECTORY_TOPIC
-    from arm_kinematics.ros.common import COMMAND_QOS
-    from arm_kinematics.view.ros_side import RosThread, TRAJECTORY_DURATION_S
-    from trajectory_msgs.msg import JointTrajectory
+def test_the_view_waits_for_solve_ik_and_move_to_then_works_when_they_appear(ros):
+    """Opened before ik_node and motion_node: it says it waits, then answers, no new request."""
+    from arm_kinematics.nodes.ik_node import IKNode
+    from arm_kinematics.nodes.motion_node import MotionNode
+    from arm_kinematics.view.ros_side import RosThread
 
-    received = ros.collect(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
     view = RosThread(ARM).start()
     try:
-        publisher = view.node.trajectory_publisher
+        node = view.node
+        request = IKRequest((0.25, 0.04, 0.05), math.pi / 2, 0.0, None, 1)
+        node.request_ik(request)
+        assert ros.spin_until(lambda: node.ik_answers.count > 0, DEADLINE_S)
+        waiting = node.ik_answers.get()[1]
+        assert waiting.waiting and 'is ik_node running?' in waiting.message
+        assert not waiting.ok and 'not reachable' not in waiting.reason()
+        node.move_to(MoveRequest((0.25, 0.04, 0.05), math.pi / 2, 0.0))
+        assert ros.spin_until(lambda: node.move_reports.count > 0, DEADLINE_S)
+        assert node.move_reports.get()[1].phase == 'unavailable'
+        ros.add_node(IKNode)
+        assert ros.spin_until(lambda: node.ik_answers.get()[1].ok, 3 * DEADLINE_S), \
+            node.ik_answers.get()[1]
+        answer = node.ik_answers.get()[1]
+        assert answer.request is request
+        np.testing.assert_allclose(fk_position(answer.positions, ARM), request.target,
+                                   atol=1e-9)
+        assert node.ik_ready and not node.move_ready
+        ros.add_node(MotionNode)
+        assert ros.spin_until(lambda: node.move_ready, 3 * DEADLINE_S)
+        assert view.alive() and view.error is None
+    finally:
+        view.stop()
+
+
+def test_a_new_target_cancels_the_running_goal_and_follows_once_it_ended(ros):
+    """Two move_to goals from the view: the first stops along its path, the second arrives."""
+    from arm_kinematics.core.names import JOINT_STATES_TOPIC, TRAJECTORY_TOPIC
+    from arm_kinematics.nodes.motion_node import MotionNode
+    from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
+    from arm_kinematics.view.ros_side import RosThread
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    start_mock(ros, **{'dynamics.model': 'rigid_body'})
+    ros.add_node(MotionNode)
+    trajectories = ros.collect(JointTrajectory, TRAJECTORY_TOPIC, COMMAND_QOS)
+    states = ros.collect(JointState, JOINT_STATES_TOPIC, JOINT_STATE_QOS)
+    view = RosThread(ARM).start()
+    try:
+        node = view.node
+        reports = []
+        keep = node.move_reports.put
+        node.move_reports.put = lambda report: (reports.append(report), keep(report))
+        assert ros.spin_until(lambda: node.move_ready, 3 * DEADLINE_S)
+        slow = MoveRequest((0.25, -0.10, 0.10), math.pi / 2, 0.0, 'PTP', 0.2, 1)
+        node.move_to(slow)
+        assert ros.spin_until(lambda: any(r.phase == 'moving' for r in reports), DEADLINE_S), \
+            reports
+        after = MoveRequest((0.22, 0.08, 0.12), math.pi / 2, 0.0, 'PTP', 1.0, 2)
+        node.move_to(after)
+        assert ros.spin_until(lambda: reports[-1].phase == 'ended' and
+                              reports[-1].request is after, 6 * DEADLINE_S), reports
+        assert view.alive() and view.error is None
+    finally:
+        view.stop()
+    ended = [r for r in reports if r.phase == 'ended']
+    assert [r.request for r in ended] == [slow, after], reports
+    assert ended[0].code == 'CANCELED' and not ended[0].success, ended[0]
+    assert ended[1].success, ended[1]
+    assert any(r.phase == 'replaced' for r in reports)
+    assert not any(r.phase == 'rejected' for r in reports)
+    # Three trajectories: the first plan, its stop along the path, the second plan.
+    assert len(trajectories) == 3
+    last = trajectories[-1]
+    end = select_positions(last.joint_names, last.points[-1].positions, NAMES)
+    np.testing.assert_allclose(fk_position(end, ARM), after.target, atol=1e-6)
+    q = [states[-1].position[states[-1].name.index(n)] for n in NAMES]
+    assert math.dist(fk_position(q, ARM), after.target) <= 1e-3
+
+
+def test_the_view_node_spins_in_its_session_thread_and_commands_the_sliders_positions(ros):
+    """RosThread: a RosSession spun in a thread; the joint sliders send a position step."""
+    from arm_kinematics.core.names import POSITION_COMMAND_TOPIC
+    from arm_kinematics.ros.common import COMMAND_QOS
+    from arm_kinematics.view.ros_side import RosThread
+    from std_msgs.msg import Float64MultiArray
+
+    received = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC, COMMAND_QOS)
+    view = RosThread(ARM).start()
+    try:
+        publisher = view.node.command_publisher
         assert ros.spin_until(lambda: publisher.get_subscription_count() > 0, DEADLINE_S)
         target = [0.1, -0.2, 0.3, -0.4, 0.5]
-        view.node.command(target, 'trajectory')
+        view.node.command(target)
         assert ros.spin_until(lambda: received, DEADLINE_S)
         assert view.alive() and view.error is None
     finally:
         view.stop()
     assert not view.alive() and view.error is None
     (message,) = received
-    assert message.joint_names == NAMES
-    assert (message.header.stamp.sec, message.header.stamp.nanosec) == (0, 0)   # start now
-    (point,) = message.points
-    assert list(point.positions) == target and list(point.velocities) == [0.0] * 5
-    # The point's time_from_start: the move's length, as (sec, nanosec).
-    whole, part = divmod(round(TRAJECTORY_DURATION_S * NS_PER_S), NS_PER_S)
-    assert (point.time_from_start.sec, point.time_from_start.nanosec) == (whole, part)
+    assert list(message.data) == target
 
 
 # --- the command line ----------------------------------------------------------------------------

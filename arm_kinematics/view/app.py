@@ -8,7 +8,15 @@ What the page shows (every page connected sees the same; a reloaded page reconne
 * the tool frame from ``ee_pose``, its position written beside it;
 * a target: a gizmo to drag and numeric x/y/z fields beside it, pitch and roll sliders; each
   change asks ``solve_ik`` (one call in flight); a reachable target shows the solution as a
-  ghost arm and enables Move, an unreachable one shows the reason and commands nothing;
+  ghost arm and enables Move, an unreachable one shows the reason and commands nothing. Move
+  (and, with "Move on release", letting go of the gizmo) sends motion_node a ``move_to`` goal,
+  PTP or LIN; a goal running then is cancelled first (the arm stops along its path) and the
+  new one is sent once it has ended; Stop cancels it;
+* the planned path: the tool's path of the newest trajectory on
+  ``joint_trajectory_controller/joint_trajectory`` (motion_node's plans), drawn from its
+  arrival, before the arm starts, until the trajectory's end;
+* while ``solve_ik`` or ``move_to`` is not there, the page says it waits for it, and works as
+  soon as it appears;
 * joint sliders that command positions directly;
 * the latest ``sysid/estimates`` as a table, when sysid_node runs, and ``sysid/torque`` as one
   plot per joint of the measured and the predicted torque.
@@ -30,11 +38,13 @@ from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.kinematics import TOOL_DOWN_PITCH
 from arm_kinematics.core.names import (
-    BASE_FRAME, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC, SYSID_ESTIMATES_TOPIC,
-    SYSID_TORQUE_TOPIC, TOOL_FRAME)
-from arm_kinematics.view.scene import ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, Shape
+    BASE_FRAME, JOINT_STATES_TOPIC, MOVE_TO_ACTION, ROBOT_DESCRIPTION_TOPIC, SOLVE_IK_SERVICE,
+    stamp_seconds, SYSID_ESTIMATES_TOPIC, SYSID_TORQUE_TOPIC, TOOL_FRAME, TRAJECTORY_TOPIC)
+from arm_kinematics.view.scene import (
+    ArmScene, DEFAULT_CAMERA, matrix_to_wxyz, PathError, planned_path, PlannedPath, Shape)
 from arm_kinematics.view.state import (
-    estimates_table, IKAnswer, IKRequest, Ticker, torque_series)
+    estimates_table, IKAnswer, IKRequest, MOTIONS, MoveReport, MoveRequest, Ticker,
+    torque_series)
 import numpy as np
 import viser
 from viser import uplot
@@ -44,6 +54,8 @@ LIVE_COLOUR = (235, 120, 20)
 STALE_COLOUR = (150, 150, 150)
 GHOST_COLOUR = (40, 170, 80)
 GHOST_OPACITY = 0.45
+PATH_COLOUR = (30, 90, 230)
+PATH_THICKNESS_PX = 4.0
 # Default target [m] (in front of the arm, tool down) and the limits of the x/y/z fields [m].
 DEFAULT_TARGET = (0.25, 0.04, 0.05)
 TARGET_LIMIT_M = 1.0
@@ -51,7 +63,9 @@ TARGET_LIMIT_M = 1.0
 STATUS_PERIOD_S = 0.25
 # Round trips kept for the IK timing shown [calls].
 IK_TIMES_KEPT = 50
-MOVE_KINDS = ('position command', 'trajectory (2 s)')
+# The velocity scaling's field: its range and default (MoveTo's velocity_scaling, in (0, 1]).
+VELOCITY_SCALING_MIN = 0.01
+VELOCITY_SCALING_DEFAULT = 1.0
 
 
 class ViewApp:
@@ -76,13 +90,17 @@ class ViewApp:
         self._answer: Optional[IKAnswer] = None
         self._ik_times: list[float] = []
         self._seen = {'joints': 0, 'pose': 0, 'answer': 0, 'estimates': 0, 'torque': 0,
-                      'description': 0}
+                      'description': 0, 'trajectory': 0, 'move': 0}
         self._stale_drawn: Optional[bool] = None
         self._status_at = 0.0
         self._pose_text = ''
         self._joint_problem = ''
         self._description_note = ''
         self._latest_q: Optional[np.ndarray] = None
+        self._latest_stamp: Optional[float] = None      # of the newest joint state [s]
+        self._path: Optional[PlannedPath] = None
+        self._path_note = ''
+        self._ready_drawn: Optional[tuple[bool, bool]] = None
         self._sliders_synced = False
         self._shapes_of: dict[str, list] = {}
         self._dragging: set = set()
@@ -119,6 +137,9 @@ class ViewApp:
         self.target_label = scene.add_label('/target/reason', '', position=(0.0, 0.0, 0.04),
                                             anchor='bottom-left', visible=False)
         self.gizmo.on_update(self._on_gizmo)
+        self.path = scene.add_line_segments(
+            '/path', np.zeros((1, 2, 3)), PATH_COLOUR, thickness=PATH_THICKNESS_PX,
+            thickness_units='screen', visible=False)
 
         gui = server.gui
         self.status = gui.add_markdown('starting...')
@@ -133,11 +154,21 @@ class ViewApp:
                                         round(TOOL_DOWN_PITCH, 2))
             self.roll = gui.add_slider('roll [rad]', -math.pi, math.pi, 0.01, 0.0)
             self.ik_status = gui.add_markdown('IK: asking...')
-            self.move_kind = gui.add_dropdown('Move with', MOVE_KINDS, initial_value=MOVE_KINDS[0])
+        with gui.add_folder(f'Move ({MOVE_TO_ACTION}, motion_node)'):
+            self.motion = gui.add_dropdown('motion', MOTIONS, initial_value=MOTIONS[0])
+            self.velocity_scaling = gui.add_number(
+                'velocity scaling', VELOCITY_SCALING_DEFAULT, min=VELOCITY_SCALING_MIN, max=1.0,
+                step=0.01)
+            self.on_release = gui.add_checkbox('Move on release', False,
+                                               hint='letting go of the gizmo sends the move')
             self.move = gui.add_button('Move', disabled=True)
+            self.stop_button = gui.add_button('Stop')
+            self.move_status = gui.add_markdown(f'{MOVE_TO_ACTION}: no goal yet')
+            self.path_status = gui.add_markdown(f'planned path: none yet ({TRAJECTORY_TOPIC})')
         for handle in (self.x, self.y, self.z, self.pitch, self.roll):
             handle.on_update(self._on_target_field)
         self.move.on_click(self._on_move)
+        self.stop_button.on_click(lambda _: self.ros.stop_move())
         with gui.add_folder('Joints (command positions)'):
             self.sliders = [
                 gui.add_slider(f'{name} [rad]', float(low), float(high), 0.01, 0.0)
@@ -252,6 +283,16 @@ class ViewApp:
             self._seen['torque'], torque = ros.torque.newer(self._seen['torque'])
             if torque is not None:
                 self._draw_torque(torque)
+            self._seen['trajectory'], trajectory = ros.trajectories.newer(
+                self._seen['trajectory'])
+            if trajectory is not None:
+                self._draw_trajectory(trajectory)
+            self._seen['move'], report = ros.move_reports.newer(self._seen['move'])
+            if report is not None:
+                self._draw_move(report)
+            if self._path is not None and self._latest_stamp is not None and \
+                    self._latest_stamp >= self._path.end:
+                self._hide_path()
             self._seen['description'], text = ros.description.newer(self._seen['description'])
             if text is not None:
                 self._description_note = '' if text == self.urdf else (
@@ -274,6 +315,7 @@ class ViewApp:
             return
         self._joint_problem = ''
         self._latest_q = q
+        self._latest_stamp = stamp_seconds(message.header.stamp)
         self._pose_arm(self.live, q)
         if not self._sliders_synced:
             self._sync_sliders()
@@ -296,7 +338,7 @@ class ViewApp:
 
     def _draw_answer(self, answer: IKAnswer) -> None:
         with self._lock:
-            if answer.code not in ('NO_SERVICE',):
+            if not answer.waiting:
                 self._ik_times = (self._ik_times + [answer.seconds])[-IK_TIMES_KEPT:]
             current = answer.request.serial == self._serial
             if current:
@@ -310,7 +352,14 @@ class ViewApp:
             joints = ', '.join(f'{v:+.3f}' for v in answer.positions)
             self.ik_status.content = (f'**reachable** {_point(answer.request.target)}: '
                                       f'q = ({joints}) rad')
-            self.move.disabled = False
+            self._enable_move()
+        elif answer.waiting:
+            self.ghost['/'].visible = False
+            self.target_label.text = f'waiting for {SOLVE_IK_SERVICE}'
+            self.target_label.visible = True
+            self.ik_status.content = (f'IK: **waiting** for {SOLVE_IK_SERVICE} '
+                                      f'{_point(answer.request.target)}: {answer.message}')
+            self.move.disabled = True
         else:
             self.ghost['/'].visible = False
             self.target_label.text = answer.reason()
@@ -318,6 +367,45 @@ class ViewApp:
             self.ik_status.content = (f'**not reachable** {_point(answer.request.target)}: '
                                       f'{answer.reason()}')
             self.move.disabled = True
+
+    def _enable_move(self) -> None:
+        """Enable Move when the target is reachable and move_to is there."""
+        with self._lock:
+            reachable = self._answer is not None and self._answer.ok
+        disabled = not (reachable and self.ros.move_ready)
+        if self.move.disabled != disabled:
+            self.move.disabled = disabled
+
+    def _draw_trajectory(self, message) -> None:
+        """Draw the tool's path of a trajectory sent to the controller, from where the arm is."""
+        q_now = None if self._latest_q is None else select_positions(
+            self.scene.joint_names, self._latest_q, self.arm.joint_names)
+        now = self._latest_stamp if self._latest_stamp is not None else 0.0
+        try:
+            path = planned_path(
+                self.arm, message.joint_names, stamp_seconds(message.header.stamp),
+                [stamp_seconds(p.time_from_start) for p in message.points],
+                [p.positions for p in message.points], q_now, now)
+        except PathError as error:
+            self._path_note = f'{TRAJECTORY_TOPIC} not drawn: {error}'
+            self.path_status.content = self._path_note
+            self._hide_path()
+            return
+        self._path, self._path_note = path, ''
+        self.path.points = path.segments().astype(np.float32)
+        self.path.visible = True
+        self.path_status.content = path.describe(now)
+
+    def _hide_path(self) -> None:
+        if self._path is not None:
+            self.path_status.content = self._path.describe(self._path.end)
+        self._path = None
+        self.path.visible = False
+
+    def _draw_move(self, report: MoveReport) -> None:
+        self.move_status.content = report.describe()
+        if report.phase == 'ended':
+            self._sliders_synced = False         # to the arm where it stopped, at rest
 
     def _scene_order(self, positions: Sequence[float]) -> np.ndarray:
         """Arm-order joint values [rad] in the scene's joint order."""
@@ -363,7 +451,15 @@ class ViewApp:
         ik = self.ik_median_ms()
         lines = [ros.joint_freshness.describe(now), ros.pose_freshness.describe(now),
                  f'display: {self.ticker.fps:.1f} fps from new joint states',
-                 'IK: ' + (f'{ik:.2f} ms per call (median)' if ik is not None else 'no call yet')]
+                 'IK: ' + (f'{ik:.2f} ms per call (median)' if ik is not None else 'no call yet'),
+                 _readiness(SOLVE_IK_SERVICE, ros.ik_ready, 'ik_node'),
+                 _readiness(MOVE_TO_ACTION, ros.move_ready, 'motion_node')]
+        ready = (ros.ik_ready, ros.move_ready)
+        if ready != self._ready_drawn:
+            self._ready_drawn = ready
+            self._enable_move()
+        if self._path is not None and self._latest_stamp is not None:
+            self.path_status.content = self._path.describe(self._latest_stamp)
         if self._joint_problem:
             lines.append(self._joint_problem)
         text = '  \n'.join(lines) + self._description_note
@@ -387,6 +483,8 @@ class ViewApp:
         # gizmo back.
         self.x.value, self.y.value, self.z.value = round(x, 4), round(y, 4), round(z, 4)
         self._request_ik()
+        if event.phase == 'end' and self.on_release.value:
+            self._send_move()
 
     def _on_target_field(self, event) -> None:
         if event.client is None:
@@ -414,18 +512,28 @@ class ViewApp:
         with self._lock:
             answer = self._answer
         if answer is None or not answer.ok:
-            self.ik_status.content = ('**nothing moved**: ' + (answer.reason() if answer else
-                                      'no solution for this target yet'))
+            self.move_status.content = ('**nothing moved**: ' + (answer.reason() if answer else
+                                        'no solution for this target yet'))
             return
-        kind = 'trajectory' if self.move_kind.value == MOVE_KINDS[1] else 'position'
-        self.ros.command(answer.positions, kind)
-        self._set_sliders(answer.positions)
-        self.ik_status.content = f'**moving** ({self.move_kind.value})'
+        self._send_move()
+
+    def _send_move(self) -> None:
+        """Send the target as a move_to goal (motion_node plans it and says why not)."""
+        values = (self.x.value, self.y.value, self.z.value, self.pitch.value, self.roll.value,
+                  self.velocity_scaling.value)
+        if not all(math.isfinite(float(v)) for v in values):
+            self.move_status.content = '**nothing moved**: the target must be finite numbers'
+            return
+        x, y, z, pitch, roll, scaling = (float(v) for v in values)
+        scaling = min(1.0, max(VELOCITY_SCALING_MIN, scaling))
+        with self._lock:
+            serial = self._serial
+        self.ros.move_to(MoveRequest((x, y, z), pitch, roll, self.motion.value, scaling, serial))
 
     def _on_joint_slider(self, event) -> None:
         if event.client is None:
             return                      # set by the page itself, not by a user
-        self.ros.command([float(s.value) for s in self.sliders], 'position')
+        self.ros.command([float(s.value) for s in self.sliders])
 
     def _sync_sliders(self) -> None:
         if self._latest_q is None:
@@ -437,6 +545,11 @@ class ViewApp:
     def _set_sliders(self, positions: Sequence[float]) -> None:
         for slider, value in zip(self.sliders, positions):
             slider.value = round(float(value), 2)
+
+
+def _readiness(name: str, ready: bool, node: str) -> str:
+    """Say whether a service or action is there, and what to start when not."""
+    return f'{name}: ready' if ready else f'{name}: **waiting** for it (is {node} running?)'
 
 
 def _point(values: Sequence[float]) -> str:

@@ -10,6 +10,17 @@ whole workspace; :func:`project` maps points in the root frame to page pixels as
 sees them (three.js' perspective camera: vertical field of view, y up on the screen), which is
 how the browser tests know where the arm must appear.
 
+:func:`planned_path` is the tool's path of a joint trajectory, which the page draws: what
+motion_node publishes on ``joint_trajectory_controller/joint_trajectory`` (or anyone else: the
+CLI, a hand-built trajectory) is the motion the arm is about to make. Its path is the forward
+kinematics of the points, from the measured joints when it arrived, as a
+joint_trajectory_controller starts from where the arm is. Where consecutive points are far
+apart (a one-point trajectory, a sparse hand-built one) it is filled in by joint-space
+interpolation, so that no joint steps more than ``PATH_STEP_RAD`` between drawn points (the
+controller interpolates in joint space too, so the tool's path between them is a curve).
+Its times are on the clock of the joint states (a stamp of zero: "start now", at the latest
+joint state's time); its joint vectors in the arm's order.
+
 Poses are (4, 4) homogeneous matrices ``T_root_link``; positions [m]; angles [rad].
 """
 
@@ -20,6 +31,9 @@ import math
 from typing import Optional, Sequence
 import xml.etree.ElementTree as ElementTree
 
+from arm_kinematics.core.config import ArmConfig
+from arm_kinematics.core.joint_state import JointStateError, select_positions
+from arm_kinematics.core.kinematics import fk_base_to_tool_batch
 import numpy as np
 
 # Joint types that move, and how.
@@ -271,3 +285,102 @@ def project(camera: Camera, points: np.ndarray, width: float,
         ndc_y = y / (depth * half_height)
     pixels = np.stack(((ndc_x + 1.0) * 0.5 * width, (1.0 - ndc_y) * 0.5 * height), axis=1)
     return pixels, depth
+
+
+# --- the planned path -------------------------------------------------------------------------
+
+# The largest joint step [rad] between two drawn points of a path (filled in where wider).
+PATH_STEP_RAD = 0.01
+# At most this many drawn points per path (a longer one is thinned evenly) [points].
+PATH_POINTS_MAX = 2000
+
+
+class PathError(ValueError):
+    """A trajectory whose path cannot be drawn; the message names the problem."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedPath:
+    """
+    A trajectory's tool path: ``points`` (N, 3) [m], from ``start`` to ``end`` [s].
+
+    ``start`` and ``end`` are on the joint states' clock; ``length`` is the path's [m].
+    """
+
+    points: np.ndarray
+    start: float
+    end: float
+
+    @property
+    def length(self) -> float:
+        """Return the length of the tool's path [m]."""
+        return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum())
+
+    def segments(self) -> np.ndarray:
+        """Return the path as (N - 1, 2, 3) line segments [m] (one of zero length if N is 1)."""
+        points = self.points if len(self.points) > 1 else np.repeat(self.points, 2, axis=0)
+        return np.stack((points[:-1], points[1:]), axis=1)
+
+    def progress(self, now: float) -> float:
+        """Return the share of the trajectory's time done at ``now`` [s], 0..1."""
+        if self.end <= self.start:
+            return 1.0 if now >= self.end else 0.0
+        return min(1.0, max(0.0, (now - self.start) / (self.end - self.start)))
+
+    def describe(self, now: float) -> str:
+        """One line for the page: planned (starting in how long), moving (how far) or done."""
+        what = f'{self.length:.3f} m in {self.end - self.start:.2f} s'
+        if now < self.start:
+            return f'planned path: {what}, starts in {self.start - now:.2f} s'
+        if now < self.end:
+            return f'planned path: {what}, {self.progress(now):.0%} done'
+        return f'planned path: {what}, done'
+
+
+def planned_path(arm: ArmConfig, joint_names: Sequence[str], stamp: float,
+                 times: Sequence[float], positions: Sequence[Sequence[float]],
+                 q_now: Optional[Sequence[float]], now: float) -> PlannedPath:
+    """
+    Return the tool path of a trajectory that came when the arm was at ``q_now`` at ``now``.
+
+    ``q_now`` None (no joint state yet): the path starts at the first point.
+
+    ``joint_names`` name the columns of ``positions`` (one row per point, any joint order;
+    joints of other arms are ignored), ``times`` (N,) are the points' time_from_start [s],
+    ``stamp`` the trajectory's start [s] (0: ``now``). PathError names what is wrong: no
+    points, a missing joint, rows of the wrong length, numbers that are not finite, times that
+    go back.
+    """
+    if not len(positions):
+        raise PathError('the trajectory has no points')
+    if len(times) != len(positions):
+        raise PathError(f'{len(times)} times for {len(positions)} points')
+    rows = []
+    for index, row in enumerate(positions):
+        try:
+            rows.append(select_positions(joint_names, row, arm.joint_names))
+        except JointStateError as error:
+            raise PathError(f'point {index}: {error}') from None
+    q = np.vstack(([] if q_now is None else [np.asarray(q_now, float)]) + rows)
+    t = np.asarray(times, float)
+    if not (np.isfinite(q).all() and np.isfinite(t).all() and math.isfinite(stamp)):
+        raise PathError('its positions and times must be finite numbers')
+    if (np.diff(t) < 0.0).any() or t[0] < 0.0:
+        raise PathError('its times from start must be >= 0 and must not go back')
+    start = now if stamp == 0.0 else float(stamp)
+    return PlannedPath(fk_base_to_tool_batch(_filled_in(q), arm)[:, :3, 3], start,
+                       start + float(t[-1]))
+
+
+def _filled_in(q: np.ndarray) -> np.ndarray:
+    """Joint rows (M, J) with rows between wide steps, at most PATH_STEP_RAD apart."""
+    steps = np.abs(np.diff(q, axis=0)).max(axis=1)
+    pieces = [q[:1]]
+    for row, (a, b) in enumerate(zip(q[:-1], q[1:])):
+        count = max(1, math.ceil(steps[row] / PATH_STEP_RAD))
+        fractions = np.arange(1, count + 1)[:, None] / count
+        pieces.append(a + fractions * (b - a))
+    filled = np.vstack(pieces)
+    if len(filled) > PATH_POINTS_MAX:
+        filled = filled[np.linspace(0, len(filled) - 1, PATH_POINTS_MAX).round().astype(int)]
+    return filled

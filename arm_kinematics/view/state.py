@@ -9,6 +9,10 @@ What the browser view keeps between its ROS thread and its drawing (plain Python
 * :class:`OneInFlight`: at most one request outstanding; while it is, only the newest request
   waits (dragging a target asks for many solutions, the last one matters).
 * :class:`IKRequest`, :class:`IKAnswer`: a target asked for and what ``solve_ik`` said.
+* :class:`MoveRequest`, :class:`MoveGate`, :class:`MoveReport`: a ``move_to`` goal, the
+  client's one-goal-at-a-time rule (motion_node rejects a second goal while one is active, so
+  a new target cancels the running goal and is sent once that one has ended; only the newest
+  waits), and what the page says of the goal.
 
 Times are seconds on a monotonic clock.
 """
@@ -16,6 +20,7 @@ Times are seconds on a monotonic clock.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 from typing import Any, Generic, Optional, TypeVar
 
@@ -205,14 +210,18 @@ class IKRequest:
     serial: int = 0
 
 
+# IKAnswer's code while solve_ik is not there: the request waits and is sent when it appears.
+WAITING = 'WAITING'
+
+
 @dataclasses.dataclass(frozen=True)
 class IKAnswer:
     """
     What ``solve_ik`` answered for ``request``.
 
     ``positions`` in the arm's joint order [rad] when ``ok``; else ``code`` (the error code's
-    name, or NO_SERVICE / TIMEOUT when no answer came) and ``message`` say why. ``seconds`` is
-    the call's round trip [s].
+    name, TIMEOUT or CALL_FAILED when no answer came, WAITING while the service is not there)
+    and ``message`` say why. ``seconds`` is the call's round trip [s].
     """
 
     request: IKRequest
@@ -221,6 +230,11 @@ class IKAnswer:
     message: str
     positions: Optional[tuple[float, ...]]
     seconds: float
+
+    @property
+    def waiting(self) -> bool:
+        """Return True for no answer yet: the service is not there, the request waits."""
+        return self.code == WAITING
 
     def reason(self) -> str:
         """Return the sentence the page shows for a failure ('' on success)."""
@@ -262,3 +276,140 @@ def torque_series(message: Any) -> Optional[tuple[np.ndarray, dict]]:
     measured = np.asarray(message.measured, dtype=float).reshape(len(times), len(joints))
     predicted = np.asarray(message.predicted, dtype=float).reshape(len(times), len(joints))
     return times, {joint: (measured[:, j], predicted[:, j]) for j, joint in enumerate(joints)}
+
+
+# The move_to goal's motion constants, by their names in MoveTo.action.
+MOTIONS = ('PTP', 'LIN')
+
+
+@dataclasses.dataclass(frozen=True)
+class MoveRequest:
+    """
+    A ``move_to`` goal: tool position [m] in the base frame, pitch and roll [rad].
+
+    ``motion`` is one of :data:`MOTIONS`; ``velocity_scaling`` in (0, 1].
+    """
+
+    target: tuple[float, float, float]
+    pitch: float
+    roll: float
+    motion: str = MOTIONS[0]
+    velocity_scaling: float = 1.0
+    serial: int = 0
+
+
+class MoveGate:
+    """
+    One ``move_to`` goal at a time, the newest target replacing the running one; thread-safe.
+
+    The server rejects a goal while another is active, so a new request cancels the active
+    goal (the arm stops along its path) and waits until that goal has ended; requests that
+    come meanwhile replace the waiting one. Each method returns what to do now: ``('send',
+    request)``, ``('cancel', None)`` or None (nothing).
+
+    * :meth:`offer`: a new request.
+    * :meth:`stop`: cancel the active goal and drop the waiting request.
+    * :meth:`accepted`, :meth:`rejected`: the server's answer to the goal sent.
+    * :meth:`ended`: the goal's result came (or the goal was given up).
+    """
+
+    IDLE, SENDING, ACTIVE, CANCELLING = 'idle', 'sending', 'active', 'cancelling'
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.state = self.IDLE
+        self.waiting: Optional[MoveRequest] = None
+        self._cancel_wanted = False          # asked while the goal's answer was pending
+
+    def offer(self, request: MoveRequest) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        """Send ``request`` now if no goal is out, else cancel that goal and let it wait."""
+        with self._lock:
+            if self.state == self.IDLE:
+                self.state = self.SENDING
+                return ('send', request)
+            self.waiting = request
+            return self._cancel()
+
+    def stop(self) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        """Cancel the goal out (if any); nothing waits any more."""
+        with self._lock:
+            self.waiting = None
+            return None if self.state == self.IDLE else self._cancel()
+
+    def accepted(self) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        """Note the goal accepted: cancel it at once if it was replaced or stopped meanwhile."""
+        with self._lock:
+            self.state = self.ACTIVE
+            if self._cancel_wanted:
+                self._cancel_wanted = False
+                return self._cancel()
+            return None
+
+    def rejected(self) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        """Note the goal refused, another client's being active: send the waiting request."""
+        return self.ended()
+
+    def ended(self) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        """Note the goal ended: return the waiting request to send (now out), or None."""
+        with self._lock:
+            self._cancel_wanted = False
+            request, self.waiting = self.waiting, None
+            self.state = self.IDLE if request is None else self.SENDING
+            return None if request is None else ('send', request)
+
+    def _cancel(self) -> Optional[tuple[str, Optional[MoveRequest]]]:
+        if self.state == self.SENDING:           # no handle yet: cancel once accepted
+            self._cancel_wanted = True
+            return None
+        if self.state == self.ACTIVE:
+            self.state = self.CANCELLING
+            return ('cancel', None)
+        return None                              # cancelling already
+
+
+@dataclasses.dataclass(frozen=True)
+class MoveReport:
+    """
+    What the page says of a ``move_to`` goal: ``phase`` and, when it has ended, its outcome.
+
+    ``phase``: 'unavailable' (no server: nothing sent), 'sent', 'moving', 'cancelling',
+    'replaced' (cancelled for a newer target, which is sent next), 'ended' or 'rejected'.
+    ``code`` is the result's error-code name, ``message`` its reason; ``progress`` (0..1) and
+    ``tracking_error`` [m] come from the feedback, ``position_error`` [m] and ``duration`` [s]
+    from the result.
+    """
+
+    request: Optional[MoveRequest]
+    phase: str
+    success: bool = False
+    code: str = ''
+    message: str = ''
+    progress: float = 0.0
+    tracking_error: float = 0.0
+    position_error: float = math.nan
+    duration: float = math.nan
+
+    def describe(self) -> str:
+        """Return the sentence the page shows (markdown)."""
+        where = '' if self.request is None else (
+            f' {self.request.motion} to ' + ', '.join(
+                f'{v:.3f}' for v in self.request.target).join('()') + ' m')
+        if self.phase == 'unavailable':
+            return (f'move_to:{where}: **nothing moved**: the action server is not there: is '
+                    'motion_node running?')
+        if self.phase == 'sent':
+            return f'move_to:{where}: sent'
+        if self.phase == 'moving':
+            return (f'move_to:{where}: **moving**, {self.progress:.0%}, tracking error '
+                    f'{self.tracking_error * 1e3:.2f} mm')
+        if self.phase == 'cancelling':
+            return f'move_to:{where}: **stopping** along the path'
+        if self.phase == 'replaced':
+            return f'move_to:{where}: stopping along the path for the newer target'
+        if self.phase == 'rejected':
+            return (f'move_to:{where}: **rejected**: motion_node runs one goal at a time and '
+                    'another one is active')
+        if self.success:
+            return (f'move_to:{where}: **reached**, position error '
+                    f'{self.position_error * 1e3:.2f} mm after {self.duration:.2f} s')
+        return f'move_to:{where}: **not reached**: {self.code}: {self.message}'
