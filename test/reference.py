@@ -73,13 +73,17 @@ def excitation_log(excitation: FourierExcitation, dynamics: Optional[ArmDynamics
 def rigid_body_log(excitation: FourierExcitation, inertials, arm: Optional[ArmConfig] = None,
                    *, rate: float = 1000.0, seconds: float = 60.0,
                    position_noise: float = 0.0, effort_noise: float = 0.0,
-                   velocity: bool = False, seed: int = 0) -> tuple[JointLog, np.ndarray]:
+                   velocity: bool = False, velocity_noise: float = 0.0,
+                   coulomb_velocity: float = 0.0, seed: int = 0) -> tuple[JointLog, np.ndarray]:
     """
     Return the rigid arm's exact response to the excitation as a log, and its true torque.
 
     Samples at ``rate`` [Hz] for ``seconds`` from t = 0: q, qd, qdd analytic, the torque by
-    Pinocchio's RNEA of ``inertials`` (an ArmInertials) plus B qd + Fc sign(qd); then seeded
-    white noise on q [rad] and the torque [N m]. Returns (log, noiseless torque (N, J)).
+    Pinocchio's RNEA of ``inertials`` (an ArmInertials) plus B qd + Fc sign(qd), or Fc
+    tanh(qd / coulomb_velocity) when that is > 0 [rad/s] (friction that reverses gradually);
+    then seeded white noise on q [rad] and the torque [N m]. velocity=True logs qd too, with
+    N(0, velocity_noise^2) [rad/s] on it (drawn after the others: the same seed gives the same
+    q and torque). Returns (log, noiseless torque (N, J)).
     """
     arm = arm or default_config()
     times = np.arange(int(round(seconds * rate))) / rate
@@ -87,11 +91,14 @@ def rigid_body_log(excitation: FourierExcitation, inertials, arm: Optional[ArmCo
     body = RigidBodyArm(arm, inertials)
     tau = np.array([body.inverse_dynamics(*state) for state in zip(q, qd, qdd)])
     tau += body.friction(qd)
+    if coulomb_velocity > 0.0:
+        coulomb = np.array(inertials.friction)
+        tau += coulomb * (np.tanh(qd / coulomb_velocity) - np.sign(qd))
     rng = np.random.default_rng(seed)
     noisy_q = q + position_noise * rng.standard_normal(q.shape)
     noisy_tau = tau + effort_noise * rng.standard_normal(tau.shape)
-    return JointLog(times, tuple(arm.joint_names), noisy_q, qd if velocity else None,
-                    noisy_tau), tau
+    measured = qd + velocity_noise * rng.standard_normal(qd.shape) if velocity else None
+    return JointLog(times, tuple(arm.joint_names), noisy_q, measured, noisy_tau), tau
 
 
 def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> ArmInertials:

@@ -27,9 +27,16 @@ CARRYING = 0.05               # [N m] RMS
 
 
 def exact_log(excitation, inertials=TRUE, *, rate=RATE, seconds=SECONDS, position_noise=0.0,
-              effort_noise=0.0, seed=0, velocity=False):
-    """Return (log, true torque, true velocity) of the arm's exact response, then noise."""
+              effort_noise=0.0, seed=0, velocity=False, velocity_noise=0.0,
+              coulomb_velocity=0.0):
+    """
+    Return (log, true torque, true velocity) of the arm's exact response, then noise.
+
+    velocity=True logs the velocity, with velocity_noise [rad/s]; coulomb_velocity > 0: the
+    Coulomb friction is Fc tanh(qd / coulomb_velocity) (:func:`reference.rigid_body_log`).
+    """
     log, tau = rigid_body_log(excitation, inertials, ARM, rate=rate, seconds=seconds,
                               position_noise=position_noise, effort_noise=effort_noise,
-                              velocity=velocity, seed=seed)
+                              velocity=velocity, velocity_noise=velocity_noise,
+                              coulomb_velocity=coulomb_velocity, seed=seed)
     return log, tau, excitation.evaluate(log.times)[1]

@@ -138,6 +138,41 @@ def test_an_unseen_motion_is_predicted_within_half_a_percent(motions):
     assert per_joint.joints    # fitted; its error is test_the_per_joint_model_warns's
 
 
+# A logged velocity as noisy as a real drive's (an encoder's difference): sign(qd_measured) flips
+# wherever a joint reverses slower than this [rad/s]; and the training log's length [s].
+VELOCITY_NOISE = 0.02
+REVERSAL_SECONDS = 32.0
+
+
+@pytest.mark.parametrize('coulomb_velocity', [0.0, 0.03], ids=['sharp', 'tanh'])
+def test_coulomb_friction_follows_the_fits_velocity_not_a_noisy_logged_one(
+        motions, coulomb_velocity):
+    """
+    Issue 18 item 6: friction predicted from the fit's own velocity meets the 0.5 % goal.
+
+    The log carries a velocity with VELOCITY_NOISE: were Coulomb's sign taken from it, almost
+    all the error would sit at reversals (4.5 / 1.5 / 1.3 % on the loaded joints). The fit and
+    the prediction take qd from the position, so the logged velocity changes nothing; an arm
+    whose friction reverses gradually (Fc tanh(qd / 0.03)) gets the tanh model it asks for,
+    a sharp one keeps the sign.
+    """
+    training, unseen = motions
+    noise = {'position_noise': POSITION_NOISE, 'effort_noise': EFFORT_NOISE, 'velocity': True,
+             'velocity_noise': VELOCITY_NOISE, 'coulomb_velocity': coulomb_velocity}
+    log, *_ = exact_log(training, seconds=REVERSAL_SECONDS, seed=41, **noise)
+    fit = rb.fit_rigid_body(log)
+    assert fit.settings['friction_velocity'] == coulomb_velocity
+    test_log, truth, velocity = exact_log(unseen, seconds=20.0, seed=42, **noise)
+    predicted = rb.predict_log(fit, test_log)
+    np.testing.assert_array_equal(
+        predicted, rb.predict_log(fit, dataclasses.replace(test_log, velocity=None)))
+    errors, rms = prediction_errors(predicted, truth, velocity)
+    print(f'\nnoisy logged velocity ({VELOCITY_NOISE} rad/s), Coulomb '
+          f'{"tanh(v / %g)" % coulomb_velocity if coulomb_velocity else "sign"}: unseen '
+          'RMSE / RMS ' + ', '.join(f'{n} {e:.3%}' for n, e in zip(NAMES, errors)))
+    assert np.all(errors[rms >= CARRYING] <= PREDICTION_GOAL), errors
+
+
 def test_a_log_without_every_joint_is_refused(motions):
     log, *_ = exact_log(motions[0], seconds=5.0)
     with pytest.raises(LogError, match='every joint'):

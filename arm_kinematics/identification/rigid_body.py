@@ -22,19 +22,20 @@ The equation is fitted at window centres every window / SG_OUTPUTS_PER_WINDOW sa
 segment between gaps (a step over HOLE_GAP_FACTOR median steps: jitter and holes of up to
 HOLE_SAMPLES missing samples do not cut, :mod:`~arm_kinematics.identification.timing`): q, qd
 and qdd are Savitzky-Golay estimates (order SG_ORDER over SG_WINDOW s) from the position, on
-the samples' true times where the steps are uneven,
-tau and sign(qd) (the log's velocity or the central difference) are smoothed by the same
-window's order-0 kernel, so every term sees one filter. The data choose the window (held-out
+the samples' true times where the steps are uneven, tau and sign(qd) are smoothed by the same
+window's order-0 kernel, so every term sees one filter. qd is the fit's own estimate
+everywhere, Coulomb's sign and prediction included (:func:`fit_velocity`): a logged velocity is
+not used, its noise would flip the sign at every reversal. The data choose the window (held-out
 prediction of the raw torque, :func:`choose_window`: a noisy 5 kHz drive moving fast needs a
-shorter one than the simulated arm) and the Coulomb model (a sharp sign, or tanh(v / v_s)
-where the friction reverses gradually, :func:`_friction_velocity`). Then weighted least
-squares, each joint's rows weighted by the inverse of its residual variance (two passes);
-optionally Huber (robust=True) on the raw torque samples: each clipped to the model's torque
-+- HUBER_K robust scales before the filter spreads it, and the fit repeated. The filtered
-residuals are correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S
-summed over the lags the window spans (exact support, nothing beyond). The normal equations are
-accumulated chunk by chunk: memory does not grow with the log. Units: rad, rad/s, rad/s^2,
-N m, s; frames as in the URDF (base_link, z up).
+shorter one than the simulated arm) and the Coulomb model (a sharp sign, or tanh(v / v_s) where
+the friction reverses gradually, :func:`_friction_velocity`). Then weighted least squares, each
+joint's rows weighted by the inverse of its residual variance (two passes); optionally Huber
+(robust=True) on the raw torque samples: each clipped to the model's torque +- HUBER_K robust
+scales before the filter spreads it, and the fit repeated. The filtered residuals are
+correlated over a window, so the covariance is the sandwich A^-1 S A^-1 with S summed over the
+lags the window spans (exact support, nothing beyond). The normal equations are accumulated
+chunk by chunk: memory does not grow with the log. Units: rad, rad/s, rad/s^2, N m, s; frames
+as in the URDF (base_link, z up).
 """
 
 from __future__ import annotations
@@ -49,10 +50,10 @@ from arm_kinematics.core.inertials import ArmInertials, link_name, nominal_inert
 from arm_kinematics.dynamics.rigid_body import build_model, GRAVITY_M_S2
 from arm_kinematics.identification.consistent import consistent_parameters, UNIT_SHARE
 from arm_kinematics.identification.filters import (
-    filter_decimate, filter_full, GAP_FACTOR, make_segment, MIN_DEGREES_OF_FREEDOM,
+    filter_decimate, GAP_FACTOR, make_segment, MIN_DEGREES_OF_FREEDOM,
     savgol_kernel, Segment, SG_ORDER, SG_WINDOW, split_segments)
 from arm_kinematics.identification.timing import (
-    centre_states, HOLE_GAP_FACTOR, is_uniform, log_states, states_on_samples)
+    centre_states, HOLE_GAP_FACTOR, is_uniform, log_states, segment_states)
 from arm_kinematics.identification.transmission import complete, Transmission
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
@@ -368,18 +369,32 @@ class _Chunk:
     known: np.ndarray
 
 
-def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Optional[np.ndarray],
+def fit_velocity(times: np.ndarray, position: np.ndarray, rows: slice, seg: Segment,
+                 order: int) -> np.ndarray:
+    """
+    Return the fit's own velocity (n, J) [rad/s] at the rows ``rows`` of segment ``seg``.
+
+    The Savitzky-Golay derivative of the position (the segment's window, on the true times
+    where the steps are uneven), taken over the rows with up to half a window of the segment
+    on either side, so that a chunk's estimates are the whole segment's: centred where the
+    window fits, one-sided only at the segment's ends. Coulomb friction's sign follows it, not a
+    logged velocity, whose noise flips the sign wherever a joint reverses.
+    """
+    lo = max(seg.rows.start, rows.start - seg.half)
+    hi = min(seg.rows.stop, rows.stop + seg.half)
+    velocity = segment_states(times[lo:hi], position[lo:hi], seg.half, order)[1]
+    return velocity[rows.start - lo:rows.stop - lo]
+
+
+def _states(position: np.ndarray, velocity: np.ndarray, effort: Optional[np.ndarray],
             seg: Segment, smoother: np.ndarray, regressor: Regressor):
     """
     Return the filtered states, signs, torque and known rows at the segment's window centres.
 
-    q, qd, qdd, S[signs], S[tau], known: each (n, J), signs (n, A + own), the regressor's
-    Coulomb columns.
+    ``velocity`` (n, J) is :func:`fit_velocity` at the rows, for the Coulomb signs. q, qd,
+    qdd, S[signs], S[tau], known: each (n, J), signs (n, A + own), the regressor's Coulomb
+    columns.
     """
-    if velocity is None:    # the SG velocity where it exists, the central difference at ends
-        velocity = np.gradient(position, seg.dt, axis=0)
-        velocity[seg.half:len(position) - seg.half] = np.column_stack(
-            [filter_full(np.ascontiguousarray(c), seg.first) for c in position.T])
     sign = regressor.signs(velocity)
     slow = regressor.slow(velocity).astype(float)
 
@@ -394,11 +409,9 @@ def _states(position: np.ndarray, velocity: Optional[np.ndarray], effort: Option
             None if effort is None else apply(effort, smoother), known)
 
 
-def _states_on_times(times: np.ndarray, position: np.ndarray, velocity: Optional[np.ndarray],
+def _states_on_times(times: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                      effort: np.ndarray, seg: Segment, order: int, regressor: Regressor):
     """:func:`_states` of an uneven stretch: the same windows (rows), on the true times."""
-    if velocity is None:
-        velocity = states_on_samples(times, position, seg.half, order)[1]
     slow = regressor.slow(velocity).astype(float)
     q, qd, qdd, (sign, tau) = centre_states(times, position, [regressor.signs(velocity), effort],
                                             seg.half, seg.step, order)
@@ -420,7 +433,7 @@ def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: 
         while start + width <= stop:
             end = min(stop, start + span + width - 1)
             rows = slice(start, end)
-            velocity = None if log.velocity is None else log.velocity[rows]
+            velocity = fit_velocity(log.times, log.position, rows, seg, order)
             if is_uniform(log.times[rows]):
                 q, qd, qdd, sign, tau, known = _states(
                     log.position[rows], velocity, log.effort[rows], seg, smoother, regressor)
@@ -744,7 +757,7 @@ def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
     their scale is each joint's MAD; samples without a prediction stay as they are. Also the
     number of samples clipped.
     """
-    q, qd, qdd = log_states(log.times, log.position, log.velocity, window, order, gap_factor)
+    q, qd, qdd = log_states(log.times, log.position, None, window, order, gap_factor)
     rows = np.all(np.isfinite(q), axis=1)
     predicted = regressor(q[rows], qd[rows], qdd[rows])[:, :, base.independent] @ theta
     residual = log.effort[rows] - predicted
@@ -820,7 +833,7 @@ def _predict_rows(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
                   log: JointLog, rows: np.ndarray, window: float, order: int,
                   gap_factor: float) -> np.ndarray:
     """Return predict_log's torque at the rows ``rows`` (indices) only, states of the log."""
-    q, qd, qdd = log_states(log.times, log.position, log.velocity, window, order, gap_factor)
+    q, qd, qdd = log_states(log.times, log.position, None, window, order, gap_factor)
     q, qd, qdd = q[rows], qd[rows], qdd[rows]
     out = np.full(q.shape, np.nan)
     good = np.all(np.isfinite(q), axis=1)
@@ -939,9 +952,10 @@ def predict_log(fit: RigidBodyFit, log: JointLog,
     Return the predicted joint torques (N, J) [N m] at every sample of the log, joint order.
 
     q, qd, qdd are the fit's Savitzky-Golay estimates on the log's true times, one-sided at a
-    segment's ends (:func:`~arm_kinematics.identification.timing.log_states`; qd the log's
-    velocity when it has one); NaN only in segments too short to differentiate. Coulomb
-    friction takes the sign of qd at the sample.
+    segment's ends (:func:`~arm_kinematics.identification.timing.log_states`), as the fit
+    took them: qd is the derivative of the position even when the log has a velocity (its
+    noise would flip Coulomb friction's sign at every reversal). NaN only in segments too short
+    to differentiate. Coulomb friction takes the sign (or the fit's tanh) of qd at the sample.
     """
     log = log.select(fit.joint_names)
     settings = fit.settings
@@ -988,21 +1002,21 @@ class LiveRigidBodyFit:
         self.samples = 0
         self._segment: Optional[Segment] = None
         self._smoother: Optional[np.ndarray] = None
-        self._pending: list[np.ndarray] = []       # [times, position, effort(, velocity)]
+        self._pending: list[np.ndarray] = []       # [times, position, effort]
 
     def add(self, times: np.ndarray, position: np.ndarray, effort: np.ndarray,
             velocity: Optional[np.ndarray] = None) -> None:
         """
-        Add samples: times [s] (n,), position [rad], effort [N m], velocity (n, J) or None.
+        Add samples: times [s] (n,), position [rad], effort [N m] (n, J).
 
+        ``velocity`` (n, J) is accepted and not used: as in the batch fit, qd and Coulomb
+        friction's sign are the Savitzky-Golay derivative of the position (:func:`fit_velocity`).
         A step over min(gap_factor, LIVE_GAP_FACTOR) median steps inside the batch or before it
         ends the segment there, and the samples after it start a new one: unlike the batch fit,
         the live one does not fill dropped samples, so one dropped message is a gap.
         """
         fields = [np.asarray(times, float), np.atleast_2d(np.asarray(position, float)),
                   np.atleast_2d(np.asarray(effort, float))]
-        if velocity is not None:
-            fields.append(np.atleast_2d(np.asarray(velocity, float)))
         self.samples += len(fields[0])
         steps = np.diff(fields[0])
         if len(steps) == 0:
@@ -1015,8 +1029,6 @@ class LiveRigidBodyFit:
 
     def _add_even(self, fields: list[np.ndarray]) -> None:
         """Add samples evenly spaced (no gap among them) to the pending ones, and consume."""
-        if self._pending and len(self._pending) != len(fields):
-            self._pending = []                     # the velocity came or went: start again
         if self._pending:
             last = self._pending[0][-1]
             if self._segment is not None and (
@@ -1041,7 +1053,7 @@ class LiveRigidBodyFit:
         if len(times) < width:
             return
         position, effort = self._pending[1], self._pending[2]
-        velocity = self._pending[3] if len(self._pending) > 3 else None
+        velocity = segment_states(times, position, seg.half, self.order)[1]
         q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother,
                                                self.regressor)
         y = self.regressor(q, qd, qdd, sign)[:, :, self.base.independent]

@@ -144,6 +144,35 @@ def centre_states(times: np.ndarray, position: np.ndarray, extra: list, half: in
     return q, qd, qdd, smoothed
 
 
+def segment_states(times: np.ndarray, position: np.ndarray, half: int,
+                   order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return q, qd, qdd (n, J) at every sample of one segment (no gap), window 2 half + 1.
+
+    On an even segment the interior is the classic kernel by FFT and the ends are one-sided;
+    otherwise every estimate is on the true times (:func:`states_on_samples`). NaN when the
+    segment has fewer than :func:`min_samples` samples.
+    """
+    from arm_kinematics.identification.filters import filter_full, savgol_kernel
+
+    position = np.asarray(position, float).reshape(len(times), -1)
+    size = 2 * half + 1
+    if not (is_uniform(times) and len(times) > 2 * size):
+        return states_on_samples(times, position, half, order)
+    dt = float(np.median(np.diff(times)))
+    ends = np.r_[0:half, len(times) - half:len(times)]
+    inner = slice(half, len(times) - half)
+    out = []
+    for part, d in zip(states_on_samples(times, position, half, order, which=ends), range(3)):
+        block = np.empty(part.shape)
+        block[ends] = part[ends]
+        weights = savgol_kernel(half, order, d, dt)
+        block[inner] = np.column_stack(
+            [filter_full(np.ascontiguousarray(c), weights) for c in position.T])
+        out.append(block)
+    return out[0], out[1], out[2]
+
+
 def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.ndarray],
                window: float, order: int, gap_factor: float = HOLE_GAP_FACTOR,
                min_half: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,11 +181,10 @@ def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.nd
 
     The log is cut where a step exceeds gap_factor median steps; each segment's window is
     ``window`` [s] at its median step (at least 2 max(min_half, order // 2 + 1) + 1 samples),
-    estimated on the true times (:func:`states_on_samples`); on an even segment the interior
-    is the classic kernel by FFT, the ends one-sided. qd is ``velocity`` when given. NaN only
-    in segments shorter than :func:`min_samples`.
+    estimated by :func:`segment_states`. qd is ``velocity`` when given. NaN only in segments
+    shorter than :func:`min_samples`.
     """
-    from arm_kinematics.identification.filters import filter_full, savgol_kernel, split_segments
+    from arm_kinematics.identification.filters import split_segments
 
     position = np.asarray(position, float)
     out = [np.full(position.shape, np.nan) for _ in range(3)]
@@ -166,21 +194,8 @@ def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.nd
             continue
         dt = float(np.median(np.diff(t)))
         half = max(int(round(window / dt / 2)), min_half, order // 2 + 1)
-        size = 2 * half + 1
-        if is_uniform(t) and len(t) > 2 * size:
-            ends = np.r_[0:half, len(t) - half:len(t)]
-            inner = slice(half, len(t) - half)
-            states = states_on_samples(t, position[rows], half, order, which=ends)
-            for values, part, d in zip(out, states, range(3)):
-                block = np.empty(part.shape)
-                block[ends] = part[ends]
-                weights = savgol_kernel(half, order, d, dt)
-                block[inner] = np.column_stack(
-                    [filter_full(np.ascontiguousarray(c), weights) for c in position[rows].T])
-                values[rows] = block
-        else:
-            for values, part in zip(out, states_on_samples(t, position[rows], half, order)):
-                values[rows] = part
+        for values, part in zip(out, segment_states(t, position[rows], half, order)):
+            values[rows] = part
         if velocity is not None:
             out[1][rows] = velocity[rows]
     return out[0], out[1], out[2]
