@@ -48,6 +48,7 @@ from trajectory_msgs.msg import JointTrajectory
 pytestmark = pytest.mark.ros
 
 ARM = default_config()
+TX40 = pathlib.Path(__file__).resolve().parent / 'data'    # a 6-joint arm's URDF and drives
 NAMES = list(ARM.joint_names)
 RUN_DEADLINE_S = 20 * DEADLINE_S      # a whole run of the experiments (about 45 s simulated)
 # The issue's noise: sigma_theta, and the velocity's and torque's.
@@ -324,6 +325,8 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
     ('experiment.speed_fraction', 1.5, 'experiment.speed_fraction out of range'),
     ('experiment.hold_offsets', [math.inf], 'experiment.hold_offsets must be'),
     ('window_samples', 10, 'read-only'),
+    ('transmission_path', '/some/drives.yaml', 'read-only'),
+    ('gap_factor', 0.5, 'gap_factor must be 0 (each fit its own) or finite and > 1'),
 ])
 def test_parameters_are_validated_with_reasons(ros, name, value, words):
     node = start_sysid(ros)
@@ -429,6 +432,14 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     ("model:='spline'", 'model must be one of per-joint, rigid-body'),
     ('urdf_path:=/no/such.urdf', 'urdf_path applies to model rigid-body only'),
     ('model:=rigid-body -p urdf_path:=/no/such.urdf', 'urdf_path: cannot read the URDF'),
+    ('transmission_path:=/no/such.yaml', 'transmission_path applies to model rigid-body only'),
+    ('model:=rigid-body -p transmission_path:=/no/such.yaml',
+     'transmission_path: cannot read the transmission /no/such.yaml'),
+    (f'model:=rigid-body -p transmission_path:={TX40 / "staubli_tx40_transmission.yaml"}',
+     'transmission_path: the transmission names joint(s) joint_1, joint_2'),   # not this arm's
+    (f'model:=rigid-body -p urdf_path:={TX40 / "tx40_mdh_modified.urdf"} -p '
+     'log_path:=package://arm_kinematics/msg_examples/mock_log',
+     'log_path: the rigid-body model needs every joint of the arm (joint_1'),
 ])
 def test_installed_node_refuses_a_bad_start(setting, words):
     node = Child.node('sysid_node', *[a for part in setting.split(' -p ') for a in ('-p', part)])

@@ -17,13 +17,20 @@ negative inertia, ...) is logged once as a warning, as it is in the message's wa
 ``log_path`` the node fits that log at start and publishes the result first; a log it cannot
 fit stops it (exit 1).
 
-With ``model`` rigid-body (read-only; ``urdf_path`` for a URDF's kinematics) the live fit is
-the whole arm's instead: every new sample goes into the rigid-body normal equations
+With ``model`` rigid-body (read-only) the live fit is the whole arm's instead: every new sample
+goes into the rigid-body normal equations
 (:class:`~arm_kinematics.identification.rigid_body.LiveRigidBodyFit`, memory bounded), solved
 every ``publish_period`` s in the worker and published on ``sysid/rigid_body_estimates``
 (arm_kinematics_interfaces/RigidBodyEstimates, latched as the estimates). After each fit
 ``sysid/torque`` (TorqueComparison) carries the measured beside the predicted torque, at most
-TORQUE_POINTS samples, for plots.
+TORQUE_POINTS samples, for plots. ``urdf_path``: that URDF's kinematics and joints (any arm:
+the joint states are read by its joint names; the experiments, which drive the arm of the arm
+parameters, are then refused unless its joints are those). ``transmission_path``: how
+actuators drive the joints (``sysid fit --transmission``'s YAML; the URDF's ros2_control
+transmissions are read too, the file winning where both describe a joint). With ``log_path``
+the live fit takes that fit's differentiator window and Coulomb model (both chosen from the
+data), else SG_WINDOW and a sharp sign. A file that cannot be read or used stops the node at
+start (exit 1, naming the parameter); both are read-only.
 
 A service and an action:
 
@@ -56,9 +63,12 @@ A service and an action:
   timer during a run.
 
 Every fit treats a step between joint states longer than ``gap_factor`` median steps as a gap
-(a dropped message makes two steps): nothing is differentiated across it. Parameters are
-declared with descriptors (``PARAMETERS``); run-time changes are validated and refused with a
-reason.
+(a dropped message makes two steps): nothing is differentiated across it. At 0, the default,
+each fit takes its own, as ``sysid fit`` does: per-joint filters.GAP_FACTOR after filling short
+runs of dropped samples, rigid-body timing.HOLE_GAP_FACTOR on the true stamps (the live
+rigid-body fit, which neither fills nor reads true stamps, cuts at every dropped message).
+Parameters are declared with descriptors (``PARAMETERS``); run-time changes are validated and
+refused with a reason.
 """
 
 from __future__ import annotations
@@ -79,7 +89,8 @@ from arm_kinematics.core.names import (
     POSITION_COMMAND_TOPIC, stamp_seconds, SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE,
     SYSID_PHASE_TOPIC, SYSID_RIGID_BODY_TOPIC, SYSID_RUN_ACTION, SYSID_TORQUE_TOPIC,
     TRAJECTORY_TOPIC)
-from arm_kinematics.identification import experiments as ex, rigid_body as rb
+from arm_kinematics.identification import experiments as ex, rigid_body as rb, transmission as tr
+from arm_kinematics.identification.filters import GAP_FACTOR
 from arm_kinematics.identification.models import DEFAULT_MODEL, MODELS
 from arm_kinematics.identification.per_joint import (
     DEFAULT_WINDOW_SAMPLES, fit_log, FitResult, implausible, INITIAL_WINDOW, METHODS,
@@ -87,6 +98,7 @@ from arm_kinematics.identification.per_joint import (
 from arm_kinematics.identification.per_joint_model import PerJointModel
 from arm_kinematics.identification.runner import (
     ClaimEffortJoints, EffortCommand, ExperimentRunner, Step, TrajectoryCommand)
+from arm_kinematics.identification.timing import HOLE_GAP_FACTOR
 from arm_kinematics.logs.joint_log import (
     DEFAULT_EFFORT_TOPIC, DEFAULT_TOPIC, JointLog, LogError, read_log)
 from arm_kinematics.ros.common import (
@@ -131,16 +143,22 @@ PARAMETERS = {
               f"{SYSID_ESTIMATES_TOPIC}) or 'rigid-body' (the whole arm's base parameters, summed "
               f'as the samples come, on {SYSID_RIGID_BODY_TOPIC}); rigid_body is rigid-body',
               True),
-    'urdf_path': ('', "rigid-body: this URDF's kinematics instead of the arm parameters' (an "
-                  'absolute path or package://<package>/<path>)', True),
+    'urdf_path': ('', "rigid-body: this URDF's kinematics and joints instead of the arm "
+                  "parameters' (an absolute path or package://<package>/<path>)", True),
+    'transmission_path': ('', 'rigid-body: how actuators drive the joints, a YAML file as sysid '
+                          "fit --transmission's (the URDF's ros2_control transmissions are read "
+                          'too; the file wins where both describe a joint): an absolute path or '
+                          'package://<package>/<path>', True),
     'min_samples': (1000, 'fewest samples in the window before it is fitted and published',
                     False),
     'publish_period': (1.0, 'wall seconds between fits of the window published on '
                        f'{SYSID_ESTIMATES_TOPIC}; 0: off', False),
     'effort_from_command': (False, f'take the torque from {EFFORT_COMMAND_TOPIC} '
                             'instead of JointState.effort (live and logs)', True),
-    'gap_factor': (1.5, 'a step between joint states over this many median steps is a gap, not '
-                   'differentiated across (a dropped message makes 2)', False),
+    'gap_factor': (0.0, 'a step between joint states over this many median steps is a gap, not '
+                   'differentiated across (a dropped message makes 2); 0: each fit its own, as '
+                   f'sysid fit (per-joint {GAP_FACTOR:g} after filling short drops, rigid-body '
+                   f'{HOLE_GAP_FACTOR:g} on the true stamps)', False),
     'coulomb': (False, 'also fit Coulomb friction (least squares)', False),
     'robust': (False, 'Huber weighting against outliers (least squares)', False),
     'log_path': ('', 'rosbag2 (mcap, sqlite3) or CSV log to fit at start and publish: an '
@@ -190,7 +208,7 @@ PARAMETERS = {
 HOUR_S = 3600.0
 LIMITS = {
     'window_samples': (1, 100_000_000), 'min_samples': (1, 100_000_000),
-    'publish_period': (0.0, HOUR_S), 'gap_factor': (1.0, 1000.0),
+    'publish_period': (0.0, HOUR_S), 'gap_factor': (0.0, 1000.0),
     'sample_timeout': (0.0, HOUR_S), 'experiment.hold_time': (0.0, HOUR_S),
     'experiment.settle_time': (0.0, HOUR_S), 'experiment.speed_fraction': (0.0, 1.0),
     'experiment.ramp_time': (0.0, HOUR_S), 'experiment.cruise_time': (0.0, HOUR_S),
@@ -210,6 +228,9 @@ class SysIdNode(Node):
         super().__init__(self.NODE_NAME, **node_options)
         self.arm = declare_arm_parameters(self)
         self.names = list(self.arm.joint_names)
+        self.kind = None
+        self.kinematics = None                  # rigid-body: the kinematics, joints and drives
+        self.transmission: Optional[tr.Transmission] = None
         p = {name: declare_parameter(self, name, default, text, read_only, LIMITS.get(name))
              for name, (default, text, read_only) in PARAMETERS.items()}
         self.values = dict(p)
@@ -236,13 +257,8 @@ class SysIdNode(Node):
             max_workers=SERVICE_WORKERS, thread_name_prefix='sysid_service')
         self.pending: Optional[concurrent.futures.Future] = None
         self.timer = None
-        self.kinematics = self.live = None
+        self.live: Optional[rb.LiveRigidBodyFit] = None
         self.live_batch: list[tuple] = []
-        self.kind = MODELS.get(p['model'])
-        if self.kind.whole_arm:     # the whole arm's normal equations, summed live
-            self.kinematics = self.kind.kinematics(
-                self.arm, resolve_path(p['urdf_path']) if p['urdf_path'] else None)
-            self.live = rb.LiveRigidBodyFit(self.kinematics, gap_factor=p['gap_factor'])
         self.estimates_publisher = self.create_publisher(DynamicsEstimates, SYSID_ESTIMATES_TOPIC,
                                                          ESTIMATES_QOS)
         self.rigid_publisher = self.create_publisher(RigidBodyEstimates, SYSID_RIGID_BODY_TOPIC,
@@ -275,8 +291,9 @@ class SysIdNode(Node):
         self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog, clock=steady_clock())
         self.add_on_set_parameters_callback(self.check_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
-        if p['log_path']:
-            self.publish_log_fit(p)
+        fitted = self.publish_log_fit(p) if p['log_path'] else None
+        if self.kind.whole_arm:     # the whole arm's normal equations, summed live
+            self.live = self.live_fit(fitted)
         self.reset_timer()
         self.get_logger().info(
             f'window of {p["window_samples"]} samples, torque from '
@@ -297,21 +314,45 @@ class SysIdNode(Node):
             kind = MODELS.get(p['model'])
         except ValueError as error:
             raise ConfigError(str(error)) from None
-        if p['urdf_path'] and not kind.whole_arm:
-            raise ConfigError('urdf_path applies to model '
-                              f'{" or ".join(k.name for k in MODELS if k.whole_arm)} only')
-        if p['urdf_path']:
-            try:
-                model = rb.urdf_model(resolve_path(p['urdf_path']))
-            except ValueError as error:
-                raise ConfigError(f'urdf_path: {error}') from None
-            missing = [n for n in model.names[1:] if n not in self.names]
-            if missing:
-                raise ConfigError(f'urdf_path: its joints {", ".join(missing)} are not the '
-                                  f'arm\'s ({", ".join(self.names)})')
+        for name in ('urdf_path', 'transmission_path'):
+            if p[name] and not kind.whole_arm:
+                raise ConfigError(f'{name} applies to model '
+                                  f'{" or ".join(k.name for k in MODELS if k.whole_arm)} only')
+        self.kind = kind
+        if kind.whole_arm:
+            self.load_kinematics(p)
         result = self.check_parameters([Parameter(name, value=p[name]) for name in p])
         if not result.successful:
             raise ConfigError(result.reason)
+
+    def load_kinematics(self, p: dict[str, Any]) -> None:
+        """
+        Read the whole-arm model's kinematics, joints and transmission (ConfigError naming them).
+
+        The URDF's joints become the node's: the joint states are read by those names.
+        """
+        urdf = resolve_path(p['urdf_path']) if p['urdf_path'] else None
+        try:
+            self.kinematics = self.kind.kinematics(self.arm, urdf)
+        except ValueError as error:
+            raise ConfigError(f'urdf_path: {error}') from None
+        self.names = list(self.kinematics.names[1:])
+        warnings: list[str] = []
+        path = resolve_path(p['transmission_path']) if p['transmission_path'] else None
+        try:
+            self.transmission = tr.load(path, urdf, warnings)
+            tr.complete(self.transmission, self.names)  # only the kinematics' joints
+        except tr.TransmissionError as error:
+            raise ConfigError(f'{"transmission_path" if path else "urdf_path"}: '
+                              f'{error}') from None
+        for warning in warnings:
+            self.get_logger().warning(f'transmission_path: {warning}')
+        if self.transmission is not None:
+            others = len(self.names) - len(self.transmission.joints)
+            self.get_logger().info(
+                f'transmission: {len(self.transmission.actuators)} actuators drive '
+                f'{", ".join(self.transmission.joints)}'
+                + (f', {others} other joint(s) 1:1' if others else ''))
 
     def check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Refuse non-finite or negative periods, bad counts and bad experiment settings."""
@@ -323,8 +364,9 @@ class SysIdNode(Node):
                 return _refuse(f'{name} must be finite and >= 0 s (0: off)')
             if name == 'sample_timeout' and not (math.isfinite(value) and value > 0.0):
                 return _refuse(f'{name} must be finite and > 0 s')
-            if name == 'gap_factor' and not (math.isfinite(value) and value > 1.0):
-                return _refuse(f'{name} must be finite and > 1')
+            if name == 'gap_factor' and not (math.isfinite(value)
+                                             and (value == 0.0 or value > 1.0)):
+                return _refuse(f'{name} must be 0 (each fit its own) or finite and > 1')
             if name == 'min_samples' and value < 1:
                 return _refuse(f'{name} must be >= 1')
             if name == 'experiment.initial_window' and not (math.isfinite(value)
@@ -410,12 +452,37 @@ class SysIdNode(Node):
     def fit_options(self, method: str, **least_squares: Any) -> dict[str, Any]:
         """Return fit_log's options for ``method`` from the parameters (LS ones overridable)."""
         if method == 'experiments':     # LS options asked for are passed on, to be refused
-            return {'gap_factor': self.values['gap_factor'],
+            return {**self.gap_options(),
                     'initial_window': self.values['experiment.initial_window'],
                     **{name: value for name, value in least_squares.items() if value}}
         options = {'coulomb': self.values['coulomb'], 'robust': self.values['robust']}
         options.update(least_squares)
-        return {'gap_factor': self.values['gap_factor'], **options}
+        return {**self.gap_options(), **options}
+
+    def gap_options(self) -> dict[str, float]:
+        """Return the fits' gap_factor: the parameter's, or none at 0 (each fit's own)."""
+        gap = self.values['gap_factor']
+        return {'gap_factor': gap} if gap > 0.0 else {}
+
+    def rigid_body_options(self, robust: bool) -> dict[str, Any]:
+        """Return the rigid-body fit's options: the gap, robust, the node's transmission."""
+        drives = {} if self.kinematics is None else {'transmission': self.transmission}
+        return {**self.gap_options(), 'robust': robust, **drives}
+
+    def live_fit(self, fitted: Optional[Any]) -> rb.LiveRigidBodyFit:
+        """
+        Return the live rigid-body fit: log_path's window and Coulomb model, else the defaults.
+
+        ``fitted``: log_path's RigidBodyFit, or None. The batch fit chooses both from the data
+        (a noisy, fast real arm needs a shorter window than SG_WINDOW, and a Coulomb friction
+        that reverses gradually); a stream cannot choose them before it is summed.
+        """
+        seeded = {} if fitted is None else {'window': fitted.settings['window']}
+        live = rb.LiveRigidBodyFit(self.kinematics, transmission=self.transmission,
+                                   **self.gap_options(), **seeded)
+        if fitted is not None:      # as fit_rigid_body sets its own regressor's
+            live.regressor.friction_velocity = fitted.settings['friction_velocity']
+        return live
 
     def on_timer(self) -> None:
         """Hand a copy of the window to the worker, unless a fit or a run goes on, or too few."""
@@ -496,23 +563,23 @@ class SysIdNode(Node):
             self.get_logger().warning(f'window fit: {found[key]}')
         self.implausible_logged = set(found)
 
-    def publish_log_fit(self, p: dict[str, Any]) -> None:
-        """Fit log_path at start and publish it; ConfigError if it cannot be fitted."""
+    def publish_log_fit(self, p: dict[str, Any]) -> Any:
+        """Fit log_path at start, publish and return the fit; ConfigError if it cannot be."""
         try:
             log = read_log(resolve_path(p['log_path']), **self.log_options(p['log_topic']))
             if self.kind.whole_arm:
-                rigid = self.kind.fit(log, self.kinematics, gap_factor=p['gap_factor'],
-                                      robust=p['robust'])
+                rigid = self.kind.fit(log, self.kinematics, **self.rigid_body_options(p['robust']))
                 self.rigid_publisher.publish(rigid_body_message(rigid, log.times[-1]))
                 self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted as a rigid '
                                        f'body, published on {SYSID_RIGID_BODY_TOPIC}')
-                return
+                return rigid
             result = fit_log(log, p['log_method'], **self.fit_options(p['log_method']))
         except (LogError, ValueError) as error:
             raise ConfigError(f'log_path: {error}') from None
         self.estimates_publisher.publish(estimates_message(result, log.times[-1]))
         self.get_logger().info(f'{p["log_path"]}: {len(log)} samples fitted by '
                                f'{result.method}, published on {SYSID_ESTIMATES_TOPIC}')
+        return result
 
     def log_options(self, topic: str) -> dict[str, Any]:
         """Return read_log's options for a bag: its topic, the torque source."""
@@ -568,7 +635,7 @@ class SysIdNode(Node):
                     log = self.window.log()
             if kind.whole_arm:
                 rigid = kind.fit(log, self.kinematics or kind.kinematics(self.arm),
-                                 gap_factor=self.values['gap_factor'], robust=request.robust)
+                                 **self.rigid_body_options(request.robust))
                 response.success = True
                 response.message = '; '.join(rigid.warnings + log.notes)
                 response.rigid_body = rigid_body_message(rigid, log.times[-1])
@@ -628,6 +695,10 @@ class SysIdNode(Node):
 
     def new_runner(self, request: RunExperiments.Goal) -> ExperimentRunner:
         """Return the runner of a goal; ValueError saying why it cannot run."""
+        if self.names != list(self.arm.joint_names):
+            raise ValueError(f'the experiments drive the arm of the arm parameters '
+                             f'({", ".join(self.arm.joint_names)}); urdf_path\'s joints are '
+                             f'{", ".join(self.names)}')
         try:
             settings = experiment_settings(self.values)
         except ValueError as error:
