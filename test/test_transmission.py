@@ -16,6 +16,7 @@ from arm_kinematics.identification import model_file, rigid_body as rb, transmis
 from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.logs.joint_log import JointLog, LogError, write_csv
 import numpy as np
+import pinocchio as pin
 import pytest
 from rigid_logs import ARM, NAMES, TRUE
 
@@ -283,12 +284,14 @@ def test_a_log_missing_an_actuated_joint_is_refused_naming_it(coupled, tmp_path,
     assert code == 2 and 'wrist_roll' in err, err
 
 
-def test_a_continuous_joint_is_refused_naming_it(tmp_path):
-    """Pinocchio's continuous joint is (cos, sin): refused by name, never a broadcast error."""
+def test_a_joint_of_several_degrees_of_freedom_is_refused_naming_it(tmp_path):
+    """A planar joint (nv 3): refused by name, never a broadcast error (continuous: fitted)."""
     path = tmp_path / 'c.urdf'
     path.write_text('<robot name="c"><link name="a"/><link name="b"><inertial><mass value="1"/>'
                     '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>'
-                    '</link><joint name="spin" type="continuous"><parent link="a"/>'
+                    '</link><joint name="slide" type="planar"><parent link="a"/>'
                     '<child link="b"/><axis xyz="0 0 1"/></joint></robot>')
-    with pytest.raises(ValueError, match='spin are continuous'):
+    with pytest.raises(ValueError, match='slide are not 1-DoF'):
         rb.urdf_model(path)
+    with pytest.raises(ValueError, match='slide are not 1-DoF'):
+        rb.Regressor(pin.buildModelFromUrdf(str(path)))

@@ -93,6 +93,16 @@ Z95 = 1.959963984540054
 # (a regressor condition of 1e6) the data do not yet determine every base parameter.
 EXCITATION_TOLERANCE = 1e-12
 SIGMA_FLOOR = 1e-9            # [N m]: a joint's residual scale is taken as at least this
+SCALE_QUANTILE = 0.99         # a joint without a velocity limit: this quantile of its speed
+# Pinocchio's continuous joints (cos, sin) and the revolute ones they become (revolute_model)
+_UNBOUNDED = {'JointModelRUBX': pin.JointModelRX, 'JointModelRUBY': pin.JointModelRY,
+              'JointModelRUBZ': pin.JointModelRZ}
+_REVOLUTE = ('JointModelRX', 'JointModelRY', 'JointModelRZ', 'JointModelRevoluteUnaligned')
+# A model's per-velocity vectors, copied as they are by revolute_model: Pinocchio 3's names,
+# then 4's (where 3's are aliases), each where the model has it
+_VELOCITY_VECTORS = ('effortLimit', 'velocityLimit', 'friction', 'armature', 'damping',
+                     'lowerEffortLimit', 'upperEffortLimit', 'lowerVelocityLimit',
+                     'upperVelocityLimit', 'lowerDryFrictionLimit', 'upperDryFrictionLimit')
 
 
 def arm_model(arm: Optional[ArmConfig] = None) -> pin.Model:
@@ -105,24 +115,92 @@ def urdf_model(path: str | pathlib.Path) -> pin.Model:
     """
     Return the Pinocchio model of a URDF file: a fixed-base chain of 1-DoF joints.
 
+    Continuous joints become revolute ones without position limits (:func:`revolute_model`).
     ValueError naming the problem when the file cannot be read or holds other joints.
     """
     try:
         model = pin.buildModelFromUrdf(str(path))
     except (OSError, ValueError, RuntimeError) as error:
         raise ValueError(f'cannot read the URDF {path}: {error}') from error
-    several = [model.names[i] for i in range(1, model.njoints) if model.joints[i].nv != 1]
-    if several or model.njoints < 2:
-        raise ValueError(f'the URDF {path} must be a chain of revolute or prismatic joints'
-                         + (f'; {", ".join(several)} are not 1-DoF' if several else ''))
-    # A continuous joint is (cos, sin) in Pinocchio (nq 2, nv 1): the logs hold one angle.
-    continuous = [model.names[i] for i in range(1, model.njoints) if model.joints[i].nq != 1]
-    if continuous:
-        raise ValueError(f'the URDF {path}: joint(s) {", ".join(continuous)} are continuous '
-                         '(no limits); the rigid-body model takes revolute or prismatic joints: '
-                         'give them type="revolute" and limits')
+    model = revolute_model(model, f'the URDF {path}')
     model.gravity = pin.Motion(np.array((0.0, 0.0, -GRAVITY_M_S2)), np.zeros(3))
     return model
+
+
+def revolute_model(model: pin.Model, where: str = 'the model') -> pin.Model:
+    """
+    Return the model with each continuous joint as a revolute one without position limits.
+
+    Pinocchio's continuous joint (URDF ``continuous``) is configured by (cos, sin): nq 2, nv 1,
+    while a log holds one angle. Its dynamics are the revolute joint's about the same axis, so
+    that is the joint here, limits -inf..inf (:func:`continuous_joints` finds them again; the
+    fits unwrap their logged angle). Placements, inertias, frames, limits, armature and
+    friction are kept; a model without continuous joints comes back as it is. ValueError
+    naming the joints when a joint is not 1-DoF (free-flyer, spherical, planar: ``where`` is
+    the message's subject) or there is none.
+    """
+    several = [model.names[i] for i in range(1, model.njoints) if model.joints[i].nv != 1]
+    if several or model.njoints < 2:
+        raise ValueError(f'{where} must be a chain of revolute, continuous or prismatic joints'
+                         + (f'; {", ".join(several)} are not 1-DoF' if several else ''))
+    if model.nq == model.nv:
+        return model
+    out = pin.Model()
+    out.name = model.name
+    lower, upper = [], []
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        kind = joint.shortname()
+        rows = slice(joint.idx_q, joint.idx_q + joint.nq)
+        if kind in _UNBOUNDED:
+            revolute = _UNBOUNDED[kind]()
+        elif kind == 'JointModelRevoluteUnboundedUnaligned':
+            data = joint.createData()       # the axis: the motion subspace's angular part
+            joint.calc(data, np.array([1.0, 0.0]))
+            revolute = pin.JointModelRevoluteUnaligned(np.array(data.S).reshape(-1)[3:])
+        elif joint.nq == 1:
+            revolute = None
+        else:
+            raise ValueError(f'{where}: joint {model.names[i]} ({kind}) is neither revolute, '
+                             'continuous nor prismatic')
+        index = out.addJoint(int(model.parents[i]), joint if revolute is None else revolute,
+                             model.jointPlacements[i], model.names[i])
+        out.appendBodyToJoint(index, model.inertias[i], pin.SE3.Identity())
+        lower.append(model.lowerPositionLimit[rows] if revolute is None else [-math.inf])
+        upper.append(model.upperPositionLimit[rows] if revolute is None else [math.inf])
+    for frame in model.frames[1:]:            # the same order: the same indices and parents
+        out.addFrame(pin.Frame(frame), False)
+    out.lowerPositionLimit = np.concatenate(lower)
+    out.upperPositionLimit = np.concatenate(upper)
+    for name in _VELOCITY_VECTORS:          # nv long: the same for both joints
+        if hasattr(model, name):
+            setattr(out, name, np.array(getattr(model, name)))
+    out.gravity = model.gravity
+    return out
+
+
+def continuous_joints(model: pin.Model) -> np.ndarray:
+    """Return whether each joint (J,) is revolute without position limits (continuous)."""
+    return np.array([model.joints[i].shortname() in _REVOLUTE
+                     and not np.isfinite(model.lowerPositionLimit[model.joints[i].idx_q])
+                     and not np.isfinite(model.upperPositionLimit[model.joints[i].idx_q])
+                     for i in range(1, model.njoints)], dtype=bool)
+
+
+def unwrap_angles(log: JointLog, model: pin.Model) -> JointLog:
+    """
+    Return the log with the continuous joints' angles unwrapped (joint order of the model).
+
+    A continuous joint's driver may wrap its angle to (-pi, pi]: a step of 2 pi there would be
+    a spike in every derivative. np.unwrap removes steps over pi between samples, which no
+    sampled motion takes; the other joints are as logged.
+    """
+    continuous = continuous_joints(model)
+    if not continuous.any():
+        return log
+    position = log.position.copy()
+    position[:, continuous] = np.unwrap(position[:, continuous], axis=0)
+    return dataclasses.replace(log, position=position)
 
 
 def link_names(model: pin.Model) -> tuple[str, ...]:
@@ -183,12 +261,14 @@ class Regressor:
     actuator does not drive the joint alone (there they are the actuator's); with ``bias``, a
     constant torque per joint. Without a transmission R = 1 and the actuators are the joints
     (today's ``<joint>.armature`` etc.); with one, ``<actuator>.armature`` etc., in the
-    actuator's own units (rotor inertia [kg m^2] at the motor).
+    actuator's own units (rotor inertia [kg m^2] at the motor). A model with continuous joints
+    is taken as :func:`revolute_model` gives it (:attr:`model`).
     """
 
     def __init__(self, model: pin.Model, transmission: Optional[Transmission] = None, *,
                  bias: bool = False, armature: bool = True,
                  friction_velocity: float = 0.0) -> None:
+        model = revolute_model(model)
         self.model = model
         self.data = model.createData()
         self.joint_names = tuple(model.names[1:])
@@ -624,7 +704,8 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     Fit the whole arm's base parameters to a log of every joint (module docstring).
 
     ``model``: the kinematics (:func:`arm_model` of the packaged arm by default, or
-    :func:`urdf_model`); its inertials are the prior of the consistent fit only. The log must
+    :func:`urdf_model`; continuous joints as :func:`revolute_model` makes them, their logged
+    angle unwrapped); its inertials are the prior of the consistent fit only. The log must
     hold every joint of the model, in any order (LogError naming them otherwise). Dropped
     samples are not filled: the differentiator works on the true times. consistent=True
     constrains every link to be physical (:mod:`~arm_kinematics.identification.consistent`).
@@ -648,7 +729,7 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
                   for n, column in zip(names, regressor.reduction.T) if n in missing]
         raise LogError(f'the rigid-body model needs every joint of the arm ({", ".join(names)}); '
                        f'the log has no {", ".join(driven)}')
-    log = log if log.joint_names == names else log.select(names)
+    log = unwrap_angles(log if log.joint_names == names else log.select(names), regressor.model)
     warnings: list[str] = []
     if window is None:
         window = choose_window(log, model, order=order, gap_factor=gap_factor,
@@ -705,7 +786,7 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
     condition = float(np.sqrt(np.linalg.cond(normal * np.outer(scale, scale))))
     standard = None
     if consistent:
-        standard = _consistent(regressor, base, theta, normal)
+        standard = _consistent(regressor, base, theta, normal, log)
         theta = base.project(standard)
     settings = {'window': window, 'order': order, 'gap_factor': gap_factor, 'robust': robust,
                 'segments': len(segments), **regressor.settings()}
@@ -717,12 +798,14 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
 
 
 def _consistent(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
-                normal: np.ndarray) -> np.ndarray:
+                normal: np.ndarray, log: JointLog) -> np.ndarray:
     """
     Return the consistent fit's standard parameters (:attr:`Regressor.names` order).
 
     The solver's layout is 13 J then the extras (own friction >= 0, biases free); without
-    armature its armature columns are zero (no torque), so the ridge holds them at 0.
+    armature its armature columns are zero (no torque), so the ridge holds them at 0. The
+    friction's scale is the joints' effort and velocity limits, or where the model has none
+    (a URDF's continuous joint without ``<limit>``) the log's largest torque and speed.
     """
     model, joints = regressor.model, len(regressor.joint_names)
     own, biases = 2 * len(regressor.own), joints if regressor.bias else 0
@@ -737,14 +820,28 @@ def _consistent(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
     if regressor.transmission is not None:       # the model's drives are joint side
         prior[10 * joints:] = 0.0
     prior = np.concatenate((prior, np.zeros(own + biases)))
-    effort = np.asarray(model.effortLimit, float)
-    velocity = np.asarray(model.velocityLimit, float)
+    effort, velocity = _drive_scales(model, log)
     share = UNIT_SHARE * effort
     units = np.concatenate((share[regressor.own] / velocity[regressor.own], share[regressor.own],
                             share if regressor.bias else np.zeros(0)))
     free = np.concatenate((np.zeros(own, bool), np.ones(biases, bool)))
     solved = consistent_parameters(matrix, theta, normal, prior, effort, velocity, units, free)
     return solved[layout]
+
+
+def _drive_scales(model: pin.Model, log: JointLog) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return each joint's effort [N m] and velocity [rad/s] scale (J,): its limits where finite.
+
+    Where a limit is missing (infinite or not positive) the log's largest |torque|, or its
+    speed's SCALE_QUANTILE quantile (a noisy sample's difference is no speed); 1 where the
+    log has nothing either.
+    """
+    limits = [np.asarray(model.effortLimit, float), np.asarray(model.velocityLimit, float)]
+    speed = np.abs(np.diff(log.position, axis=0)) / np.diff(log.times)[:, None]
+    logged = [np.max(np.abs(log.effort), axis=0), np.quantile(speed, SCALE_QUANTILE, axis=0)]
+    return tuple(np.where(np.isfinite(limit) & (limit > 0), limit,
+                          np.where(data > 0, data, 1.0)) for limit, data in zip(limits, logged))
 
 
 def _clip_outliers(log: JointLog, regressor: Regressor, base: BaseParameters,
@@ -956,13 +1053,14 @@ def predict_log(fit: RigidBodyFit, log: JointLog,
     took them: qd is the derivative of the position even when the log has a velocity (its
     noise would flip Coulomb friction's sign at every reversal). NaN only in segments too short
     to differentiate. Coulomb friction takes the sign (or the fit's tanh) of qd at the sample.
+    A continuous joint's angle is unwrapped first (:func:`unwrap_angles`).
     """
-    log = log.select(fit.joint_names)
     settings = fit.settings
     regressor = Regressor(model or arm_model(), fit.transmission,
                           bias=settings.get('bias', False),
                           armature=settings.get('armature', True),
                           friction_velocity=settings.get('friction_velocity', 0.0))
+    log = unwrap_angles(log.select(fit.joint_names), regressor.model)
     return _predict_rows(regressor, fit.base, fit.values, log, np.arange(len(log)),
                          settings['window'], settings['order'], settings['gap_factor'])
 
@@ -1003,6 +1101,8 @@ class LiveRigidBodyFit:
         self._segment: Optional[Segment] = None
         self._smoother: Optional[np.ndarray] = None
         self._pending: list[np.ndarray] = []       # [times, position, effort]
+        self._continuous = continuous_joints(self.regressor.model)
+        self._last: Optional[np.ndarray] = None    # the last sample's position, unwrapped
 
     def add(self, times: np.ndarray, position: np.ndarray, effort: np.ndarray,
             velocity: Optional[np.ndarray] = None) -> None:
@@ -1013,10 +1113,11 @@ class LiveRigidBodyFit:
         friction's sign are the Savitzky-Golay derivative of the position (:func:`fit_velocity`).
         A step over min(gap_factor, LIVE_GAP_FACTOR) median steps inside the batch or before it
         ends the segment there, and the samples after it start a new one: unlike the batch fit,
-        the live one does not fill dropped samples, so one dropped message is a gap.
+        the live one does not fill dropped samples, so one dropped message is a gap. A
+        continuous joint's angle is unwrapped (:func:`unwrap_angles`), from batch to batch.
         """
-        fields = [np.asarray(times, float), np.atleast_2d(np.asarray(position, float)),
-                  np.atleast_2d(np.asarray(effort, float))]
+        position = self._unwrap(np.atleast_2d(np.asarray(position, float)))
+        fields = [np.asarray(times, float), position, np.atleast_2d(np.asarray(effort, float))]
         self.samples += len(fields[0])
         steps = np.diff(fields[0])
         if len(steps) == 0:
@@ -1026,6 +1127,18 @@ class LiveRigidBodyFit:
         cuts = np.flatnonzero(steps > self._cut * dt) + 1
         for piece in np.split(np.arange(len(fields[0])), cuts):
             self._add_even([field[piece] for field in fields])
+
+    def _unwrap(self, position: np.ndarray) -> np.ndarray:
+        """Return the batch's positions with continuous joints unwrapped across batches too."""
+        if not self._continuous.any() or len(position) == 0:
+            return position
+        position = position.copy()
+        angles = position[:, self._continuous]
+        if self._last is not None:
+            angles = np.vstack((self._last[self._continuous], angles))
+        position[:, self._continuous] = np.unwrap(angles, axis=0)[len(angles) - len(position):]
+        self._last = position[-1]
+        return position
 
     def _add_even(self, fields: list[np.ndarray]) -> None:
         """Add samples evenly spaced (no gap among them) to the pending ones, and consume."""
