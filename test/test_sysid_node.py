@@ -9,6 +9,7 @@ probe node (RosSession.send_goal, call_action). The figures the experiments test
 (pytest -s) are the ones quoted in the sysid reports.
 """
 
+import dataclasses
 import math
 import pathlib
 import signal
@@ -314,6 +315,35 @@ def test_fit_service_fits_a_log_or_the_window_and_names_what_is_wrong(ros, tmp_p
     for joint in window.estimates.joints:
         assert math.isnan(joint.inertia) and math.isnan(joint.damping)
         assert any('inertia: not identifiable' in w for w in joint.warnings)
+
+
+def test_the_nodes_log_fits_cut_gaps_as_sysid_fit_does_unless_gap_factor_is_set(ros, tmp_path):
+    """
+    gap_factor 0 (the default): each fit's own gap, as ``sysid fit``; a set one cuts more.
+
+    A real log's timing: a few steps of 1.7 median steps (jitter beside a late message) and
+    two dropped samples. The per-joint fit fills the drop and differentiates across the late
+    steps, as fit_log does offline; at gap_factor 1.5 each late step is a gap.
+    """
+    log = excitation_log(fourier_excitation(seed=3), load_dynamics(), seconds=10.0,
+                         rate=1000.0)
+    times = log.times.copy()
+    times[[2000, 5000, 8000]] += 0.7e-3             # steps of 1.7 ms, then 0.3 ms
+    keep = np.ones(len(log), bool)
+    keep[[3000, 3001]] = False                      # a hole of 2 samples (3 ms)
+    log = dataclasses.replace(log, times=times).rows(keep)
+    write_bag(log, tmp_path / 'bag')
+    offline = fit_log(read_log(tmp_path / 'bag'))
+    node = start_sysid(ros)
+    client = ros.node.create_client(FitDynamics, SYSID_FIT_SERVICE)
+    response = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag')))
+    assert response.success and 'gap' not in response.message, response.message
+    np.testing.assert_array_equal(table(response.estimates),
+                                  [[fit.parameters[n].value for n in PARAMETER_NAMES[:4]]
+                                   for fit in offline.joints])
+    assert node.set_parameters([Parameter('gap_factor', value=1.5)])[0].successful
+    cut = ros.call(client, FitDynamics.Request(log_path=str(tmp_path / 'bag')))
+    assert cut.success and '3 gap(s) in the stream' in cut.message, cut.message
 
 
 @pytest.mark.parametrize('name, value, words', [
