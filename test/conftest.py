@@ -9,14 +9,14 @@ import pytest
 
 # The test modules that run alone, after the others (make test's second pytest): they measure
 # load or timing (test_load), stop processes (test_stop) or watch the host's network
-# (test_confinement, test_browser), so nothing else may run beside them. The demo and the
-# experiment runs of test_sysid_node stream joint states best effort into CPU-bound fits for
-# a minute or more: beside four workers on two cores they lost samples enough that a noiseless
-# least-squares fit came out 10-25 % off, so they run alone too. conftest marks them
-# ``serial``; make test runs ``--part parallel`` on pytest-xdist workers, then ``--part serial``
-# (an option, not -m, so that PYTEST_ARGS may select with -m as well).
+# (test_confinement, test_browser), so nothing else may run beside them. (The experiment runs
+# of test_sysid_node once ran alone too, 10-25 % off beside other workers: their trajectories
+# reached the mock after their first point was due, in sim time at x10, and joined in
+# progress. They now start a wall-time transit later, core.monitor.StreamPace.) conftest marks
+# them ``serial``; make test runs ``--part parallel`` on pytest-xdist workers, then ``--part
+# serial`` (an option, not -m, so that PYTEST_ARGS may select with -m as well).
 SERIAL_MODULES = frozenset({'test_load.py', 'test_stop.py', 'test_confinement.py',
-                            'test_browser.py', 'test_demo.py', 'test_sysid_node.py'})
+                            'test_browser.py'})
 # ROS domain ids of the tests: a block per pytest session, the session's own id first, then one
 # per xdist worker (gw0 takes base + 1, ...). Blocks are claimed with flock on a file in the
 # temporary directory (/tmp) held for the session, so concurrent runs on one machine never

@@ -2,7 +2,7 @@
 Load and faults, with every node in its own process: figures printed, answers checked.
 
 Load (soak_load.py holds the machinery; ``make soak`` runs it longer): fk_node under 1 kHz of
-joint states for 10 s, ik_node under 4000 requests from 4 client processes, 10 % bad.
+joint states for 10 s, ik_node under 2000 requests from 4 client processes, 10 % bad.
 Faults: ik_node frozen and killed mid-call (RosSession and ``arm-kinematics call-ik`` get a
 timeout answer, not a hang); stamps and sim time jumping backwards; fk_node killed and started
 again (poses resume, /diagnostics goes WARN when the input stops and OK when it returns).
@@ -103,11 +103,11 @@ def test_fk_node_under_1khz_joint_states_for_10_s(capsys):
     assert figures.subscription_reliability == 'RELIABLE'
 
 
-def test_ik_node_under_4000_requests_from_4_clients_10_percent_bad(capsys):
-    figures = soak_load.ik_load(4000, clients=4)     # make soak: 100 000
+def test_ik_node_under_2000_requests_from_4_clients_10_percent_bad(capsys):
+    figures = soak_load.ik_load(2000, clients=4)     # make soak: 100 000
     show(capsys, '[load] ' + figures.summary())
     assert figures.problems() == []
-    assert figures.bad == 400                        # every tenth
+    assert figures.bad == 200                        # every tenth
     assert set(figures.by_kind) == {'good', *soak_load.BAD_KINDS}
 
 

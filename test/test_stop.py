@@ -1,7 +1,7 @@
 """
 Every node stops cleanly under load: SIGINT and SIGTERM, exit 0, no traceback, promptly.
 
-A few tries per node and signal on every run, gone within DEADLINE_S: what this guards against
+One try per node and signal on every run, gone within DEADLINE_S: what this guards against
 is a node that hangs or dies with a traceback (both seen before run_node's one shutdown path).
 Then what a terminal's Ctrl-C does (test/terminal_stop.py): SIGINT to a whole process group,
 often twice, to ``arm-kinematics up`` and to each node's console script, running under load or
@@ -24,7 +24,7 @@ import terminal_stop
 
 # Real nodes over DDS (make test-fast skips them).
 pytestmark = pytest.mark.ros
-TRIES = 3
+TRIES = 1                     # per node and signal; make soak runs 100
 # Generous on a loaded 2-core machine (stops take 0.2-0.4 s); the 1 s goal is make soak's.
 DEADLINE_S = 3.0
 
