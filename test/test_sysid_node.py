@@ -57,10 +57,10 @@ NOISE = {'noise_position': 1e-4, 'noise_velocity': 1e-3, 'noise_effort': 1e-3}
 # Tolerances achieved at the mock's 100 Hz joint states. Relative for I and B, absolute for G
 # [N m]. Least squares: its error is the 100 Hz sampling of a 1 kHz simulation (noiseless) and
 # the noise. Experiments: G and B exact but for the noise; I carries the method's own bias.
-# The least-squares table of the live window: 0.1-1 % until this session, 0.1-3.4 % since on
-# an idle machine (up to 25 % beside four xdist workers), its cause not yet found (not the
-# best-effort losses alone: a reliable path did no better). Open in issue 20's closing note.
-LS_TOLERANCE = {'noiseless': (0.05, 5e-4), 'noisy': (0.05, 2e-3)}
+# The least-squares table: within 1 % on an idle machine, 1.4 % at most with three busy loops
+# beside it (it reached 3-25 % while the run's trajectories came late and joined in progress,
+# in sim time at x10; they now start a wall-time transit later: core.monitor.StreamPace).
+LS_TOLERANCE = {'noiseless': (0.02, 5e-4), 'noisy': (0.02, 2e-3)}
 EXPERIMENT_TOLERANCE = {'noiseless': (1e-3, 1e-6), 'noisy': (0.02, 1e-3)}
 BIAS_SPREAD = 0.5     # I by the experiments: within this share of its predicted bias;
 Z = 3.0               # the experiments: within their tolerance plus this many reported stderrs
