@@ -53,6 +53,7 @@ TX40_START = 1.0              # [s] added to the log's times: a zero stamp is 'n
 FIT_END, PREDICT_END, SCORED = 5.5, 7.5, (5.6, 7.4)    # [s] in the log's times
 REFERENCE_HZ = 25.0
 FIGAROH = np.array([0.075, 0.066, 0.128, 0.120, 0.396, 0.262])
+SAME_STDERRS = 1e-6          # log_path's fit against sysid fit's, in its stderr
 LIVE_STDERRS = 1.0            # the live fit's base parameters within this many of the CLI's stderr
 REPLAY_CHUNK = 50             # samples published before waiting for the node to have them
 
@@ -144,10 +145,10 @@ def test_a_six_joint_arm_is_fitted_from_its_bag_and_live_as_sysid_fit_fits_it(ro
     live on /joint_states (stamped with their times, TX40_START on), in chunks, each waited for
     (a reliable subscription, by qos_overrides), then fits every publish_period. ``arm-kinematics
     sysid fit`` of the bag with --urdf and --transmission, in its own process meanwhile, is the
-    independent reference: log_path's estimates equal it, the live ones
-    (the live fit takes log_path's window and Coulomb model) lie within LIVE_STDERRS of its
-    standard errors, and both predict 5.5-7.5 s within FIGAROH's figures. The experiments,
-    which drive the packaged arm, are refused.
+    independent reference: log_path's estimates equal it (within SAME_STDERRS of its standard
+    errors), the live ones (the live fit takes log_path's window and Coulomb model) lie within
+    LIVE_STDERRS, and both predict 5.5-7.5 s within FIGAROH's figures. The experiments, which
+    drive the packaged arm, are refused.
     """
     full = read_csv(DATA / 'staubli_tx40.csv')
     log = full.rows(np.arange(0, len(full), TX40_DECIMATION))
@@ -170,7 +171,8 @@ def test_a_six_joint_arm_is_fitted_from_its_bag_and_live_as_sysid_fit_fits_it(ro
     values = np.array([p['value'] for p in offline['base_parameters']])
     stderr = np.array([p['stderr'] for p in offline['base_parameters']])
     assert fitted.joint_names == names and len(fitted.values) == len(values)
-    np.testing.assert_allclose(fitted.values, values, rtol=0, atol=1e-6 * stderr.min())
+    same = np.abs(np.array(fitted.values) - values) / stderr     # one computation, twice
+    assert np.all(same <= SAME_STDERRS), same.max()
 
     replay = read_log(bag)                 # as the node read it: the bag's stamps
     publisher = ros.node.create_publisher(JointState, JOINT_STATES_TOPIC, QoSProfile(
@@ -192,8 +194,8 @@ def test_a_six_joint_arm_is_fitted_from_its_bag_and_live_as_sysid_fit_fits_it(ro
     live = estimates[-1]
     assert live.joint_names == names
     apart = np.abs(np.array(live.values) - values) / stderr
-    print(f'\nTX40 live fit vs sysid fit: at most {apart.max():.2f}, median '
-          f'{np.median(apart):.2f} of its stderr')
+    print(f'\nTX40 against sysid fit, in its stderr: log_path fit at most {same.max():.1e}; '
+          f'live fit at most {apart.max():.2f}, median {np.median(apart):.2f}')
     assert np.all(apart <= LIVE_STDERRS), apart
 
     identified = model_file.load_model(saved)
