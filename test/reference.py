@@ -113,3 +113,80 @@ def inertials_from_parameters(joint_names: Sequence[str], theta: np.ndarray) -> 
     joints = np.asarray(theta[10 * count:13 * count], float).reshape(3, count)
     return ArmInertials(tuple(joint_names), mass, com, inertia,
                         *(tuple(float(v) for v in row) for row in joints))
+
+
+def pseudo_inertia(link: Sequence[float]) -> np.ndarray:
+    """
+    Return a link's 4 x 4 pseudo-inertia of its 10 standard parameters (Pinocchio's order).
+
+    (m, m c, ixx, ixy, iyy, ixz, iyz, izz about the link origin): P = [[tr(I)/2 1 - I, m c],
+    [(m c)^T, m]] (Wensing, Kim, Slotine 2017), positive semidefinite for a body that exists.
+    """
+    m, h = float(link[0]), np.asarray(link[1:4], float)
+    ixx, ixy, iyy, ixz, iyz, izz = (float(v) for v in link[4:10])
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    out = np.zeros((4, 4))
+    out[:3, :3] = np.trace(inertia) / 2.0 * np.eye(3) - inertia
+    out[:3, 3] = out[3, :3] = h
+    out[3, 3] = m
+    return out
+
+
+def principal_moments(link: Sequence[float]) -> np.ndarray:
+    """Return the principal moments (3,) [kg m^2] about the COM of 10 standard parameters."""
+    m, h = float(link[0]), np.asarray(link[1:4], float)
+    ixx, ixy, iyy, ixz, iyz, izz = (float(v) for v in link[4:10])
+    origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    c = h / m
+    return np.linalg.eigvalsh(origin - m * (c @ c * np.eye(3) - np.outer(c, c)))
+
+
+def urdf_drive_prediction(urdf_path, saved: dict, log: JointLog) -> np.ndarray:
+    """
+    Return the torques (N, J) [N m] of a URDF's RNEA plus a model file's drives and biases.
+
+    The links from the URDF alone (Pinocchio's parser and RNEA); the drives from the model
+    file ``saved`` (its YAML as a dict): per actuator a = R q, rotor inertia, viscous and
+    Coulomb friction acting through R^T, the joints' own friction and the torque bias, with
+    Coulomb's tanh(v / friction_velocity) when the file has one, joint side as issue 18
+    writes the model. The states are the file's differentiator's, at every sample.
+    """
+    import pinocchio as pin
+    from arm_kinematics.identification.timing import log_states
+
+    model = pin.buildModelFromUrdf(str(urdf_path))
+    data = model.createData()
+    joints = list(saved['joint_names'])
+    assert list(model.names[1:]) == joints, (list(model.names[1:]), joints)
+    settings = saved['filter']
+    q, qd, qdd = log_states(log.times, log.select(tuple(joints)).position, None,
+                            settings['window'], settings['order'], settings['gap_factor'])
+    out = np.full(q.shape, np.nan)
+    rows = np.all(np.isfinite(q), axis=1)
+    out[rows] = [pin.rnea(model, data, *state) for state in zip(q[rows], qd[rows], qdd[rows])]
+    standard, drives = saved['standard_parameters'], saved['drives']
+    described = drives['transmission']
+    if described is None:
+        actuators, reduction = joints, np.eye(len(joints))
+    else:
+        actuators = list(described['actuators'])
+        columns = [described['joints'].index(j) for j in joints]
+        reduction = np.array(described['reduction'], float)[:, columns]
+    velocity = drives['friction_velocity']
+
+    def coulomb(v):
+        return np.tanh(v / velocity) if velocity > 0 else np.sign(v)
+
+    def value(name):
+        return standard.get(name, 0.0)
+    scale = np.max(np.abs(reduction), axis=1)
+    for a, name in enumerate(actuators):
+        row = reduction[a]
+        motion = qd @ row, qdd @ row
+        torque = (value(f'{name}.armature') * motion[1] + value(f'{name}.damping') * motion[0]
+                  + value(f'{name}.friction') * coulomb(motion[0] / scale[a]))
+        out += torque[:, None] * row[None, :]
+    for j, name in enumerate(joints):
+        out[:, j] += (value(f'{name}.own_damping') * qd[:, j]
+                      + value(f'{name}.own_friction') * coulomb(qd[:, j]) + value(f'{name}.bias'))
+    return out

@@ -4,7 +4,8 @@ A real arm, the Staubli TX40 (the cut in test/data/, FIGAROH's data; NOTICE ther
 Fitted on 0-5.5 s with its transmission (the coupled wrist) and the defaults, the rigid-body
 model predicts 5.5-7.5 s within FIGAROH's published pipeline on every joint, scored as the
 dataset's README scores it: RMS error over RMS torque on 5.6-7.4 s against the measured torque
-low-passed at 25 Hz. ``make bench`` prints the figures (bench/tx40_bench.py).
+low-passed at 25 Hz. ``make bench`` prints the figures (bench/tx40_bench.py); the consistent
+fit is test_consistent.py's.
 """
 
 import pathlib
@@ -42,25 +43,3 @@ def test_the_tx40_is_predicted_within_figarohs_published_pipeline():
     assert fit.settings['window'] < rb.SG_WINDOW     # chosen from the noisy, fast data
     terms = {t['name']: t for t in rb.drive_report(fit)}
     assert set(terms['motor_6.armature']['reflected']) == {'joint_5', 'joint_6'}
-
-
-@pytest.mark.slow
-def test_the_consistent_tx40_predicts_as_well_and_writes_a_urdf_pinocchio_loads(tmp_path,
-                                                                                capsys):
-    """--consistent on real data: --urdf-out writes a URDF with physical links and drives."""
-    import pinocchio as pin
-
-    from arm_kinematics.cli.main import main
-    from arm_kinematics.logs.joint_log import write_csv
-
-    log = read_csv(DATA / 'staubli_tx40.csv')
-    train, urdf = tmp_path / 'train.csv', tmp_path / 'tx40.urdf'
-    write_csv(log.rows(log.times < 5.5), train)
-    code = main(['sysid', 'fit', str(train), '--model', 'rigid-body', '--urdf',
-                 str(DATA / 'tx40_mdh_modified.urdf'), '--transmission',
-                 str(DATA / 'staubli_tx40_transmission.yaml'), '--consistent', '--urdf-out',
-                 str(urdf)])
-    assert code == 0, capsys.readouterr().err
-    model = pin.buildModelFromUrdf(str(urdf))
-    assert all(model.inertias[i].mass > 0 for i in range(1, model.njoints))
-    assert np.all(model.armature >= 0) and np.all(model.damping >= 0)
