@@ -21,11 +21,13 @@ import tempfile
 import time
 import urllib.request
 
+from arm_kinematics.core.joint_state import select_positions
 from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.core.urdf import arm_urdf
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics.ros.session import RosSession
+from arm_kinematics.view.app import PATH_COLOUR
 from arm_kinematics.view.ros_side import LATEST_QOS
 from arm_kinematics.view.scene import ArmScene, DEFAULT_CAMERA, project
 from geometry_msgs.msg import PoseStamped
@@ -34,11 +36,13 @@ import pytest
 from ros_harness import DEADLINE_S, REPO
 from std_msgs.msg import Float64MultiArray
 from test_view import ARM, CLI, PAGE_SIZE, wait_for_url
+from trajectory_msgs.msg import JointTrajectory
 
 # Real nodes over DDS, a browser: long-running (make test-fast skips them).
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 SCREENSHOT = REPO / 'log' / 'test_view.png'
+PATH_SCREENSHOT = REPO / 'log' / 'test_view_path.png'        # the planned path, mid-move
 # Chromium renders WebGL in software and stays on loopback: no background requests, no
 # component updates, its Google services off, and every host name but 127.0.0.1 unresolvable
 # (what it still asks for fails inside the browser: no DNS query, no connection). Left: its
@@ -60,6 +64,10 @@ BACKGROUND = np.array((255, 255, 255))
 POSE_A = (1.1, -0.3, 0.5, 0.3, 0.0)
 POSE_B = (-1.0, 0.2, 0.3, 0.6, 0.0)
 REACHABLE = (0.22, -0.12, 0.08)
+# A target across the page from POSE_A's tool point (some 300 px away, the base turning 2 rad),
+# and the velocity scaling that makes the move there take long enough (seconds) to be seen.
+ACROSS = (0.20, -0.25, 0.10)
+SLOW_SCALING = 0.1
 UNREACHABLE = (0.9, 0.0, 0.1)
 ARRIVED_M = 1e-3
 
@@ -151,13 +159,17 @@ class System:
         self.ros = RosSession('test_view_probe')
         self.pose: list = []
         self.commands: list = []
+        self.trajectories: list = []
         self.ros.node.create_subscription(PoseStamped, 'ee_pose', self._on_pose, LATEST_QOS)
         self.ros.node.create_subscription(Float64MultiArray,
                                           'forward_position_controller/commands',
                                           self.commands.append, COMMAND_QOS)
+        self.ros.node.create_subscription(JointTrajectory,
+                                          'joint_trajectory_controller/joint_trajectory',
+                                          self.trajectories.append, COMMAND_QOS)
         self.publisher = self.ros.node.create_publisher(
             Float64MultiArray, 'forward_position_controller/commands', COMMAND_QOS)
-        for executable in ('mock_hardware', 'fk_node', 'ik_node'):
+        for executable in ('mock_hardware', 'fk_node', 'ik_node', 'motion_node'):
             children.append(Child.node(executable))
         self.view = Child([CLI, 'view', '--port', '0'])
         children.append(self.view)
@@ -170,6 +182,7 @@ class System:
                        height=PAGE_SIZE[1], deviceScaleFactor=1, mobile=False)
         self.page.call('Page.navigate', url=self.url)
         assert self.wait_for_text('joint_states: live', 6 * DEADLINE_S), self.page.text()
+        assert self.wait_for_text('move_to: ready', 6 * DEADLINE_S), self.page.text()
         self._dismiss_notifications()
 
     def _page_websocket(self, profile: pathlib.Path) -> str:
@@ -235,6 +248,12 @@ class System:
             '.sort((a, b) => b.width * b.height - a.width * a.height)[0]; '
             'const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()'))
 
+    def page_pixels(self, points) -> np.ndarray:
+        """Where points (N, 3) [m] in base_link project on the page [px], (N, 2)."""
+        x, y, width, height = self.canvas()
+        pixels, _ = project(DEFAULT_CAMERA, points, width, height)
+        return pixels + (x, y)
+
     def arm_pixels(self, q) -> np.ndarray:
         """Where the live arm's shapes project on the page [px], (N, 2)."""
         x, y, width, height = self.canvas()
@@ -290,6 +309,37 @@ def assert_arm_at(image: np.ndarray, pixels: np.ndarray, what: str) -> None:
                              f'(picture: {path.relative_to(REPO)})')
 
 
+def trajectory_end(message: JointTrajectory) -> np.ndarray:
+    """Return the last point's joint positions (5,) [rad] in the arm's order."""
+    return select_positions(message.joint_names, message.points[-1].positions, ARM.joint_names)
+
+
+def trajectory_tool_points(message: JointTrajectory) -> np.ndarray:
+    """Return the tool positions (N, 3) [m] of a trajectory's points (FK, this test's)."""
+    return np.array([fk_position(select_positions(message.joint_names, p.positions,
+                                                  ARM.joint_names), ARM)
+                     for p in message.points])
+
+
+# The share of the path's pixels that must show it (the arm passes over some of them), and
+# that may look blue once it is gone (the gizmo's and the tool frame's blue axes).
+PATH_SHARE = 0.6
+PATH_GONE_SHARE = 0.15
+
+
+def path_share(image: np.ndarray, pixels, radius: int = 3) -> float:
+    """Return the share of ``pixels`` near which the path's blue is drawn."""
+    def blue(pixel) -> bool:
+        x, y = (int(round(v)) for v in pixel)
+        patch = image[max(0, y - radius):y + radius + 1,
+                      max(0, x - radius):x + radius + 1].astype(float)
+        r, g, b = patch[..., 0], patch[..., 1], patch[..., 2]
+        # PATH_COLOUR, lit or not: much more blue than red, more than green.
+        return bool(((b > 120) & (r < 0.5 * b) & (g < 0.8 * b)).any())
+    assert PATH_COLOUR[2] > 2 * PATH_COLOUR[0] and PATH_COLOUR[2] > 1.25 * PATH_COLOUR[1]
+    return sum(blue(p) for p in pixels) / len(pixels)
+
+
 def changed_near(before: np.ndarray, after: np.ndarray, pixel, radius: int = 6) -> bool:
     x, y = (int(round(v)) for v in pixel)
     window = (slice(max(0, y - radius), y + radius + 1), slice(max(0, x - radius), x + radius + 1))
@@ -336,12 +386,14 @@ def test_a_target_set_on_the_page_and_move_bring_the_mock_there(system, capsys):
     assert system.wait_for_text(f'reachable {target}'), system.page.text()
     move = system.page.button('Move')
     assert system.ros.spin_until(lambda: not system.page.evaluate(f'{move}.disabled'))
-    sent = len(system.commands)
+    sent = len(system.commands), len(system.trajectories)
     system.page.click(*system.page.centre_of(move))
     assert system.ros.spin_until(lambda: system.pose and np.linalg.norm(
         system.tool_position() - REACHABLE) < ARRIVED_M, 3 * DEADLINE_S), \
         f'the mock is at {system.tool_position()}, not at {REACHABLE}'
-    assert len(system.commands) == sent + 1
+    # One move_to goal, planned by motion_node: one trajectory, no position step.
+    assert (len(system.commands), len(system.trajectories)) == (sent[0], sent[1] + 1)
+    assert system.wait_for_text(': reached, position error'), system.page.text()
     SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
     image = wait_for_picture(system, lambda im: True)
     from PIL import Image
@@ -353,12 +405,43 @@ def test_a_target_set_on_the_page_and_move_bring_the_mock_there(system, capsys):
               f'screenshot {SCREENSHOT.relative_to(REPO)}')
 
 
+def test_the_planned_path_is_drawn_while_the_arm_moves_and_goes_once_it_is_done(system):
+    system.command(POSE_A)
+    system.page.type_into('velocity scaling', f'{SLOW_SCALING:g}')
+    target = system.set_target(ACROSS)
+    assert system.wait_for_text(f'reachable {target}'), system.page.text()
+    move = system.page.button('Move')
+    assert system.ros.spin_until(lambda: not system.page.evaluate(f'{move}.disabled'))
+    sent = len(system.trajectories)
+    system.page.click(*system.page.centre_of(move))
+    assert system.ros.spin_until(lambda: len(system.trajectories) > sent, DEADLINE_S)
+    # The middle of the tool's path (its ends are under the arm and the gizmo), on the page.
+    points = trajectory_tool_points(system.trajectories[-1])
+    middle = points[int(0.25 * len(points)):int(0.75 * len(points)):max(1, len(points) // 20)]
+    pixels = system.page_pixels(middle)
+    drawn = wait_for_picture(system, lambda im: path_share(im, pixels) >= PATH_SHARE)
+    moving = system.tool_position()
+    assert path_share(drawn, pixels) >= PATH_SHARE, \
+        f'the path is drawn at {path_share(drawn, pixels):.0%} of its pixels'
+    assert np.linalg.norm(moving - ACROSS) > ARRIVED_M, 'the arm arrived before the path showed'
+    assert 'planned path:' in system.page.text()
+    from PIL import Image
+
+    Image.fromarray(drawn).save(PATH_SCREENSHOT)
+    assert system.ros.spin_until(lambda: np.linalg.norm(
+        system.tool_position() - ACROSS) < ARRIVED_M, 6 * DEADLINE_S), system.page.text()
+    gone = wait_for_picture(system, lambda im: path_share(im, pixels) <= PATH_GONE_SHARE)
+    assert path_share(gone, pixels) <= PATH_GONE_SHARE, 'the path is still drawn after the move'
+    assert system.wait_for_text('done'), system.page.text()
+    system.page.type_into('velocity scaling', '1')
+
+
 def test_an_unreachable_target_shows_the_reason_and_commands_nothing(system):
     target = system.set_target(UNREACHABLE)
     assert system.wait_for_text(f'not reachable {target}: OUT_OF_REACH'), system.page.text()
     move = system.page.button('Move')
     assert system.page.evaluate(f'{move}.disabled')
-    sent = len(system.commands)
+    sent = len(system.trajectories)
     system.page.click(*system.page.centre_of(move))
     # Then a reachable target and Move: the view's one publisher sends in order, so once this
     # command is in, one for the unreachable target would be in too.
@@ -366,11 +449,12 @@ def test_an_unreachable_target_shows_the_reason_and_commands_nothing(system):
     assert system.wait_for_text(f'reachable {target}'), system.page.text()
     assert system.ros.spin_until(lambda: not system.page.evaluate(f'{move}.disabled'))
     system.page.click(*system.page.centre_of(move))
-    assert system.ros.spin_until(lambda: len(system.commands) > sent, 3 * DEADLINE_S)
+    assert system.ros.spin_until(lambda: len(system.trajectories) > sent, 3 * DEADLINE_S)
     assert system.ros.spin_until(lambda: system.pose and np.linalg.norm(
         system.tool_position() - REACHABLE) < ARRIVED_M, 3 * DEADLINE_S)
-    assert len(system.commands) == sent + 1, 'a command was sent for an unreachable target'
-    np.testing.assert_allclose(fk_position(system.commands[-1].data, ARM), REACHABLE, atol=1e-6)
+    assert len(system.trajectories) == sent + 1, 'a motion was sent for an unreachable target'
+    np.testing.assert_allclose(fk_position(trajectory_end(system.trajectories[-1]), ARM),
+                               REACHABLE, atol=1e-6)
 
 
 def test_joint_states_that_stop_are_shown_as_stale(system):
