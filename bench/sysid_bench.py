@@ -41,6 +41,7 @@ RIGID_SHORT_GOAL = 2.0    # [s] rigid-body fit of 64 s at 200 Hz
 RIGID_LONG_GOAL = 20.0    # [s] rigid-body fit of 10 min at 1 kHz
 PREDICTION_GOAL = 0.005   # RMSE / RMS of an unseen motion, joints carrying >= CARRYING
 CARRYING = 0.05           # [N m] RMS
+VELOCITY_NOISE = 0.02     # [rad/s] on a logged velocity (issue 18: Coulomb at reversals)
 BAG_SAMPLES = 100_000
 BAG_RUNS = 2
 EXCITATION_SEED = 1
@@ -87,8 +88,10 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
     An arm off its nominal inertials (RIGID_TRUTH), its exact response to the whole arm's
     excitation with the issue's noise: 64 s at 200 Hz (goal RIGID_SHORT_GOAL s; the unseen
     per-joint excitation predicted within PREDICTION_GOAL of each carrying joint's torque RMS,
-    against the noiseless truth; the consistent fit within 1.2x the unconstrained), and
-    10 min at 1 kHz (goal RIGID_LONG_GOAL s; peak memory of the fit by tracemalloc).
+    against the noiseless truth; the consistent fit within 1.2x the unconstrained; the same
+    logs with a velocity column VELOCITY_NOISE off, whose sign must not decide Coulomb's at
+    reversals, issue 18), and 10 min at 1 kHz (goal RIGID_LONG_GOAL s; peak memory of the
+    fit by tracemalloc).
     """
     import tracemalloc
 
@@ -106,7 +109,7 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
     test, true_torque = rigid_body_log(unseen, truth, rate=200.0, seconds=64.0, seed=12, **noise)
     speed = unseen.evaluate(test.times)[1]
 
-    def errors(fit) -> np.ndarray:
+    def errors(fit, test=test) -> np.ndarray:
         predicted = rb.predict_log(fit, test)
         out = []
         for j in range(predicted.shape[1]):
@@ -124,6 +127,15 @@ def rigid_body_rows() -> list[tuple[str, float, float, str]]:
                  f'unseen RMSE/RMS {" ".join(f"{e:.2%}" for e in free)}; goals <= '
                  f'{RIGID_SHORT_GOAL:g} s {_met(wall <= RIGID_SHORT_GOAL)}, <= '
                  f'{PREDICTION_GOAL:.1%} {_met(worst <= PREDICTION_GOAL)}'))
+    measured = {**noise, 'velocity': True, 'velocity_noise': VELOCITY_NOISE}
+    noisy, _ = rigid_body_log(design, truth, rate=200.0, seconds=64.0, seed=11, **measured)
+    wall, cpu, fit = best_of(lambda: rb.fit_rigid_body(noisy), 1)
+    worst_joints = errors(fit, rigid_body_log(unseen, truth, rate=200.0, seconds=64.0, seed=12,
+                                              **measured)[0])
+    rows.append((f'rigid-body, a velocity column {VELOCITY_NOISE:g} rad/s off', wall, cpu,
+                 f'unseen RMSE/RMS {" ".join(f"{e:.2%}" for e in worst_joints)}; goal <= '
+                 f'{PREDICTION_GOAL:.1%} '
+                 f'{_met(float(worst_joints[carrying].max()) <= PREDICTION_GOAL)}'))
     wall, cpu, consistent = best_of(lambda: rb.fit_rigid_body(log, consistent=True), 1)
     ratio = float(np.max(errors(consistent)[carrying] / free[carrying]))
     rows.append(('rigid-body --consistent, 64 s at 200 Hz', wall, cpu,

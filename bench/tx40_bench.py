@@ -7,7 +7,8 @@ tx40_mdh_modified.urdf --transmission staubli_tx40_transmission.yaml`` and the d
 ``sysid predict`` of 5.5-7.5 s. The score, per joint: RMS of the error over the RMS of the
 torque on 5.6-7.4 s, against the measured torque low-passed at REFERENCE_HZ (4th-order
 Butterworth, zero phase), as the dataset's README measured FIGAROH's published pipeline
-(FIGAROH). Also the share of rows with a prediction and the fit's choices (window, friction).
+(FIGAROH). Also the share of rows with a prediction and the fit's choices (window, friction),
+and the same with ``--consistent`` (issue 18: at most CONSISTENT_COST times the plain fit's).
 
 ``python bench/tx40_bench.py`` runs it alone; bench/run.py runs it when its MODULES lists
 ``tx40_bench``.
@@ -37,10 +38,11 @@ SCORED = (5.6, 7.4)                      # [s]
 REFERENCE_HZ = 25.0
 REFERENCE_ORDER = 4
 FIGAROH = (0.075, 0.066, 0.128, 0.120, 0.396, 0.262)   # its published pipeline, same score
+CONSISTENT_COST = 1.1    # the consistent fit's held-out error at most this times the plain one's
 
 
-def measure(folder: pathlib.Path) -> dict:
-    """Fit and predict through the CLI in ``folder``; return the figures."""
+def measure(folder: pathlib.Path, *options: str) -> dict:
+    """Fit (with ``options``) and predict through the CLI in ``folder``; return the figures."""
     log = read_csv(LOG)
     train, held = folder / 'train.csv', folder / 'held.csv'
     write_csv(log.rows(log.times < FIT_END), train)
@@ -50,7 +52,8 @@ def measure(folder: pathlib.Path) -> dict:
     start = time.perf_counter()
     with contextlib.redirect_stdout(out):
         code = cli(['sysid', 'fit', str(train), '--model', 'rigid-body', '--urdf', str(URDF),
-                    '--transmission', str(TRANSMISSION), '--save', str(saved), '--json'])
+                    '--transmission', str(TRANSMISSION), '--save', str(saved), '--json',
+                    *options])
     fit_s = time.perf_counter() - start
     if code != 0:
         raise RuntimeError(f'sysid fit exited {code}')
@@ -84,6 +87,7 @@ def main() -> None:
     """Measure and print the table."""
     with tempfile.TemporaryDirectory() as folder:
         figures = measure(pathlib.Path(folder))
+        consistent = measure(pathlib.Path(folder), '--consistent')
     settings = figures['settings']
     print('Staubli TX40 (real arm, test/data cut at 2.5 kHz): rigid-body fit 0-5.5 s, '
           f'predicted 5.5-7.5 s, error RMS / RMS on {SCORED[0]}-{SCORED[1]} s against the '
@@ -97,6 +101,11 @@ def main() -> None:
     print('  FIGAROH   ' + ''.join(f'{100 * r:7.1f}%' for r in FIGAROH))
     beaten = int(np.sum(figures['ratio'] <= np.array(FIGAROH)))
     print(f"  goal: every joint within FIGAROH's: {beaten} of 6")
+    cost = consistent['ratio'] / figures['ratio']
+    print('  consistent' + ''.join(f'{100 * r:7.1f}%' for r in consistent['ratio']))
+    print(f'  --consistent: fit {consistent["fit_s"]:.1f} s; goal: within {CONSISTENT_COST:g}x '
+          f"the plain fit's on every joint: {int(np.sum(cost <= CONSISTENT_COST))} of 6 (worst "
+          f'{cost.max():.3f}x)')
 
 
 if __name__ == '__main__':

@@ -8,7 +8,10 @@ Imported by test/ (on pytest's path) and by bench/ (bench/run.py puts test/ on t
 * :func:`excitation_log` and :func:`rigid_body_log`: the exact response of the per-joint model
   or of the rigid arm to an excitation, as a log with seeded white noise (synthetic logs for
   the identification);
-* :func:`inertials_from_parameters`: standard parameters back to ArmInertials.
+* :func:`inertials_from_parameters`: standard parameters back to ArmInertials;
+* :func:`pseudo_inertia` and :func:`principal_moments`: a link's physical consistency, computed
+  apart from the package's solver; :func:`urdf_drive_prediction`: a written URDF's RNEA plus a
+  model file's drives, against ``sysid predict``.
 """
 
 from __future__ import annotations
