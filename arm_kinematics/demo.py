@@ -1,12 +1,14 @@
 """
 ``make demo``: the whole picture, over real DDS on this machine.
 
-Starts the mock arm (mock_hardware), fk_node and ik_node (with ``command_on_click``) as their own
-processes, the installed executables as ``ros2 run`` would start them. For each target it
-clicks a point on ``/clicked_point`` (what RViz's Publish Point tool sends), waits for the arm
-to settle, and prints the target, the joint solution ik_node commanded, and fk_node's
-``/ee_pose`` with the error in millimetres. An unreachable target is answered by ``/solve_ik``
-with its reason and nothing moves.
+Starts the mock arm (mock_hardware), fk_node, ik_node (with ``command_on_click``) and
+motion_node as their own processes, the installed executables as ``ros2 run`` would start them.
+For each target it clicks a point on ``/clicked_point`` (what RViz's Publish Point tool sends):
+ik_node sends it to motion_node as a PTP ``move_to`` goal, motion_node plans the motion and
+sends the trajectory. The demo waits for the trajectory to run and the arm to settle, and
+prints the target, the joints the trajectory ends at, and fk_node's ``/ee_pose`` with the error
+in millimetres. An unreachable target is answered by ``/solve_ik`` with its reason and nothing
+moves.
 
 Then it identifies the arm: a fresh mock in simulated time (10x real time) and sysid_node,
 whose ``/sysid/run_experiments`` action drives the arm through doc/derivation.md's three
@@ -32,16 +34,17 @@ from typing import Optional, Sequence
 from arm_kinematics.core.config import ConfigError, default_config
 from arm_kinematics.core.names import (
     absolute, BASE_FRAME, CLICKED_POINT_TOPIC, EE_POSE_TOPIC, FK_NODE, IK_NODE,
-    MOCK_HARDWARE_NODE, POSITION_COMMAND_TOPIC, SOLVE_IK_SERVICE, SYSID_NODE, SYSID_RUN_ACTION)
+    MOCK_HARDWARE_NODE, MOTION_NODE, MOVE_TO_ACTION, SOLVE_IK_SERVICE, stamp_seconds, SYSID_NODE,
+    SYSID_RUN_ACTION, TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import ArmDynamics, PARAMETER_NAMES
 from arm_kinematics.identification import experiments as ex
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.mock_truth import read_truth
 from arm_kinematics.ros.session import ClientTimeout, RosSession
-from arm_kinematics_interfaces.action import RunExperiments
+from arm_kinematics_interfaces.action import MoveTo, RunExperiments
 from arm_kinematics_interfaces.srv import SolveIK
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
-from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 # Tool targets in base_link [m], tool pointing down; the last one is out of reach.
 TARGETS = (
@@ -51,10 +54,12 @@ TARGETS = (
     (0.30, 0.10, 0.20),
     (0.80, 0.00, 0.10),
 )
+# Clicks move the arm through motion_node (ik_node's command_on_click sends it move_to goals).
 NODES = (
     (MOCK_HARDWARE_NODE, ()),
     (FK_NODE, ()),
     (IK_NODE, ('-p', 'command_on_click:=true')),
+    (MOTION_NODE, ()),
 )
 IDENTIFICATION_NODES = (
     (MOCK_HARDWARE_NODE, ('-p', 'use_sim_time:=true', '-p', 'real_time_factor:=10.0')),
@@ -73,6 +78,9 @@ IDENTIFY_TIMEOUT_S = 180.0
 START_TIMEOUT_S = 20.0
 SETTLE_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
+# A click is sent again this often until motion_node's trajectory comes [s]: ik_node drops
+# (and warns of) a click while it has not yet discovered motion_node.
+CLICK_PERIOD_S = 1.0
 # Settled: the tool moved less than this over SETTLE_WINDOW_S [m].
 SETTLE_MOTION_M = 1e-6
 SETTLE_WINDOW_S = 0.3
@@ -81,17 +89,18 @@ REACHED_MM = 1.0
 
 
 class Demo:
-    """The demo's ROS side: a client of the three nodes."""
+    """The demo's ROS side: a client of the four nodes."""
 
     def __init__(self, ros: RosSession) -> None:
         self.ros = ros
         self.solve = ros.client(SolveIK, SOLVE_IK_SERVICE)
+        self.move = ros.action_client(MoveTo, MOVE_TO_ACTION)
         self.clicks = ros.node.create_publisher(PointStamped, CLICKED_POINT_TOPIC, 10)
         self.poses = ros.collect(PoseStamped, EE_POSE_TOPIC)
-        self.commands = ros.collect(Float64MultiArray, POSITION_COMMAND_TOPIC)
+        self.trajectories = ros.collect(JointTrajectory, TRAJECTORY_TOPIC)
 
     def wait_until_up(self) -> None:
-        """Wait until poses flow (mock -> fk_node) and ik_node hears clicks and answers."""
+        """Wait until poses flow, ik_node hears clicks and answers, motion_node serves move_to."""
         if not self.ros.spin_until(lambda: len(self.poses) > 0, START_TIMEOUT_S):
             raise ClientTimeout(
                 f'no {absolute(EE_POSE_TOPIC)}: mock_hardware or fk_node did not come up')
@@ -100,6 +109,8 @@ class Demo:
             raise ClientTimeout(f'ik_node did not subscribe to {absolute(CLICKED_POINT_TOPIC)}')
         if not self.ros.spin_until(self.solve.service_is_ready, START_TIMEOUT_S):
             raise ClientTimeout(f'ik_node does not serve {absolute(SOLVE_IK_SERVICE)}')
+        if not self.ros.spin_until(self.move.server_is_ready, START_TIMEOUT_S):
+            raise ClientTimeout(f'motion_node does not serve {absolute(MOVE_TO_ACTION)}')
 
     def settled_pose(self) -> Optional[PoseStamped]:
         """Wait until the tool stops moving; the last pose, or None at the deadline."""
@@ -119,18 +130,26 @@ class Demo:
             target=Point(x=target[0], y=target[1], z=target[2])), START_TIMEOUT_S)
         if not answer.success:
             return f'{where}  no solution, the arm stays: {answer.message}', True
-        commanded = len(self.commands)
+        planned = len(self.trajectories)
         click = PointStamped(point=Point(x=target[0], y=target[1], z=target[2]))
         click.header.frame_id = BASE_FRAME
-        self.clicks.publish(click)
-        if not self.ros.spin_until(lambda: len(self.commands) > commanded, START_TIMEOUT_S):
-            return f'{where}  ik_node commanded nothing', False
+        if not self.ros.publish_until(self.clicks, click,
+                                      lambda: len(self.trajectories) > planned,
+                                      period=CLICK_PERIOD_S, timeout=START_TIMEOUT_S):
+            return f"{where}  motion_node planned nothing (see ik_node's log)", False
+        trajectory = self.trajectories[-1]
+        # The motion's end (stamps of the joint states' clock), then the arm settled.
+        end = (stamp_seconds(trajectory.header.stamp)
+               + stamp_seconds(trajectory.points[-1].time_from_start))
+        if not self.ros.spin_until(
+                lambda: stamp_seconds(self.poses[-1].header.stamp) >= end, SETTLE_TIMEOUT_S):
+            return f'{where}  the motion did not end within {SETTLE_TIMEOUT_S:g} s', False
         pose = self.settled_pose()
         if pose is None:
             return f'{where}  the arm did not settle within {SETTLE_TIMEOUT_S:g} s', False
         p = pose.pose.position
         error_mm = 1e3 * math.dist((p.x, p.y, p.z), target)
-        solution = ' '.join(f'{v:6.3f}' for v in self.commands[-1].data)
+        solution = ' '.join(f'{v:6.3f}' for v in trajectory.points[-1].positions)
         reached = ' '.join(f'{v:6.3f}' for v in (p.x, p.y, p.z))
         return f'{where}  {solution}  {reached}  {error_mm:8.1e} mm', error_mm <= REACHED_MM
 
@@ -214,7 +233,7 @@ def move_the_arm(ros: RosSession) -> int:
     """Click each target; returns the number of targets not reached."""
     demo = Demo(ros)
     demo.wait_until_up()
-    print(f'{"target [m]":<20}  {"joints commanded [rad]":<34}  '
+    print(f'{"target [m]":<20}  {"joints planned [rad]":<34}  '
           f'{absolute(EE_POSE_TOPIC) + " settled [m]":<20}  error')
     failures = 0
     for target in TARGETS:
@@ -326,7 +345,8 @@ def run_with(nodes, job) -> int:
 
 def main() -> int:
     """Run the demo; exit 0 when every reachable target was reached and the arm identified."""
-    print('arm_kinematics demo: mock_hardware + fk_node + ik_node over DDS (localhost only)')
+    print('arm_kinematics demo: mock_hardware + fk_node + ik_node + motion_node over DDS '
+          '(localhost only)')
     try:
         failures = run_with(NODES, move_the_arm)
         failures += run_with(IDENTIFICATION_NODES, identify_the_arm)

@@ -484,10 +484,12 @@ def percentile(values: list, q: float) -> float:
 # ---------------------------------------------------------------------------------------------
 
 def ik_requests(count: int) -> list:
-    """Make SolveIK requests for reachable tool-down targets (each solvable here)."""
+    """Make SolveIK requests for reachable tool-down targets (each solvable here, free)."""
+    from arm_kinematics.motion.collision import CollisionModel, ik_collision_free
     from arm_kinematics_interfaces.srv import SolveIK
 
     arm = default_config()
+    model = CollisionModel(arm)       # ik_node's default bodies: it refuses colliding targets
     rng = np.random.default_rng(SEED)
     requests = []
     while len(requests) < count:
@@ -497,7 +499,7 @@ def ik_requests(count: int) -> list:
         if not arm.lower[3] <= q[3] <= arm.upper[3]:
             continue
         target = kinematics.fk_position(q, arm)
-        if not kinematics.ik(target, arm).ok:
+        if not ik_collision_free(target, model).ok:
             continue
         request = SolveIK.Request()
         request.target.x, request.target.y, request.target.z = (float(v) for v in target)

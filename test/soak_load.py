@@ -405,11 +405,24 @@ BAD_KINDS = {
 
 
 def reachable_targets(count: int, seed: int) -> np.ndarray:
-    """Tool positions (count, 3) [m] the arm reaches tool-down (pitch π/2, roll 0)."""
-    q = np.random.default_rng(seed).uniform(-math.pi, math.pi, (count, 5))
-    q[:, 3] = math.pi / 2 - q[:, 1] - q[:, 2]
-    q[:, 4] = 0.0
-    return fk_base_to_tool_batch(q, ARM)[:, :3, 3]
+    """
+    Tool positions (count, 3) [m] the arm reaches tool-down (pitch π/2, roll 0), collision-free.
+
+    Each is the tool point of a configuration that collides with nothing (ik_node's default
+    bodies), so ik_node has a free solution to answer; about half of all tool-down
+    configurations collide (mostly with the ground) and are drawn again.
+    """
+    from arm_kinematics.motion.collision import CollisionModel
+
+    model = CollisionModel(ARM)
+    rng = np.random.default_rng(seed)
+    kept: list = []
+    while len(kept) < count:
+        q = rng.uniform(-math.pi, math.pi, (count, 5))
+        q[:, 3] = math.pi / 2 - q[:, 1] - q[:, 2]
+        q[:, 4] = 0.0
+        kept.extend(row for row in q if model.collides(row) is None)
+    return fk_base_to_tool_batch(np.array(kept[:count]), ARM)[:, :3, 3]
 
 
 def ik_requests(count: int, seed: int) -> list:

@@ -1,10 +1,11 @@
 """
-End to end over real DDS: mock_hardware + fk_node + ik_node, in sim time.
+End to end over real DDS: mock_hardware + fk_node + ik_node + motion_node, in sim time.
 
-A point on ``clicked_point`` (ik_node with ``command_on_click``) becomes a position command,
-mock_hardware moves the arm, fk_node turns its joint states into ``ee_pose``; the arm has arrived
-when the pose is within 1 mm of the point. Every wait is a wall-clock deadline (the harness's);
-the simulation runs as fast as it can, so seconds of motion take a fraction of that.
+A point on ``clicked_point`` (ik_node with ``command_on_click``) becomes a PTP ``move_to`` goal,
+motion_node plans it and sends the trajectory, mock_hardware moves the arm, fk_node turns its
+joint states into ``ee_pose``; the arm has arrived when the pose is within 1 mm of the point.
+Every wait is a wall-clock deadline (the harness's); the simulation runs as fast as it can, so
+seconds of motion take a fraction of that.
 """
 
 import math
@@ -13,6 +14,7 @@ from arm_kinematics.core.names import NS_PER_S, stamp_seconds
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.nodes.mock_hardware import MockHardware
+from arm_kinematics.nodes.motion_node import MotionNode
 from arm_kinematics.ros.child import Child
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 import numpy as np
@@ -26,7 +28,9 @@ pytestmark = pytest.mark.ros
 ARRIVED_M = 1e-3                  # the issue's tolerance on the tool position [m]
 HOLD_S = 1.0                      # simulated time the arm must then stay there [s]
 SIM_EPOCH_LIMIT_S = 1000.0        # sim time starts at 0: stamps below this are not wall time [s]
-CLICK_PERIOD_S = 0.5              # re-click until the arm arrives (discovery may drop one) [s]
+# Re-click until the arm arrives: discovery may drop one, and motion_node rejects a click
+# while the previous goal still runs [s].
+CLICK_PERIOD_S = 0.5
 TARGETS = [(0.25, 0.05, 0.05), (0.2, -0.1, 0.12), (0.15, 0.2, 0.08)]
 
 
@@ -67,6 +71,7 @@ def test_clicked_points_move_the_simulated_arm_there_in_one_process(ros):
     ros.add_node(FKNode, parameter_overrides=[sim_time])
     ik_node = ros.add_node(IKNode, parameter_overrides=[
         sim_time, Parameter('command_on_click', value=True)])
+    ros.add_node(MotionNode, parameter_overrides=[sim_time])
     poses = ros.collect(PoseStamped, 'ee_pose')
     clicks = ros.node.create_publisher(PointStamped, 'clicked_point', 10)
     ros.wait_for_subscribers(clicks)
@@ -80,6 +85,7 @@ def test_clicked_point_moves_the_arm_with_each_node_in_its_own_process(ros):
         Child.node('mock_hardware', '-p', 'use_sim_time:=true', '-p', 'real_time_factor:=0.0'),
         Child.node('fk_node', '-p', 'use_sim_time:=true'),
         Child.node('ik_node', '-p', 'use_sim_time:=true', '-p', 'command_on_click:=true'),
+        Child.node('motion_node', '-p', 'use_sim_time:=true'),
     ]
     try:
         poses = ros.collect(PoseStamped, 'ee_pose')

@@ -17,9 +17,11 @@ import math
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.joint_state import MAX_ABS_VALUE, MAX_JOINT_NAMES
 from arm_kinematics.core.kinematics import fk_position
+from arm_kinematics.motion.collision import ik_collision_free
 from arm_kinematics.nodes.fk_node import FKNode
 from arm_kinematics.nodes.ik_node import IKNode
 from arm_kinematics.ros.session import RosSession
+from arm_kinematics_interfaces.action import MoveTo
 from arm_kinematics_interfaces.srv import ComputeFK, SolveIK, SolvePoseIK
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
@@ -116,7 +118,7 @@ def nodes(pytestconfig):
     ik.set_parameters([Parameter('command_on_click', value=True)])   # exercise the command
     fk.published, ik.commanded = [], []
     fk.pose_publisher.publish = fk.published.append
-    ik.command_publisher.publish = ik.commanded.append
+    ik.move_to = ik.commanded.append          # the move_to goals, kept from motion_node
     yield fk, ik
     harness.close()
     capture = pytestconfig.pluginmanager.getplugin('capturemanager')
@@ -202,9 +204,10 @@ def test_ik_on_solve_ik(nodes, x, y, z, pitch, roll, seed, every):
         assert len(response.alternatives) >= 1 if every else not response.alternatives
         reached = fk_position(response.positions, ARM)
         np.testing.assert_allclose(reached, (x, y, z), rtol=0, atol=POSITION_TOLERANCE_M)
+        assert ik.collision.collides(response.positions) is None
     else:
         check_failed_answer(response, {Response.OUT_OF_REACH, Response.INSIDE_OFFSET_CYLINDER,
-                                       Response.JOINT_LIMITS})
+                                       Response.JOINT_LIMITS, Response.COLLISION})
 
 
 @FUZZ
@@ -235,6 +238,7 @@ def test_ik_on_solve_pose(nodes, frame, position, orientation, seed):
         assert 0.0 <= response.orientation_error <= math.pi + 1e-12
         r = response.reached.pose.position
         np.testing.assert_allclose((r.x, r.y, r.z), position, rtol=0, atol=POSITION_TOLERANCE_M)
+        assert ik.collision.collides(response.positions) is None
     else:
         check_failed_answer(response, POSE_IK_CODES - {Response.SUCCESS})
 
@@ -259,10 +263,10 @@ def test_ik_on_clicked_point_and_on_joint_state(nodes, frame, point, state):
     ik.on_clicked_point(message)
     if len(ik.commanded) > sent:
         assert frame in ('', 'base_link') and finite(*point)
-        command = ik.commanded[-1].data
-        assert len(command) == 5 and finite(*command)
-        np.testing.assert_allclose(fk_position(command, ARM), point, rtol=0,
-                                   atol=POSITION_TOLERANCE_M)
+        goal = ik.commanded[-1]
+        assert (goal.target.x, goal.target.y, goal.target.z) == point
+        assert goal.motion == MoveTo.Goal.PTP and finite(goal.pitch, goal.roll)
+        assert ik_collision_free(point, ik.collision, goal.pitch, goal.roll).ok
 
 
 parameter_values = st.one_of(any_float, st.integers(-2**63, 2**63 - 1), st.booleans(),

@@ -34,7 +34,12 @@ LAYERS = (
     ('demo',),
 )
 # fk_node and ik_node answer in real time: none of these may load with them.
-NOT_IN_FK_IK = ('arm_kinematics.identification', 'arm_kinematics.logs', 'rosbags', 'pinocchio')
+NOT_IN_FK_IK = ('arm_kinematics.identification', 'arm_kinematics.logs', 'rosbags')
+# And what each may not load beyond that. ik_node refuses colliding IK solutions (issue 19)
+# with motion.collision's model, which is Pinocchio's geometry model with coal: it loads
+# pinocchio and coal (their checks take microseconds a branch, and the model is built once at
+# start-up). fk_node needs neither and still loads neither.
+NOT_IN_NODE = {'fk_node': NOT_IN_FK_IK + ('pinocchio', 'coal'), 'ik_node': NOT_IN_FK_IK}
 
 
 def is_ros(module: str) -> bool:
@@ -184,7 +189,7 @@ def test_fk_and_ik_node_load_nothing_of_identification_or_logs(node):
     loaded = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                             check=True).stdout.split()
     assert f'arm_kinematics.nodes.{node}' in loaded
-    assert not [m for m in loaded if m.startswith(NOT_IN_FK_IK)]
+    assert not [m for m in loaded if m.startswith(NOT_IN_NODE[node])]
 
 
 def test_setup_py_needs_no_third_party_import():

@@ -125,6 +125,12 @@ def test_the_ground_plane_height_is_configurable(tmp_path):
     assert CollisionModel(ARM).collides(q) is None
 
 
+def test_a_box_file_without_a_center_is_refused_naming_the_box(tmp_path):
+    path = write_boxes(tmp_path, [('table', {'size': [0.2, 0.4, 0.05]})])
+    with pytest.raises(ConfigError, match="box 'table' .*has no environment.table.center"):
+        load_collision_config(boxes_path=path)
+
+
 def test_ik_layer_drops_colliding_branches_and_keeps_the_order():
     model = CollisionModel(ARM)
     target = (0.3, 0.0, 0.1)
@@ -145,6 +151,74 @@ def test_a_target_below_the_ground_is_refused_naming_the_ground():
     assert 'ground' in answer.message and not answer.solutions
     with pytest.raises(ValueError, match='no collision-free IK solution'):
         answer.best
+
+
+def free_by_hand(q):
+    """Return True when every checked pair of bodies is apart at q, by the hand distances."""
+    segments = arm_segments(q, GEOMETRY)
+    return all(hand_distance(segments, *pair) > 0.0 for pair in CollisionModel(ARM).pairs)
+
+
+# Near the base, tool down: ik()'s first branch (front, elbow up) puts the wrist into the
+# column; the back branch, elbow up, is free.
+BESIDE_THE_BASE = (0.0, -0.05, 0.05)
+
+
+def test_the_first_free_branch_is_picked_when_the_preferred_one_collides():
+    model = CollisionModel(ARM)
+    every = ik(BESIDE_THE_BASE, ARM)
+    assert not free_by_hand(every.best)
+    free = ik_collision_free(BESIDE_THE_BASE, model)
+    assert free.ok and free_by_hand(free.best)
+    assert free.refused[0][0].branch is every.solutions[0].branch
+    # all_branches=False stops at that first free branch, with the same answer.
+    first = ik_collision_free(BESIDE_THE_BASE, model, all_branches=False)
+    assert [s.branch for s in first.solutions] == [free.solutions[0].branch]
+    np.testing.assert_array_equal(first.best, free.best)
+
+
+def test_a_seed_beside_a_colliding_branch_gets_the_nearest_free_one():
+    model = CollisionModel(ARM)
+    target = (0.25, 0.05, 0.05)
+    colliding = [s for s in ik(target, ARM).solutions if not free_by_hand(s.q)]
+    assert colliding, 'elbow down into the ground'
+    seed = colliding[0].q + 0.01
+    free = ik_collision_free(target, model, seed=seed)
+    nearest = min((s.q for s in ik(target, ARM).solutions if free_by_hand(s.q)),
+                  key=lambda q: float(np.sum((q - seed) ** 2)))
+    np.testing.assert_array_equal(free.best, nearest)
+    assert ik_collision_free(target, model, seed=seed, all_branches=False).best.tolist() == (
+        nearest.tolist())
+
+
+def test_a_pose_whose_preferred_branch_collides_gets_a_free_one_at_the_same_orientation():
+    from arm_kinematics.core.kinematics import fk_base_to_tool, ik_pose, ik_pose_candidates
+    from arm_kinematics.motion.collision import ik_pose_collision_free
+
+    model = CollisionModel(ARM)
+    pose = fk_base_to_tool(ik(BESIDE_THE_BASE, ARM).best, ARM)
+    plain = ik_pose(pose[:3, 3], pose[:3, :3], ARM)
+    assert not free_by_hand(plain.ik.best)
+    # Tool straight down: the front and back facing tie (the yaw turns into the roll).
+    candidates = ik_pose_candidates(pose[:3, 3], pose[:3, :3], ARM)
+    assert len(candidates) == 2      # ik_pose answers the first
+    assert (candidates[0].pitch, candidates[0].roll) == (plain.pitch, plain.roll)
+    np.testing.assert_array_equal(candidates[0].ik.best, plain.ik.best)
+    answer = ik_pose_collision_free(pose[:3, 3], pose[:3, :3], model)
+    assert answer.ik.ok and all(free_by_hand(s.q) for s in answer.ik.solutions)
+    assert answer.orientation_error < 1e-12
+    np.testing.assert_allclose(fk_base_to_tool(answer.ik.best, ARM), pose, atol=1e-12)
+    np.testing.assert_allclose(answer.reached_position, pose[:3, 3], atol=1e-12)
+    # Every solution there collides (under the ground): COLLISION naming the pair.
+    under = pose.copy()
+    under[2, 3] = -0.05
+    refused = ik_pose_collision_free(under[:3, 3], under[:3, :3], model)
+    assert refused.ik.status is MotionStatus.COLLISION and 'ground' in refused.ik.message
+    assert refused.reached_position is None
+    far = ik_pose_collision_free((2.0, 0.0, 0.1), pose[:3, :3], model)
+    assert far.ik.status is MotionStatus.OUT_OF_REACH
+    with pytest.raises(ValueError, match='zero'):
+        ik_pose_collision_free(pose[:3, 3], (0.0, 0.0, 0.0, 0.0), model)
 
 
 def test_ik_failures_keep_their_code():
@@ -171,6 +245,12 @@ def test_bad_names_are_refused(change, words):
     ({'environment.boxes': ['t'], 'environment.t.center': [0, 0, 0],
       'environment.t.size': [1, 0, 1]}, 'size must be > 0'),
     ({'environment.boxes': ['t'], 'environment.t.center': [0, 0]}, 'center must be 3'),
+    ({'environment.boxes': ['t'], 'environment.t.center': 0.5}, 'center must be 3'),
+    # A box without its centre or size: missing from a file, None from ROS (declared unset).
+    ({'environment.boxes': ['t'], 'environment.t.size': [1, 1, 1]},
+     "box 't' .*has no environment.t.center"),
+    ({'environment.boxes': ['t'], 'environment.t.center': [0, 0, 0],
+      'environment.t.size': None}, "box 't' .*has no environment.t.size"),
 ])
 def test_bad_collision_parameters_are_named(params, words):
     from arm_kinematics.core.config import load_parameter_file

@@ -27,7 +27,7 @@ import dataclasses
 import functools
 import math
 import pathlib
-from typing import Any, Mapping, NamedTuple, Optional, Sequence
+from typing import Any, Mapping, NamedTuple, Optional
 
 from arm_kinematics.core.config import (
     ArmConfig, ConfigError, default_config_path, is_real_number, JOINT_COUNT,
@@ -119,8 +119,9 @@ class CollisionConfig:
         boxes = []
         for name in params.get('environment.boxes') or ():
             prefix = f'environment.{name}.'
-            center = _vector(prefix + 'center', get(prefix + 'center'))
-            size = _vector(prefix + 'size', get(prefix + 'size'))
+            # Unset, a key is missing from a file and None from ROS (a typed declaration).
+            center = _vector(prefix + 'center', params.get(prefix + 'center'), name)
+            size = _vector(prefix + 'size', params.get(prefix + 'size'), name)
             if min(size) <= 0.0:
                 raise ConfigError(f'{prefix}size must be > 0 m along every axis, got {size}')
             yaw = params.get(prefix + 'yaw', 0.0)
@@ -154,8 +155,15 @@ def _check_length(key: str, value: Any) -> None:
         raise ConfigError(f'{key} must hold finite lengths >= 0 m, got {value!r}')
 
 
-def _vector(key: str, values: Sequence[Any]) -> tuple[float, float, float]:
-    values = tuple(values)
+def _vector(key: str, values: Any, box: str) -> tuple[float, float, float]:
+    """Return a box's centre or size as 3 floats [m]; ConfigError naming the box if not."""
+    if values is None:
+        raise ConfigError(f'box {box!r} (environment.boxes) has no {key}: give it 3 numbers '
+                          '[m]')
+    try:
+        values = tuple(values) if not isinstance(values, (str, bytes)) else (values,)
+    except TypeError:    # a single number
+        values = (values,)
     if len(values) != 3 or not all(is_real_number(v) and math.isfinite(v) for v in values):
         raise ConfigError(f'{key} must be 3 finite numbers [m], got {values!r}')
     return tuple(float(v) for v in values)

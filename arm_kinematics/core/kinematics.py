@@ -437,24 +437,38 @@ def ik_pose(target: Sequence[float], orientation: np.ndarray, arm: ArmConfig,
     orientation error wins (ties: nearest the seed, else facing the target). Raises ValueError
     for a non-finite orientation or seed, or a zero quaternion.
     """
-    rotation = np.asarray(orientation, dtype=float)
-    if rotation.shape == (4,):
-        rotation = quaternion_to_matrix(unit_quaternion(rotation))
-    if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
-        raise ValueError(f'rotation must be a finite (3, 3) matrix, got {rotation!r}')
-    result = _ik_pose(target, rotation, arm, seed)
+    result = ik_pose_candidates(target, orientation, arm, seed)[0]
     if not result.ik.ok:
         return result
     position, quaternion = fk_position_quaternion(result.ik.best, arm)
     return result._replace(reached_position=position, reached_quaternion=quaternion)
 
 
+def ik_pose_candidates(target: Sequence[float], orientation: np.ndarray, arm: ArmConfig,
+                       seed: Optional[Sequence[float]] = None) -> tuple[PoseIKResult, ...]:
+    """
+    Every answer :func:`ik_pose` could give: the base yaws that tie on the least error.
+
+    Each candidate holds the branches of one facing (front or back) at its pitch and roll,
+    best first (nearest the seed, else facing the target); ``ik_pose`` answers the first. A
+    tool pointing straight down ties both facings (the base yaw turns into the roll). Without
+    a solution, one candidate saying why. No reached pose (see :func:`ik_pose`). Raises
+    ValueError as ik_pose does.
+    """
+    rotation = np.asarray(orientation, dtype=float)
+    if rotation.shape == (4,):
+        rotation = quaternion_to_matrix(unit_quaternion(rotation))
+    if rotation.shape != (3, 3) or not np.isfinite(rotation).all():
+        raise ValueError(f'rotation must be a finite (3, 3) matrix, got {rotation!r}')
+    return _ik_pose(target, rotation, arm, seed)
+
+
 def _ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
-             seed: Optional[Sequence[float]]) -> PoseIKResult:
-    """:func:`ik_pose` for a rotation matrix, without the reached pose."""
+             seed: Optional[Sequence[float]]) -> tuple[PoseIKResult, ...]:
+    """:func:`ik_pose_candidates` for a rotation matrix."""
     x, y, z = (float(v) for v in target)
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-        return PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan)
+        return (PoseIKResult(ik(target, arm, seed=seed), math.nan, math.nan, math.nan),)
     reach, front_yaw, back_yaw = _arm_planes(x, y, arm)
     candidates = []
     for yaw, forward, facing in ((front_yaw, reach, (Branch.FRONT_UP, Branch.FRONT_DOWN)),
@@ -469,14 +483,14 @@ def _ik_pose(target: Sequence[float], rotation: np.ndarray, arm: ArmConfig,
                                        else result, pitch, roll, error))
     solved = [c for c in candidates if c.ik.ok]
     if not solved:
-        return candidates[0] if candidates else PoseIKResult(
-            ik(target, arm, seed=seed), math.nan, math.nan, math.nan)
+        return (candidates[0] if candidates else PoseIKResult(
+            ik(target, arm, seed=seed), math.nan, math.nan, math.nan),)
     least = min(c.orientation_error for c in solved)
     tied = [c for c in solved if c.orientation_error <= least + ORIENTATION_TIE_TOLERANCE]
     if seed is not None and len(tied) > 1:
         seed_array = np.array([float(v) for v in seed])
         tied.sort(key=lambda c: float(np.sum((c.ik.best - seed_array) ** 2)))
-    return tied[0]
+    return tuple(tied)
 
 
 def _pitch_toward(yaw: float, rotation: np.ndarray) -> float:

@@ -13,6 +13,8 @@ penetration depth). A configuration collides when some checked pair's distance i
 :func:`ik_collision_free` is the layer above :func:`~arm_kinematics.core.kinematics.ik`: that
 keeps returning every branch; this one drops the colliding branches and, when none is left,
 refuses with :attr:`~arm_kinematics.motion.status.MotionStatus.COLLISION`, naming a pair.
+:func:`ik_pose_collision_free` is the same layer above
+:func:`~arm_kinematics.core.kinematics.ik_pose`; both split branches with :func:`free_branches`.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from arm_kinematics.core.collision_geometry import (
     arm_capsules, CollisionConfig, GROUND, nominal_collision)
 from arm_kinematics.core.config import ArmConfig
 from arm_kinematics.core.inertials import nominal_inertials
-from arm_kinematics.core.kinematics import ik, IKResult, IKSolution, TOOL_DOWN_PITCH
+from arm_kinematics.core.kinematics import (
+    fk_position_quaternion, ik, ik_pose_candidates, IKResult, IKSolution, TOOL_DOWN_PITCH)
 from arm_kinematics.core.urdf import joint_origins
 from arm_kinematics.dynamics.rigid_body import build_model
 from arm_kinematics.motion.status import from_ik, MotionStatus
@@ -165,21 +168,36 @@ class FreeIKResult(NamedTuple):
 
 def ik_collision_free(target: Sequence[float], model: CollisionModel,
                       pitch: float = TOOL_DOWN_PITCH, roll: float = 0.0,
-                      seed: Optional[Sequence[float]] = None) -> FreeIKResult:
+                      seed: Optional[Sequence[float]] = None,
+                      all_branches: bool = True) -> FreeIKResult:
     """
     :func:`~arm_kinematics.core.kinematics.ik` without the branches that collide.
 
     The free branches keep ik's order (nearest the seed first, if given). When every branch
-    collides the status is COLLISION and the message names the first branch's pair.
+    collides the status is COLLISION and the message names the first branch's pair. With
+    ``all_branches=False`` the checks stop at the first free branch, the only one answered.
     """
     answer: IKResult = ik(target, model.arm, pitch, roll, seed)
     if not answer.ok:
         return FreeIKResult(from_ik(answer.status), answer.message)
+    return free_branches(answer.solutions, model, all_branches)
+
+
+def free_branches(solutions: Sequence[IKSolution], model: CollisionModel,
+                  all_branches: bool = True) -> FreeIKResult:
+    """
+    Split IK solutions (at least one, best first) into the free ones and the colliding ones.
+
+    OK with the free ones in their order, or COLLISION naming the pair of the first. With
+    ``all_branches=False``, stop at the first free one (``refused``: those before it).
+    """
     free, refused = [], []
-    for solution in answer.solutions:
+    for solution in solutions:
         contact = model.collides(solution.q)
         if contact is None:
             free.append(solution)
+            if not all_branches:
+                break
         else:
             refused.append((solution, contact))
     if free:
@@ -190,3 +208,53 @@ def ik_collision_free(target: Sequence[float], model: CollisionModel,
         f'every IK solution collides: {solution.branch.name} has {contact.describe()}'
         + ''.join(f'; {s.branch.name}: {c.first} and {c.second}' for s, c in refused[1:]),
         (), tuple(refused))
+
+
+class FreePoseIKResult(NamedTuple):
+    """
+    :func:`ik_pose_collision_free`'s answer: ``ik`` as ik_collision_free's, and the pose.
+
+    ``pitch``, ``roll`` [rad] and ``orientation_error`` [rad] are those of the orientation
+    reached (as :class:`~arm_kinematics.core.kinematics.PoseIKResult`'s); the reached position
+    (3,) [m] and quaternion (x, y, z, w) are those of the best free solution (None without).
+    """
+
+    ik: FreeIKResult
+    pitch: float
+    roll: float
+    orientation_error: float
+    reached_position: Optional[np.ndarray] = None
+    reached_quaternion: Optional[np.ndarray] = None
+
+
+def ik_pose_collision_free(target: Sequence[float], orientation: np.ndarray,
+                           model: CollisionModel,
+                           seed: Optional[Sequence[float]] = None) -> FreePoseIKResult:
+    """
+    :func:`~arm_kinematics.core.kinematics.ik_pose` without the branches that collide.
+
+    The orientation stays the nearest the arm reaches (ik_pose's); among the solutions there
+    (both elbows, and both facings where they tie, as for a tool pointing straight down) the
+    free ones are kept, nearest the seed first if given, else in ik_pose's order. When every
+    one collides: COLLISION naming the pairs (a farther orientation is not tried). Raises
+    ValueError as ik_pose does.
+    """
+    candidates = ik_pose_candidates(target, orientation, model.arm, seed)
+    if not candidates[0].ik.ok:
+        first = candidates[0]
+        return FreePoseIKResult(FreeIKResult(from_ik(first.ik.status), first.ik.message),
+                                first.pitch, first.roll, first.orientation_error)
+    # Which candidate (orientation) each solution belongs to (by identity: q is an array).
+    owners = {id(s): c for c in candidates for s in c.ik.solutions}
+    answer = free_branches([s for c in candidates for s in c.ik.solutions], model)
+    if not answer.ok:
+        first = candidates[0]
+        return FreePoseIKResult(answer, first.pitch, first.roll, first.orientation_error)
+    free = [(owners[id(s)], s) for s in answer.solutions]
+    if seed is not None and len(candidates) > 1:
+        seed_array = np.asarray(seed, dtype=float)
+        free.sort(key=lambda pair: float(np.sum((pair[1].q - seed_array) ** 2)))
+    owner = free[0][0]
+    position, quaternion = fk_position_quaternion(free[0][1].q, model.arm)
+    return FreePoseIKResult(answer._replace(solutions=tuple(s for _, s in free)), owner.pitch,
+                            owner.roll, owner.orientation_error, position, quaternion)

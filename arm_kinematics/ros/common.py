@@ -168,7 +168,8 @@ def make_executor(events: bool) -> Executor:
     Return rclpy's ``EventsExecutor`` if ``events``, else its ``SingleThreadedExecutor``.
 
     Nodes whose class sets ``EVENTS_EXECUTOR = True`` (fk_node, ik_node, mock_hardware:
-    subscriptions, services, publishers and steady timers only) are spun by the EventsExecutor.
+    subscriptions, services, publishers, steady timers and ik_node's action client only) are
+    spun by the EventsExecutor.
     It dispatches each message as it arrives in C++, where SingleThreadedExecutor rebuilds and
     scans a wait set of every entity in Python on each ``spin_once``: half the CPU per message
     here, and what kept fk_node from following 3 kHz. It is experimental in rclpy 7.1 (no guard
