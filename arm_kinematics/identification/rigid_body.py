@@ -462,7 +462,7 @@ def fit_velocity(times: np.ndarray, position: np.ndarray, rows: slice, seg: Segm
     """
     lo = max(seg.rows.start, rows.start - seg.half)
     hi = min(seg.rows.stop, rows.stop + seg.half)
-    velocity = segment_states(times[lo:hi], position[lo:hi], seg.half, order)[1]
+    velocity, = segment_states(times[lo:hi], position[lo:hi], seg.half, order, (1,))
     return velocity[rows.start - lo:rows.stop - lo]
 
 
@@ -1166,7 +1166,7 @@ class LiveRigidBodyFit:
         if len(times) < width:
             return
         position, effort = self._pending[1], self._pending[2]
-        velocity = segment_states(times, position, seg.half, self.order)[1]
+        velocity, = segment_states(times, position, seg.half, self.order, (1,))
         q, qd, qdd, sign, tau, known = _states(position, velocity, effort, seg, self._smoother,
                                                self.regressor)
         y = self.regressor(q, qd, qdd, sign)[:, :, self.base.independent]

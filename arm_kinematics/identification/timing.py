@@ -84,18 +84,19 @@ def window_starts(count: int, size: int) -> np.ndarray:
 
 def states_on_samples(times: np.ndarray, position: np.ndarray, half: int, order: int,
                       velocity: Optional[np.ndarray] = None,
-                      which: Optional[np.ndarray] = None) -> tuple[np.ndarray, ...]:
+                      which: Optional[np.ndarray] = None,
+                      derivatives: tuple[int, ...] = (0, 1, 2)) -> tuple[np.ndarray, ...]:
     """
     Return q, qd, qdd (n, J) at every sample of one segment, on its true times.
 
     The window is 2 half + 1 samples (all of them if the segment is shorter), centred where it
     fits and one-sided at the ends. qd is ``velocity`` when given. NaN throughout when the
     segment has fewer than :func:`min_samples` samples; ``which`` (rows): only those are
-    estimated, the others stay NaN.
+    estimated, the others stay NaN. ``derivatives``: the ones to return, in that order.
     """
     count = len(times)
     position = np.asarray(position, float).reshape(count, -1)
-    out = [np.full(position.shape, np.nan) for _ in range(3)]
+    out = [np.full(position.shape, np.nan) for _ in derivatives]
     if count < min_samples(order):
         return tuple(out)
     size = min(2 * half + 1, count)
@@ -105,12 +106,12 @@ def states_on_samples(times: np.ndarray, position: np.ndarray, half: int, order:
     for begin in range(0, len(wanted), CHUNK_POINTS):
         rows = wanted[begin:begin + CHUNK_POINTS]
         index = starts[rows, None] + offsets                           # (n, K)
-        weights = polynomial_weights(times[index], times[rows], order)
+        weights = polynomial_weights(times[index], times[rows], order, derivatives)
         windows = position[index]                                      # (n, K, J)
         for values, w in zip(out, weights):
             values[rows] = np.einsum('nk,nkj->nj', w, windows)
-    if velocity is not None:
-        out[1] = np.array(velocity, float).reshape(position.shape)
+    if velocity is not None and 1 in derivatives:
+        out[derivatives.index(1)] = np.array(velocity, float).reshape(position.shape)
     return tuple(out)
 
 
@@ -144,33 +145,35 @@ def centre_states(times: np.ndarray, position: np.ndarray, extra: list, half: in
     return q, qd, qdd, smoothed
 
 
-def segment_states(times: np.ndarray, position: np.ndarray, half: int,
-                   order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def segment_states(times: np.ndarray, position: np.ndarray, half: int, order: int,
+                   derivatives: tuple[int, ...] = (0, 1, 2)) -> tuple[np.ndarray, ...]:
     """
     Return q, qd, qdd (n, J) at every sample of one segment (no gap), window 2 half + 1.
 
     On an even segment the interior is the classic kernel by FFT and the ends are one-sided;
     otherwise every estimate is on the true times (:func:`states_on_samples`). NaN when the
-    segment has fewer than :func:`min_samples` samples.
+    segment has fewer than :func:`min_samples` samples. ``derivatives``: the ones to return,
+    in that order (the velocity alone: (1,)).
     """
     from arm_kinematics.identification.filters import filter_full, savgol_kernel
 
     position = np.asarray(position, float).reshape(len(times), -1)
     size = 2 * half + 1
     if not (is_uniform(times) and len(times) > 2 * size):
-        return states_on_samples(times, position, half, order)
+        return states_on_samples(times, position, half, order, derivatives=derivatives)
     dt = float(np.median(np.diff(times)))
     ends = np.r_[0:half, len(times) - half:len(times)]
     inner = slice(half, len(times) - half)
     out = []
-    for part, d in zip(states_on_samples(times, position, half, order, which=ends), range(3)):
+    for part, d in zip(states_on_samples(times, position, half, order, which=ends,
+                                         derivatives=derivatives), derivatives):
         block = np.empty(part.shape)
         block[ends] = part[ends]
         weights = savgol_kernel(half, order, d, dt)
         block[inner] = np.column_stack(
             [filter_full(np.ascontiguousarray(c), weights) for c in position.T])
         out.append(block)
-    return out[0], out[1], out[2]
+    return tuple(out)
 
 
 def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.ndarray],
