@@ -185,3 +185,14 @@ def test_the_live_fit_unwraps_a_continuous_joint_from_batch_to_batch(urdf):
         fits.append(live.result())
     np.testing.assert_allclose(fits[0].values, fits[1].values, rtol=1e-9, atol=1e-12)
     assert np.all(fits[0].rmse < 1.1 * TORQUE_NOISE)
+
+
+def test_the_whole_arm_excitation_turns_a_continuous_joint_within_one_turn(urdf):
+    """No position limits: the design ranges over its margin of one turn about the start."""
+    from arm_kinematics.identification.excitation import EXCITATION_MARGIN, whole_arm_excitation
+
+    design = whole_arm_excitation(rb.urdf_model(urdf), seed=0, candidates=4, refinements=4)
+    q = design.evaluate(np.linspace(0.0, design.period, 2000))[0]
+    assert np.all(np.isfinite(q))
+    assert np.all(np.abs(q[:, CONTINUOUS]) <= EXCITATION_MARGIN * math.pi + 1e-9)
+    assert np.all(np.ptp(q, axis=0) > 0.1)                      # every joint moves

@@ -121,9 +121,15 @@ def _band(lower: np.ndarray, upper: np.ndarray, start: Optional[Sequence[float]]
     """
     Return (start, low, high) [rad]: the start pose and the range shrunk to its margin.
 
-    The start defaults to mid-range; the range keeps its centred ``margin`` share. ValueError
-    when the start is outside it.
+    The start defaults to mid-range; the range keeps its centred ``margin`` share. A joint
+    without position limits (a continuous one) ranges over one turn about its start (default
+    0). ValueError when the start is outside the range.
     """
+    unbounded = ~(np.isfinite(lower) & np.isfinite(upper))
+    if np.any(unbounded):
+        centre = np.zeros(len(lower)) if start is None else np.asarray(start, dtype=float)
+        lower = np.where(unbounded, centre - math.pi, lower)
+        upper = np.where(unbounded, centre + math.pi, upper)
     shrink = (1.0 - margin) / 2.0 * (upper - lower)
     low, high = lower + shrink, upper - shrink
     start = (lower + upper) / 2.0 if start is None else np.asarray(start, dtype=float)
