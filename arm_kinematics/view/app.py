@@ -137,9 +137,7 @@ class ViewApp:
         self.target_label = scene.add_label('/target/reason', '', position=(0.0, 0.0, 0.04),
                                             anchor='bottom-left', visible=False)
         self.gizmo.on_update(self._on_gizmo)
-        self.path = scene.add_line_segments(
-            '/path', np.zeros((1, 2, 3)), PATH_COLOUR, thickness=PATH_THICKNESS_PX,
-            thickness_units='screen', visible=False)
+        self.path = None                # the planned path's line, made at the first path
 
         gui = server.gui
         self.status = gui.add_markdown('starting...')
@@ -392,15 +390,26 @@ class ViewApp:
             self._hide_path()
             return
         self._path, self._path_note = path, ''
-        self.path.points = path.segments().astype(np.float32)
-        self.path.visible = True
         self.path_status.content = path.describe(now)
+        if not path.length > 0.0:       # a trajectory to where the tool is: nothing to draw
+            if self.path is not None:
+                self.path.visible = False
+            return
+        segments = path.segments().astype(np.float32)
+        if self.path is None:
+            self.path = self.server.scene.add_line_segments(
+                '/path', segments, PATH_COLOUR, thickness=PATH_THICKNESS_PX,
+                thickness_units='screen')
+        else:
+            self.path.points = segments
+            self.path.visible = True
 
     def _hide_path(self) -> None:
         if self._path is not None:
             self.path_status.content = self._path.describe(self._path.end)
         self._path = None
-        self.path.visible = False
+        if self.path is not None:
+            self.path.visible = False
 
     def _draw_move(self, report: MoveReport) -> None:
         self.move_status.content = report.describe()
