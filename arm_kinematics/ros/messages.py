@@ -95,20 +95,6 @@ def trajectory_message(plan: TrajectoryPlan, joint_names: Sequence[str]) -> Join
     return message
 
 
-def move_trajectory(joint_names: Sequence[str], positions: Sequence[float],
-                    seconds: float) -> JointTrajectory:
-    """
-    Build a one-point JointTrajectory: at rest at ``positions`` [rad] ``seconds`` [s] from now.
-
-    The stamp is zero, which a controller reads as "start now".
-    """
-    message = JointTrajectory(joint_names=list(joint_names))
-    message.points.append(JointTrajectoryPoint(
-        positions=[float(v) for v in positions], velocities=[0.0] * len(positions),
-        time_from_start=duration_message(seconds)))
-    return message
-
-
 def planned_trajectory(joint_names: Sequence[str], start: float, times: Sequence[float],
                        positions: Any, velocities: Any, accelerations: Any) -> JointTrajectory:
     """
