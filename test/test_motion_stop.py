@@ -106,7 +106,8 @@ def test_points_to_send_cover_the_motion_every_step_and_end_at_rest(plans):
     trajectory = plans['LIN'].trajectory
     times, q, qd, qdd = trajectory_points(trajectory, 0.01)
     assert times[0] == 0.0 and times[-1] == trajectory.duration
-    assert np.all(np.diff(times) <= 0.01 + 1e-12) and np.all(np.diff(times) > 0.0)
+    steps = np.diff(times)          # the last one no sliver: 0.5 to 1.5 steps
+    assert np.all(steps[:-1] == pytest.approx(0.01)) and 0.005 <= steps[-1] < 0.015
     assert q.shape == qd.shape == qdd.shape == (len(times), 5)
     assert not qd[-1].any()
     one = trajectory_points(Remainder(trajectory, 0.0, hold=True))

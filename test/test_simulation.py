@@ -411,6 +411,28 @@ def test_the_simulation_follows_given_accelerations():
         np.testing.assert_allclose(path.sample(t + 1e-12)[2], a, atol=1e-6)
 
 
+def test_the_wait_for_a_time_optimal_start_holds_the_reference_still():
+    """
+    A trajectory due 2 s from now whose first point, at rest here, has a jump in acceleration.
+
+    The segment bridging the wait is a cubic: the reference stays put (a quintic through that
+    acceleration swung it by about a_0 h^2 / 10, 0.4 rad here), and from the first point on
+    the trajectory's own accelerations are followed.
+    """
+    sim = simulation()
+    here = sim.q_ref.copy()
+    times = np.array([0.0, 0.1])
+    positions = np.array([here, here + 0.5 * 1.0 * 0.1 ** 2])    # 1 rad/s^2 from rest
+    velocities = np.array([np.zeros(5), np.full(5, 0.1)])
+    accelerations = np.ones((2, 5))
+    path = sim.command_trajectory(NAMES, times, positions, velocities, start_time=2.0,
+                                  accelerations=accelerations)
+    waiting = [path.sample(t) for t in np.linspace(sim.time, 2.0, 101)]
+    assert max(np.abs(q - here).max() for q, _, _ in waiting) < 1e-12
+    assert max(np.abs(qd).max() for _, qd, _ in waiting) < 1e-12
+    np.testing.assert_allclose(path.sample(2.05)[2], 1.0, atol=1e-9)
+
+
 def test_a_trajectory_stamped_in_the_future_starts_there():
     sim = simulation()
     sim.command_trajectory(NAMES, [1.0], [[0.5] * 5], [[]], start_time=2.0)

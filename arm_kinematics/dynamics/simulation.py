@@ -185,14 +185,17 @@ class Trajectory:
     accelerations each segment is a quintic Hermite spline (position, velocity and acceleration
     matched at both knots); with velocities only, a cubic Hermite spline; without, positions
     are linear in time. Before the first knot the first position is held, after the last knot
-    the last one.
+    the last one. ``bridge``: the first segment leads from where the reference was to the
+    trajectory's first point, so it is a cubic (positions and velocities matched): over a long
+    wait before a point planned with a jump in acceleration (a time-optimal start) a quintic
+    would swing the arm away and back.
     Every sample is a new array (never a view of the knots). Each segment is kept as its
     polynomial in the time since its first knot, so a sample costs a few vector operations.
     """
 
     def __init__(self, times: np.ndarray, positions: np.ndarray,
                  velocities: Optional[np.ndarray],
-                 accelerations: Optional[np.ndarray] = None) -> None:
+                 accelerations: Optional[np.ndarray] = None, bridge: bool = False) -> None:
         self.times, self.positions, self.velocities = times, positions, velocities
         self.accelerations = accelerations
         self._knot_times = [float(t) for t in times]
@@ -217,6 +220,12 @@ class Trajectory:
             c4 = (-30.0 * dp + (14.0 * v1 + 16.0 * v0) * h + (3.0 * a0 - 2.0 * a1) * h ** 2) / (
                 2.0 * h ** 4)
             c5 = (12.0 * dp - 6.0 * (v1 + v0) * h - (a0 - a1) * h ** 2) / (2.0 * h ** 5)
+            if bridge:
+                h0, dp0, w0, w1 = h[0], dp[0], v0[0], v1[0]
+                c2, c3, c4, c5 = (c.copy() for c in (c2, c3, c4, c5))
+                c2[0] = (3.0 * dp0 / h0 - 2.0 * w0 - w1) / h0
+                c3[0] = (2.0 * -dp0 / h0 + w0 + w1) / (h0 * h0)
+                c4[0] = c5[0] = 0.0
         # Per segment: q = sum_k c_k u^k (k = 0..5), u = t - times[i]; qd's and qdd's
         # coefficients follow.
         self._segments = [(c, (c[1], 2.0 * c[2], 3.0 * c[3], 4.0 * c[4], 5.0 * c[5]),
@@ -408,15 +417,14 @@ class ArmSimulation:
             raise CommandError('time', f'trajectory ends at {times[-1]:.6g} s, before now '
                                f'({self.time:.6g} s)')
         self._switch(np.arange(len(order)), ControlMode.TRAJECTORY)
-        if times[0] > self.time:      # from where the reference is now to the first point
+        bridge = times[0] > self.time
+        if bridge:      # from where the reference is now to the first point (a cubic)
             times = np.concatenate(([self.time], times))
             knots = np.vstack((self.q_ref, knots))
             slopes = None if slopes is None else np.vstack((self.qd_ref, slopes))
-            if curvatures is not None:      # from the reference's acceleration now
-                now = (self.trajectory.sample(self.time)[2] if self.trajectory is not None
-                       else np.zeros(len(order)))
-                curvatures = np.vstack((now, curvatures))
-        self.trajectory = Trajectory(times, knots, slopes, curvatures)
+            if curvatures is not None:
+                curvatures = np.vstack((np.zeros(len(order)), curvatures))
+        self.trajectory = Trajectory(times, knots, slopes, curvatures, bridge)
         return self.trajectory
 
     def _trajectory_velocities(self, velocities: Sequence[Sequence[float]],

@@ -146,15 +146,16 @@ def trajectory_points(trajectory: Trajectory, step: float = POINT_STEP_S
     """
     Return the points to send a trajectory as: times (N,) [s] from its start, q, qd, qdd (N, 5).
 
-    A point every ``step`` [s] and one at the end (at rest); a motion of no duration is one
-    point. Between the points a quintic Hermite interpolation of positions, velocities and
-    accelerations (what a joint_trajectory_controller does with all three) follows the
-    planned motion closely: the planned accelerations are piecewise smooth.
+    A point every ``step`` [s] and one at the end (at rest), none within half a step before
+    it (a sliver of a last segment); a motion of no duration is one point. Between the points
+    a quintic Hermite interpolation of positions, velocities and accelerations (what a
+    joint_trajectory_controller does with all three) follows the planned motion closely: the
+    planned accelerations are piecewise smooth.
     """
     if not step > 0.0:
         raise ValueError(f'step must be > 0 s, got {step!r}')
     times = np.arange(0.0, trajectory.duration, step)
-    times = np.append(times[times < trajectory.duration - 1e-9 * step], trajectory.duration)
+    times = np.append(times[times < trajectory.duration - 0.5 * step], trajectory.duration)
     return (times, *trajectory.sample(times))
 
 
