@@ -114,7 +114,10 @@ class MotionNode(Node):
         t = stamp_seconds(message.header.stamp)
         self.latest, self.last_sample = (t, q, qd), time.monotonic()
         self.pace.arrived(t, self.last_sample)
-        if self.sample_wanted is not None and not self.sample_wanted.done():
+        # A goal starts from a sample once the stream's pace is known (a second of it), so
+        # that its trajectory's lead holds in sim time too.
+        if (self.sample_wanted is not None and not self.sample_wanted.done()
+                and self.pace.measured):
             self.sample_wanted.set_result(self.latest)
         if self.execution is None or self.ended.done():
             return
