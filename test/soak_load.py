@@ -353,7 +353,7 @@ def publish_main(args: argparse.Namespace) -> int:
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth, reliability=reliability)
     with RosSession('load_joint_state_publisher') as ros:
         publisher = ros.node.create_publisher(JointState, 'joint_states', qos)
-        if not ros.spin_until(lambda: publisher.get_subscription_count() >= 1, DEADLINE_S):
+        if not ros.spin_until(lambda: publisher.get_subscription_count() >= 1, args.wait):
             print('publish: nobody subscribed to joint_states', file=sys.stderr)
             return 1
         warmup = 0
@@ -366,6 +366,7 @@ def publish_main(args: argparse.Namespace) -> int:
             message = JointState(name=NAMES, position=[0.0] * 5)
             message.header.stamp = Time(sec=0, nanosec=warmup)
             publisher.publish(message)
+        print('publishing', flush=True)
         period_ns = int(1e9 / args.rate)
         start = time.monotonic_ns()
         end = start + int(args.seconds * 1e9)
@@ -498,8 +499,8 @@ def ik_client_main(args: argparse.Namespace) -> int:
             SolveIK, 'solve_ik', qos_profile=QoSProfile(
                 history=HistoryPolicy.KEEP_LAST, depth=args.depth,
                 reliability=ReliabilityPolicy.RELIABLE))
-        try:
-            ros.call(client, requests[0][1], DEADLINE_S)
+        try:        # ik_node may be starting beside this process (the stop trials)
+            ros.call(client, requests[0][1], START_TIMEOUT_S)
         except ClientTimeout as error:
             print(json.dumps({'error': str(error)}), flush=True)
             return 1
@@ -660,33 +661,135 @@ def ik_load(requests: int, clients: int = 4, depth: int = CLIENT_DEPTH) -> IKLoa
 
 # A node must be gone this long after SIGINT or SIGTERM, with exit 0 and no traceback [s].
 STOP_DEADLINE_S = 1.0
-# The load runs this long before the signal [s].
-LOAD_BEFORE_STOP_S = 0.5
+# The load runs this long before the signal, counted from the node's first sign of it (a
+# message it published, or an IK client's first answer) [s].
+LOAD_BEFORE_STOP_S = 0.25
 # How long a node may take to come up on a loaded machine [s] (sysid_node took 8 s at a load
 # average of 14 on 2 cores, and DEADLINE_S failed its stop trials as "did not come up").
 START_TIMEOUT_S = 30.0
+# How long a load child may take to leave after SIGINT before SIGKILL [s]: a load node killed
+# stays in the ROS graph until its lease runs out, and the next trial waits for that.
+LOAD_STOP_S = 3.0
+# IK requests of the stop trials' client: seconds of calls, 0.2 s of CPU to draw (20 000 took
+# 4 s, beside the starting ik_node, before the first call).
+STOP_IK_REQUESTS = 2000
 # Each node under its load: its ROS arguments and the children that load it.
 STOP_NODES = tuple(spec.executable for spec in NODES)
 
 
-def node_load(executable: str) -> tuple[list[str], list[Child]]:
-    """
-    Return (ROS arguments, load children) for a node under the load it must stop under.
+@dataclasses.dataclass
+class NodeLoad:
+    """A node's ROS arguments, the children that load it, and the topic that shows the load."""
 
-    fk_node: joint states at 1 kHz; ik_node: back-to-back /solve_ik calls; mock_hardware:
-    1 kHz physics publishing at 1 kHz; sysid_node: fitting the mock's stream every 50 ms.
+    ros_args: list
+    children: list
+    topic: str = ''          # a message here: the load goes through ('': the IK client's ready)
+
+    def go(self) -> None:
+        """Tell the children that wait for it (the IK client) to start."""
+        for child in self.children:
+            if child.process.stdin is not None:
+                child.process.stdin.write('go\n')
+                child.process.stdin.flush()
+
+    def flowing(self, messages: list) -> bool:
+        """Return whether the load is seen going through (``messages`` on ``topic``)."""
+        if self.topic:
+            return bool(messages)
+        return all('ready' in child.stdout() for child in self.children)
+
+    def close(self) -> None:
+        """SIGINT every child, wait up to LOAD_STOP_S for each, then SIGKILL what is left."""
+        for child in self.children:
+            if child.alive():
+                child.process.send_signal(signal.SIGINT)
+        for child in self.children:
+            child.wait(LOAD_STOP_S)
+            child.close()
+
+
+def node_load(executable: str) -> NodeLoad:
+    """
+    Return the load a node must stop under, its children started.
+
+    fk_node: joint states at 1 kHz (seen as ee_pose); ik_node: back-to-back /solve_ik calls
+    (seen as the client's first answer); mock_hardware: 1 kHz physics publishing at 1 kHz;
+    sysid_node: fitting the mock's stream every 50 ms; motion_node: the mock's 1 kHz stream
+    (these three seen as joint_states).
     """
     if executable == 'fk_node':
-        return [], [script('publish', '--rate', '1000', '--seconds', '3600', '--reliability',
-                           'best_effort', '--depth', '100', '--no-barrier')]
+        return NodeLoad([], [script('publish', '--rate', '1000', '--seconds', '3600',
+                                    '--reliability', 'best_effort', '--depth', '100',
+                                    '--no-barrier')], 'ee_pose')
     if executable == 'ik_node':
-        client = script('ik-client', '--requests', '20000', '--index', '0', '--depth',
-                        str(CLIENT_DEPTH), stdin=True)
-        return [], [client]
+        return NodeLoad([], [script('ik-client', '--requests', str(STOP_IK_REQUESTS), '--index',
+                                    '0', '--depth', str(CLIENT_DEPTH), stdin=True)])
+    mock = [Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
     if executable == 'mock_hardware':
-        return ['-p', 'publish_rate:=1000.0'], []
-    return ['-p', 'publish_period:=0.05', '-p', 'min_samples:=100'], [
-        Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
+        return NodeLoad(['-p', 'publish_rate:=1000.0'], [], 'joint_states')
+    if executable == 'sysid_node':
+        return NodeLoad(['-p', 'publish_period:=0.05', '-p', 'min_samples:=100'], mock,
+                        'joint_states')
+    return NodeLoad([], mock, 'joint_states')
+
+
+def node_endpoints(ros: RosSession, names) -> set:
+    """Return (node name, gid) of every /rosout publisher of the nodes ``names`` in the graph."""
+    return {(info.node_name, bytes(info.endpoint_gid))
+            for info in ros.node.get_publishers_info_by_topic('/rosout')
+            if info.node_name in names}
+
+
+def new_nodes_up(ros: RosSession, names, before: set) -> bool:
+    """
+    Return whether each of ``names`` has a /rosout publisher that is not in ``before``.
+
+    So a node is seen started by its endpoint's gid, new, whatever the graph still lists of
+    the last trial's node of that name (its leaving may be seen only when its lease ends).
+    """
+    new = {name for name, _ in node_endpoints(ros, names) - before}
+    return set(names) <= new
+
+
+def start_under_load(ros: RosSession, executable: str, prefix: Sequence[str] = ()
+                     ) -> tuple[Child, NodeLoad, Optional[str]]:
+    """
+    Start a node and its load at once; return (node, load, None) once it ran LOAD_BEFORE_STOP_S.
+
+    Or (node, load, problem). ``prefix`` e.g. ``('setsid',)``. The caller closes both.
+    """
+    before = node_endpoints(ros, {executable})
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    messages: list = []
+    load = node_load(executable)
+    subscription = None
+    if load.topic:
+        kind = PoseStamped if load.topic == 'ee_pose' else JointState
+        subscription = ros.node.create_subscription(
+            kind, load.topic, lambda m: messages[:1] or messages.append(m),
+            qos_profile_sensor_data)
+    node = Child.node(executable, *load.ros_args, prefix=prefix)
+    try:
+        if not ros.spin_until(lambda: new_nodes_up(ros, {executable}, before) or not (
+                node.alive()), START_TIMEOUT_S) or not node.alive():
+            return node, load, f'{executable} did not come up: {node.stderr()[-500:]}'
+        load.go()                                  # the IK client waits for its go
+        if not ros.spin_until(lambda: load.flowing(messages) or not node.alive() or not all(
+                c.alive() for c in load.children), START_TIMEOUT_S) or not all(
+                c.alive() for c in load.children):
+            return node, load, (f'{executable}: its load did not flow within '
+                                f'{START_TIMEOUT_S:g} s: '
+                                f'{[c.stderr()[-300:] for c in load.children]}')
+        ros.spin_for(LOAD_BEFORE_STOP_S)
+        if not node.alive():
+            return node, load, f'{executable} died under load: {node.stderr()[-500:]}'
+        return node, load, None
+    finally:
+        if subscription is not None:
+            ros.node.destroy_subscription(subscription)
 
 
 def stop_trial(ros: RosSession, executable: str, signum: int,
@@ -698,24 +801,10 @@ def stop_trial(ros: RosSession, executable: str, signum: int,
     wheels can busy-wait forever destroying a participant while a discovery callback runs
     (eProsima/Fast-DDS#6513), and a session per trial destroyed one a trial.
     """
-    # The graph may still list the last trial's node for a moment: a new one "seen" then may
-    # still be importing, with no handler for the signal yet (once: exit -15, no output).
-    gone = ros.spin_until(lambda: executable not in ros.node.get_node_names(), DEADLINE_S)
-    if not gone:
-        return f'the last {executable} is still in the ROS graph {DEADLINE_S:g} s later'
-    ros_args, load = node_load(executable)
-    node = Child.node(executable, *ros_args)
+    node, load, problem = start_under_load(ros, executable)
     try:
-        up = ros.spin_until(lambda: executable in ros.node.get_node_names(), START_TIMEOUT_S)
-        if not up:
-            return f'{executable} did not come up: {node.stderr()[-500:]}'
-        for child in load:                 # the IK client waits for its go
-            if child.process.stdin is not None:
-                child.process.stdin.write('go\n')
-                child.process.stdin.flush()
-        time.sleep(LOAD_BEFORE_STOP_S)
-        if not node.alive():
-            return f'{executable} died under load: {node.stderr()[-500:]}'
+        if problem is not None:
+            return problem
         node.process.send_signal(signum)
         stopped = node.wait(deadline)
         code = node.stop(signal.SIGKILL) if not stopped else node.returncode
@@ -727,8 +816,7 @@ def stop_trial(ros: RosSession, executable: str, signum: int,
         return None
     finally:
         node.close()
-        for child in load:
-            child.close()
+        load.close()
 
 
 def stop_trials(tries: int, executables: Sequence[str] = STOP_NODES) -> list[str]:
@@ -778,6 +866,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     publish.add_argument('--depth', type=int, required=True)
     publish.add_argument('--fixed', action='store_true', help='send FIXED_Q every time')
     publish.add_argument('--no-barrier', action='store_true', help='start without "go"')
+    publish.add_argument('--wait', type=float, default=START_TIMEOUT_S,
+                         help='how long to wait for a subscriber [s]')
     client = commands.add_parser('ik-client')
     client.add_argument('--requests', type=int, required=True)
     client.add_argument('--index', type=int, required=True)

@@ -134,32 +134,13 @@ def interrupt(trial: Trial, child: Child, second_after: Optional[float],
 def node_trial(ros: RosSession, executable: str, second_after: Optional[float],
                deadline: float = soak_load.STOP_DEADLINE_S) -> Trial:
     """Give a node up and running under its load a group SIGINT (and maybe a second)."""
-    what = f'{executable} (second SIGINT {_after(second_after)})'
-    trial = Trial(what)
-    gone = ros.spin_until(lambda: executable not in ros.node.get_node_names(), DEADLINE_S)
-    if not gone:
-        trial.problem = f'the last {executable} is still in the ROS graph {DEADLINE_S:g} s later'
-        return trial
-    ros_args, load = soak_load.node_load(executable)
-    node = setsid_node(executable, *ros_args)
+    trial = Trial(f'{executable} (second SIGINT {_after(second_after)})')
+    node, load, trial.problem = soak_load.start_under_load(ros, executable, ('setsid',))
     try:
-        if not ros.spin_until(lambda: executable in ros.node.get_node_names(),
-                              soak_load.START_TIMEOUT_S):
-            trial.problem = f'{executable} did not come up: {node.stderr()[-500:]}'
-            return trial
-        for child in load:                 # the IK client waits for its go
-            if child.process.stdin is not None:
-                child.process.stdin.write('go\n')
-                child.process.stdin.flush()
-        time.sleep(soak_load.LOAD_BEFORE_STOP_S)
-        if not node.alive():
-            trial.problem = f'{executable} died under load: {node.stderr()[-500:]}'
-            return trial
-        return interrupt(trial, node, second_after, deadline)
+        return trial if trial.problem else interrupt(trial, node, second_after, deadline)
     finally:
         node.close()
-        for child in load:
-            child.close()
+        load.close()
 
 
 def early_trial(executable: str, second_after: Optional[float],
@@ -183,21 +164,24 @@ def up_trial(ros: RosSession, second_after: Optional[float], stream: bool,
     trial = Trial(f'arm-kinematics up{" under a joint-state stream" if stream else ""} '
                   f'(second SIGINT {_after(second_after)})')
     names = {spec.name for spec in nodes()}
-    if not ros.spin_until(lambda: not names & set(ros.node.get_node_names()), DEADLINE_S):
-        trial.problem = f"the last trial's nodes are still in the ROS graph {DEADLINE_S:g} s later"
-        return trial
+    before = soak_load.node_endpoints(ros, names)     # the last trial's, if still listed
     up = Child(['setsid', node_executable('arm-kinematics'), 'up'], label='up')
-    load = []
+    # The stream starts beside up (its imports while up's nodes load); it waits for fk_node.
+    load = [soak_load.script(
+        'publish', '--rate', str(STREAM_RATE_HZ), '--seconds', '3600', '--reliability',
+        'best_effort', '--depth', '100', '--no-barrier', '--wait', str(UP_START_TIMEOUT_S))
+    ] if stream else []
     try:
-        if not ros.spin_until(lambda: names <= set(ros.node.get_node_names()) or not up.alive(),
-                              UP_START_TIMEOUT_S) or not up.alive():
+        if not ros.spin_until(lambda: soak_load.new_nodes_up(ros, names, before) or not (
+                up.alive()), UP_START_TIMEOUT_S) or not up.alive():
             trial.problem = f'up did not bring its nodes up: {up.stderr()[-1500:]}'
             return trial
         if stream:
-            load.append(soak_load.script(
-                'publish', '--rate', str(STREAM_RATE_HZ), '--seconds', '3600', '--reliability',
-                'best_effort', '--depth', '100', '--no-barrier'))
-            time.sleep(soak_load.LOAD_BEFORE_STOP_S)
+            if not soak_load.wait_until(lambda: 'publishing' in load[0].stdout() or not (
+                    load[0].alive()), UP_START_TIMEOUT_S, PROC_POLL_S) or not load[0].alive():
+                trial.problem = f'the joint-state stream did not start: {load[0].stderr()[-500:]}'
+                return trial
+            ros.spin_for(soak_load.LOAD_BEFORE_STOP_S)
         return interrupt(trial, up, second_after, deadline)
     finally:
         for pid in group_members(up.pid):      # a trial that failed may leave nodes behind
