@@ -2,7 +2,7 @@
 Load and faults, with every node in its own process: figures printed, answers checked.
 
 Load (soak_load.py holds the machinery; ``make soak`` runs it longer): fk_node under 1 kHz of
-joint states for 10 s, ik_node under 2000 requests from 4 client processes, 10 % bad.
+joint states for 6 s, ik_node under 2000 requests from 4 client processes, 10 % bad.
 Faults: ik_node frozen and killed mid-call (RosSession and ``arm-kinematics call-ik`` get a
 timeout answer, not a hang); stamps and sim time jumping backwards; fk_node killed and started
 again (poses resume, /diagnostics goes WARN when the input stops and OK when it returns).
@@ -42,6 +42,8 @@ CLI = str(INSTALL_LIB / 'arm-kinematics')
 GOOD = (0.25, 0.05, 0.05)
 # Fast diagnostics for the fault tests: stale after 0.3 s, a report every 0.1 s.
 FAST_DIAGNOSTICS = ('-p', 'stale_timeout:=0.3', '-p', 'diagnostics_period:=0.1')
+# fk_node's 1 kHz stream, and its warm-up before the memory is watched [s].
+FK_SECONDS, FK_WARMUP_S = 6.0, 2.0
 # Room for every pose of a test: the probe never drops one itself.
 DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -84,9 +86,13 @@ def joint_state(q, stamp_ns):
 
 # --- load ---------------------------------------------------------------------------------------
 
-def test_fk_node_under_1khz_joint_states_for_10_s(capsys):
+def test_fk_node_under_1khz_joint_states_for_6_s(capsys):
     """
     Count in vs out, latency and memory of fk_node at 1 kHz, on the reliable path.
+
+    Memory: VmRSS may grow at most soak_load.RSS_TOLERANCE_KIB (2 MiB) over the 4 s (4000
+    messages) after the 2 s warm-up, so a leak of 0.5 KiB a message (less than one Python
+    PoseStamped) fails; make soak's 60 s hold it to 50 bytes a message.
 
     The reliable path is fk_node started with soak_load.RELIABLE_PATH, its QoS overrides
     (QoSOverridingOptions): joint_states taken reliable, and 1000 messages of history in that
@@ -95,7 +101,7 @@ def test_fk_node_under_1khz_joint_states_for_10_s(capsys):
     message fails. (With the defaults, depth 100 in and 10 out, stalls of a process on this
     busy 2-core machine lost 17 to 972 messages in 10 000 even with a reliable subscription.)
     """
-    figures = soak_load.fk_load(10.0, rate=1000.0)
+    figures = soak_load.fk_load(FK_SECONDS, rate=1000.0, warmup_s=FK_WARMUP_S)
     show(capsys, '[load] ' + figures.summary())
     assert figures.problems() == []
     # The QoS overrides took: fk_node's subscription is reliable, so problems() above held the
@@ -122,14 +128,14 @@ def test_rosclient_call_to_a_node_killed_mid_call_gets_a_timeout(children, capsy
         os.kill(node.pid, signal.SIGSTOP)          # frozen: the next request is not answered...
         killer = threading.Timer(0.5, node.kill)   # ...and it is kill -9'd while we wait
         killer.start()
-        with pytest.raises(ClientTimeout, match='no answer from /?solve_ik within 2 s') as mid:
-            finishes(lambda: ros.call(client, ik_request(*GOOD), 2.0), 2.0 + DEADLINE_S)
+        with pytest.raises(ClientTimeout, match='no answer from /?solve_ik within 1 s') as mid:
+            finishes(lambda: ros.call(client, ik_request(*GOOD), 1.0), 1.0 + DEADLINE_S)
         killer.join()
         assert node.process.returncode == -signal.SIGKILL
         # And the next call to the dead node: a timeout again (its endpoints may still look
         # ready until their lease runs out, so either message).
         with pytest.raises(ClientTimeout, match='solve_ik (is not available|within)') as after:
-            finishes(lambda: ros.call(client, ik_request(*GOOD), 1.0), 1.0 + DEADLINE_S)
+            finishes(lambda: ros.call(client, ik_request(*GOOD), 0.5), 0.5 + DEADLINE_S)
     show(capsys, f'[faults] RosSession.call, ik_node frozen then kill -9 mid-call: '
          f'ClientTimeout "{mid.value}"; next call: "{after.value}"')
 
@@ -145,14 +151,14 @@ def test_call_ik_to_a_killed_or_frozen_node_exits_1_with_a_clear_message(ros, ch
         node.kill()
     else:
         os.kill(node.pid, signal.SIGSTOP)
-    done = subprocess.run([CLI, 'call-ik', *map(str, GOOD), '--timeout', '2'],
-                          capture_output=True, text=True, timeout=2 + 3 * DEADLINE_S)
+    done = subprocess.run([CLI, 'call-ik', *map(str, GOOD), '--timeout', '1'],
+                          capture_output=True, text=True, timeout=1 + 3 * DEADLINE_S)
     assert done.returncode == 1, done.stderr
     assert done.stderr.startswith('arm-kinematics call-ik: ')
-    assert 'solve_ik' in done.stderr and ('is not available (waited 2 s)' in done.stderr
+    assert 'solve_ik' in done.stderr and ('is not available (waited 1 s)' in done.stderr
                                           or 'no answer from' in done.stderr), done.stderr
     assert 'Traceback' not in done.stderr
-    show(capsys, f'[faults] call-ik --timeout 2 to an ik_node {fault}: exit {done.returncode}, '
+    show(capsys, f'[faults] call-ik --timeout 1 to an ik_node {fault}: exit {done.returncode}, '
          f'{done.stderr.strip()!r}')
 
 
