@@ -38,9 +38,6 @@ from arm_kinematics.dynamics.rigid_body import RigidBodyArm
 from arm_kinematics.motion.collision import CollisionModel, Contact
 from arm_kinematics.motion.trajectory import first_collision, MotionLimits
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
 
 # Dense path: samples no farther apart than this along the line [m] ...
 LINE_STEP_M = 0.001
@@ -83,8 +80,14 @@ class LineRefusal(NamedTuple):
                 f'({x:.4f}, {y:.4f}, {z:.4f}) m {self.reason}')
 
 
-class LinePath(toppra.interpolator.AbstractGeometricPath):
-    """q(s) (5,) [rad] along the line, on one IK branch, unwrapped: see the module docstring."""
+class LinePath:
+    """
+    q(s) (5,) [rad] along the line, on one IK branch, unwrapped: see the module docstring.
+
+    toppra's AbstractGeometricPath interface, duck-typed: toppra (and the matplotlib it
+    imports, a second of CPU) is imported only when a line is timed, not by every process
+    that imports the planner.
+    """
 
     def __init__(self, arm: ArmConfig, start: np.ndarray, end: np.ndarray, pitch: float,
                  turn_pitch: float, roll: float, turn_roll: float, branch: Branch,
@@ -168,6 +171,23 @@ class LinePath(toppra.interpolator.AbstractGeometricPath):
             self._cache = {key: self.derivatives(s)}
         value = self._cache[key][order]
         return value if np.ndim(path_positions) else value[0]
+
+    def eval(self, s):  # noqa: A003 (toppra's name)
+        """Return q(s) [rad] (toppra's interface)."""
+        return self(s, 0)
+
+    def evald(self, s):
+        """Return q'(s) [rad] (toppra's interface)."""
+        return self(s, 1)
+
+    def evaldd(self, s):
+        """Return q''(s) [rad] (toppra's interface)."""
+        return self(s, 2)
+
+    @property
+    def waypoints(self) -> None:
+        """Return None, toppra's answer for a path without waypoints."""
+        return None
 
     def check(self, collision: Optional[CollisionModel]) -> Optional[LineRefusal]:
         """Return why the dense path cannot be followed (IK, singularity, jump, collision)."""
@@ -301,6 +321,17 @@ class PathTrajectory:
         return q, first * sd[:, None], first * sdd[:, None] + second * (sd * sd)[:, None]
 
 
+def import_toppra() -> None:
+    """
+    Import toppra, a second of CPU with the matplotlib it imports (see LinePath).
+
+    motion_node calls it before it takes a LIN goal's start sample, so that the first line's
+    planning does not eat into the trajectory's lead time.
+    """
+    import toppra.algorithm  # noqa: F401
+    import toppra.constraint  # noqa: F401
+
+
 def toppra_constraints(limits: MotionLimits, dynamics: RigidBodyArm) -> list | str:
     """
     Return TOPP-RA's joint velocity, acceleration and torque constraints, or why none.
@@ -308,6 +339,8 @@ def toppra_constraints(limits: MotionLimits, dynamics: RigidBodyArm) -> list | s
     Build them once per set of limits and reuse them: their constructors format their limits
     into text with numpy's array printer, which costs more than a whole parameterisation.
     """
+    import toppra.constraint      # here, not at start-up: see LinePath
+
     torque = limits.effort - dynamics.damping * limits.velocity
     if np.any(torque <= 0.0):
         return 'the effort limits do not cover the viscous friction at the velocity limits'
@@ -323,6 +356,8 @@ def toppra_constraints(limits: MotionLimits, dynamics: RigidBodyArm) -> list | s
 
 def parameterize(path: LinePath, constraints: list) -> PathTrajectory | str:
     """Return TOPP-RA's time-optimal trajectory along the path, or why there is none."""
+    import toppra.algorithm       # here, not at start-up: see LinePath
+
     length = float(np.linalg.norm(path.end - path.start))
     intervals = max(int(math.ceil(length / GRID_STEP_M)),
                     int(math.ceil(max(abs(path.turn_pitch), abs(path.turn_roll))

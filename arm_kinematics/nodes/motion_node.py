@@ -35,7 +35,8 @@ from arm_kinematics.core.joint_state import JointStateError, select_positions
 from arm_kinematics.core.monitor import StreamPace
 from arm_kinematics.core.names import (
     JOINT_STATES_TOPIC, MOTION_NODE, MOVE_TO_ACTION, stamp_seconds, TRAJECTORY_TOPIC)
-from arm_kinematics.motion.execution import Feedback, MoveExecution, MoveGoal, Result
+from arm_kinematics.motion.execution import Feedback, MotionKind, MoveExecution, MoveGoal, Result
+from arm_kinematics.motion.lin import import_toppra
 from arm_kinematics.motion.planner import MotionPlanner
 from arm_kinematics.motion.status import MotionStatus
 from arm_kinematics.ros.collision_parameters import declare_collision_parameters
@@ -185,6 +186,8 @@ class MotionNode(Node):
         problem = move.problem()
         if problem is not None:           # refused before waiting for the arm
             return Result(MotionStatus.INVALID_GOAL, problem)
+        if move.motion == MotionKind.LIN:
+            import_toppra()               # the first LIN's import, before its start sample
         self.sample_wanted = Future(executor=self.executor)
         self.waiting_since = time.monotonic()
         sample = await self.sample_wanted
