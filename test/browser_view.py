@@ -17,6 +17,7 @@ import json
 import pathlib
 import re
 import shutil
+import signal
 import tempfile
 import time
 import urllib.request
@@ -24,7 +25,7 @@ import urllib.request
 from arm_kinematics.core.joint_state import select_positions
 from arm_kinematics.core.kinematics import fk_position
 from arm_kinematics.core.urdf import arm_urdf
-from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.child import Child, STOP_TIMEOUT_S
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics.ros.session import RosSession
 from arm_kinematics.view.app import PATH_COLOUR
@@ -173,10 +174,11 @@ class System:
             children.append(Child.node(executable))
         self.view = Child([CLI, 'view', '--port', '0'])
         children.append(self.view)
-        self.url = wait_for_url(self.view)
+        # Chromium starts beside the view and the nodes (on about:blank until the view serves).
         self.browser = Child([chromium_executable(), *CHROMIUM_FLAGS, '--remote-debugging-port=0',
                               f'--user-data-dir={profile}', 'about:blank'], label='chromium')
         children.append(self.browser)
+        self.url = wait_for_url(self.view)
         self.page = DevTools(self._page_websocket(profile))
         self.page.call('Emulation.setDeviceMetricsOverride', width=PAGE_SIZE[0],
                        height=PAGE_SIZE[1], deviceScaleFactor=1, mobile=False)
@@ -277,9 +279,12 @@ def system():
         finally:
             if running is not None:
                 running.close()
+            for child in children:          # each its SIGINT at once, then one wait each
+                if child.alive():
+                    child.process.send_signal(signal.SIGINT)
             for child in reversed(children):
-                child.stop()
-                child.close()
+                child.wait(STOP_TIMEOUT_S)
+                child.close()           # SIGKILL if it is still running
 
 
 def is_arm(image: np.ndarray, pixel, radius: int = 3) -> bool:
