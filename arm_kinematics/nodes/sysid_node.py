@@ -134,6 +134,7 @@ TORQUE_SECONDS = 10.0         # ... of the latest stretch of the window [s]
 SERVICE_WORKERS = 2           # a fit and a run's excitation design or answer at once
 FEEDBACK_PERIOD_S = 0.5       # wall seconds between a run's progress feedbacks
 WATCHDOG_PERIOD_S = 0.1       # wall seconds between a run's checks for overdue samples, claims
+JOINT_STATE_BATCH = 100       # joint states taken per callback beyond its own (on_joint_state)
 
 EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
 # The experiments' gap at gap_factor 0 (each fit's own): a dropped joint state cuts, as it did
@@ -281,8 +282,8 @@ class SysIdNode(Node):
         self.effort_joints_client = (self.create_client(
             SetParameters, f'{claimer}/set_parameters', qos_profile=SERVICE_CLIENT_QOS)
             if claimer else None)
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self.on_joint_state,
-                                 **overridable(JOINT_STATE_QOS))
+        self.joint_states = self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, self.on_joint_state, **overridable(JOINT_STATE_QOS))
         if p['effort_from_command']:
             self.create_subscription(Float64MultiArray, EFFORT_COMMAND_TOPIC,
                                      self.on_effort_command, COMMAND_QOS)
@@ -412,6 +413,25 @@ class SysIdNode(Node):
         self.commanded = values
 
     def on_joint_state(self, message: JointState) -> None:
+        """
+        Take this joint state and those queued behind it (at most JOINT_STATE_BATCH more).
+
+        The executor rebuilds its wait set in Python for every callback it runs, about half the
+        CPU of a sample at the mock's 1 kHz (100 Hz sim time at x10); behind on a busy machine,
+        one callback per queued message could not catch up and the subscription's queue dropped
+        samples in bursts, hundreds a run (and each dropped stretch of a torque step or a
+        velocity run moves the experiments' estimates). A backlog is taken here in one go.
+        """
+        self.take_joint_state(message)
+        handle = self.joint_states.handle
+        for _ in range(JOINT_STATE_BATCH):
+            with handle:
+                taken = handle.take_message(JointState, False)
+            if taken is None:
+                return
+            self.take_joint_state(taken[0])
+
+    def take_joint_state(self, message: JointState) -> None:
         """Add one sample to the window (and give it to a run going on), or warn why not."""
         try:
             q = select_positions(message.name, message.position, self.names)
