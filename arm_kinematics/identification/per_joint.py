@@ -888,8 +888,10 @@ class SampleWindow:
             values.append(np.asarray(velocity, dtype=float))
         last = self._times[self._next - 1] if self._count else -math.inf
         width = (len(self.joint_names),)
+        # math.isfinite on a list: a few times cheaper than np.isfinite on 5 values
         if (not math.isfinite(time) or time <= last
-                or any(v.shape != width or not np.all(np.isfinite(v)) for v in values)):
+                or any(v.shape != width or not all(map(math.isfinite, v.tolist()))
+                       for v in values)):
             self.refused += 1
             return False
         i = self._next

@@ -974,9 +974,9 @@ def _solve(log, segments, regressor, base, order, weights, squares: bool = False
     total = 0.0
     for chunk in _chunks(log, segments, regressor, base, order):
         w = weights * chunk.known
-        weighted = chunk.y * w[:, :, None]
-        normal += np.einsum('njr,njs->rs', weighted, chunk.y)
-        rhs += np.einsum('njr,nj->r', weighted, chunk.tau)
+        weighted = (chunk.y * w[:, :, None]).reshape(-1, base.count)
+        normal += weighted.T @ chunk.y.reshape(-1, base.count)     # one BLAS product
+        rhs += weighted.T @ chunk.tau.reshape(-1)
         total += float(np.sum(w * chunk.tau ** 2))
     scale = 1.0 / np.sqrt(np.maximum(np.diag(normal), np.finfo(float).tiny))
     scaled = normal * np.outer(scale, scale)
@@ -1017,14 +1017,16 @@ def _covariance(log, segments, regressor, base, order, theta, weights, normal):
         else:
             g_all, first = g, 0
         lag_count = lags[chunk.segment]
-        meat += g.T @ g
+        # earlier[i]: the sum of g over the lag_count - 1 centres before centre i of this
+        # chunk (they may reach into the tail): the pairs (i - lag, i) in one product
+        earlier = np.zeros_like(g)
         for lag in range(1, lag_count):
-            # pairs (i - lag, i) with i in this chunk (i - lag may reach into the tail)
             lo = max(first, lag)
             if lo >= len(g_all):
                 break
-            cross = g_all[lo - lag:len(g_all) - lag].T @ g_all[lo:]
-            meat += cross + cross.T
+            earlier[lo - first:] += g_all[lo - lag:len(g_all) - lag]
+        cross = earlier.T @ g
+        meat += g.T @ g + cross + cross.T
         tail, tail_segment = g_all[-lag_count:], chunk.segment
         squares += np.sum(chunk.known * residual ** 2, axis=0)
         sums += np.sum(chunk.known * chunk.tau, axis=0)
