@@ -15,9 +15,9 @@ import pathlib
 import signal
 
 from action_msgs.msg import GoalStatus
-from arm_kinematics.core.config import default_config
+from arm_kinematics.core.config import ConfigError, default_config
 from arm_kinematics.core.names import (
-    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
+    SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
     TRAJECTORY_TOPIC)
 from arm_kinematics.dynamics.per_joint import (
     ArmDynamics, load_dynamics, PARAMETER_NAMES, PerJointPlant)
@@ -38,6 +38,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 from reference import excitation_log
 from ros_harness import DEADLINE_S, mock_arguments, start_mock
@@ -51,6 +52,9 @@ ARM = default_config()
 TX40 = pathlib.Path(__file__).resolve().parent / 'data'    # a 6-joint arm's URDF and drives
 NAMES = list(ARM.joint_names)
 RUN_DEADLINE_S = 20 * DEADLINE_S      # a whole run of the experiments (about 45 s simulated)
+# An installed node's start until it answers a goal: 30 s were too few once beside other
+# workers and busy loops (its imports, DDS discovery).
+START_DEADLINE_S = 10 * DEADLINE_S
 # The issue's noise: sigma_theta, and the velocity's and torque's.
 NOISE = {'noise_position': 1e-4, 'noise_velocity': 1e-3, 'noise_effort': 1e-3}
 # Tolerances achieved at the mock's 100 Hz joint states. Relative for I and B, absolute for G
@@ -72,6 +76,27 @@ def start_sysid(ros, **parameters):
     parameters = {'use_sim_time': True, 'publish_period': 0.0, **parameters}
     return ros.add_node(SysIdNode, parameter_overrides=[
         Parameter(name, value=value) for name, value in parameters.items()])
+
+
+def await_the_arm(ros, node) -> None:
+    """
+    Wait until ``node`` has a joint state of the mock started as a process (not yet running).
+
+    A goal's sample_timeout (5 s of wall time) runs from its acceptance, and on a busy machine
+    the mock's process took longer than that to start.
+    """
+    assert ros.spin_until(lambda: len(node.window) > 0, 3 * DEADLINE_S)
+
+
+def await_the_installed_node(ros) -> None:
+    """
+    Wait until the installed sysid_node answers a parameter call (session.call resends).
+
+    A goal sent as soon as the action server shows up was lost twice on a busy machine: the
+    server had not yet matched the probe's response reader (as session.call describes), and
+    send_goal does not resend. Once the node answers, it has discovered the probe's endpoints.
+    """
+    assert ros.get_parameters(SYSID_NODE, ['use_sim_time'], START_DEADLINE_S)
 
 
 def changes(values: list) -> list:
@@ -140,7 +165,7 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
     """
     mock = Child.node('mock_hardware', *mock_arguments(**(NOISE if case == 'noisy' else {})))
     try:
-        start_sysid(ros)
+        await_the_arm(ros, start_sysid(ros))
         phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
         feedback = []
         bag = tmp_path / 'run'
@@ -208,7 +233,7 @@ def test_the_derivations_protocol_on_the_rigid_body_gives_the_derivations_should
     """
     mock = Child.node('mock_hardware', *mock_arguments(**{'dynamics.model': 'rigid_body'}))
     try:
-        start_sysid(ros)
+        await_the_arm(ros, start_sysid(ros))
         response = ros.call_action(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
                                    RunExperiments.Goal(joints=['shoulder']),
                                    timeout=RUN_DEADLINE_S).result
@@ -407,9 +432,10 @@ def test_a_second_goal_is_rejected_and_a_cancelled_run_holds_and_answers_what_it
     bag = tmp_path / 'partial'
     try:
         client = ros.action_client(RunExperiments, SYSID_RUN_ACTION)
+        await_the_installed_node(ros)
         feedback = []
         first = ros.send_goal(client, RunExperiments.Goal(record_path=str(bag)),
-                              feedback.append, timeout=3 * DEADLINE_S)
+                              feedback.append, timeout=START_DEADLINE_S)
         assert first.accepted
         result = first.get_result_async()
         assert ros.spin_until(lambda: any(f.phase == 'velocity' for f in feedback),
@@ -453,32 +479,55 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     assert np.all(np.abs(e[:, :2]) < 1e-3) and np.all(np.abs(e[:, 2:]) < 1e-6), e
 
 
-@pytest.mark.parametrize('setting, words', [
-    ('log_path:=/no/such/log', 'log_path: /no/such/log: no such file or directory'),
-    ("log_method:='fourier'", 'log_method must be one of ls, experiments'),
-    ('window_samples:=0', 'window_samples out of range'),
-    ('sample_timeout:=.nan', 'sample_timeout out of range'),
-    ("model:='spline'", 'model must be one of per-joint, rigid-body'),
-    ('urdf_path:=/no/such.urdf', 'urdf_path applies to model rigid-body only'),
-    ('model:=rigid-body -p urdf_path:=/no/such.urdf', 'urdf_path: cannot read the URDF'),
-    ('transmission_path:=/no/such.yaml', 'transmission_path applies to model rigid-body only'),
-    ('model:=rigid-body -p transmission_path:=/no/such.yaml',
+# Start-up configurations sysid_node refuses, with what the refusal says.
+BAD_STARTS = [
+    ({'log_path': '/no/such/log'}, 'log_path: /no/such/log: no such file or directory'),
+    ({'log_method': 'fourier'}, 'log_method must be one of ls, experiments'),
+    ({'window_samples': 0}, 'window_samples out of range'),
+    ({'sample_timeout': math.nan}, 'sample_timeout out of range'),
+    ({'model': 'spline'}, 'model must be one of per-joint, rigid-body'),
+    ({'urdf_path': '/no/such.urdf'}, 'urdf_path applies to model rigid-body only'),
+    ({'model': 'rigid-body', 'urdf_path': '/no/such.urdf'}, 'urdf_path: cannot read the URDF'),
+    ({'transmission_path': '/no/such.yaml'},
+     'transmission_path applies to model rigid-body only'),
+    ({'model': 'rigid-body', 'transmission_path': '/no/such.yaml'},
      'transmission_path: cannot read the transmission /no/such.yaml'),
-    (f'model:=rigid-body -p transmission_path:={TX40 / "staubli_tx40_transmission.yaml"}',
+    ({'model': 'rigid-body', 'transmission_path': str(TX40 / 'staubli_tx40_transmission.yaml')},
      'transmission_path: the transmission names joint(s) joint_1, joint_2'),   # not this arm's
-    (f'model:=rigid-body -p urdf_path:={TX40 / "tx40_mdh_modified.urdf"} -p '
-     'log_path:=package://arm_kinematics/msg_examples/mock_log',
+    ({'model': 'rigid-body', 'urdf_path': str(TX40 / 'tx40_mdh_modified.urdf'),
+      'log_path': 'package://arm_kinematics/msg_examples/mock_log'},
      'log_path: the rigid-body model needs every joint of the arm (joint_1'),
-])
-def test_installed_node_refuses_a_bad_start(setting, words):
-    node = Child.node('sysid_node', *[a for part in setting.split(' -p ') for a in ('-p', part)])
+]
+
+
+@pytest.mark.parametrize('overrides, words', BAD_STARTS)
+def test_a_bad_start_is_refused_naming_the_parameter(ros, overrides, words):
+    """The node's own refusal, in this process (the installed node's exit: the next test)."""
+    with pytest.raises((ConfigError, ParameterException)) as refused:
+        SysIdNode(context=ros.context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in overrides.items()])
+    assert words in str(refused.value), refused.value
+
+
+def test_installed_node_refuses_a_bad_start_with_exit_1_and_the_reason():
+    """
+    Both kinds of refusal (the node's ConfigError, a -p out of its range) end it cleanly.
+
+    Exit code 1, ``sysid_node: configuration error:`` and the reason on stderr, no traceback;
+    the two nodes start at once.
+    """
+    cases = [('log_path:=/no/such/log', BAD_STARTS[0][1]),
+             ('sample_timeout:=.nan', BAD_STARTS[3][1])]
+    nodes = [Child.node('sysid_node', '-p', setting) for setting, _ in cases]
     try:
-        node.process.wait(timeout=3 * DEADLINE_S)
+        for node in nodes:
+            node.process.wait(timeout=3 * DEADLINE_S)
     finally:
-        code = node.stop()
-        err = node.stderr()
-    assert code == 1 and 'sysid_node: configuration error: ' in err and words in err, err
-    assert 'Traceback' not in err
+        codes = [node.stop() for node in nodes]
+        errs = [node.stderr() for node in nodes]
+    for code, err, (_, words) in zip(codes, errs, cases):
+        assert code == 1 and 'sysid_node: configuration error: ' in err and words in err, err
+        assert 'Traceback' not in err
 
 
 def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
@@ -491,8 +540,9 @@ def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
     phases = ros.collect(String, SYSID_PHASE_TOPIC, COMMAND_QOS)
     node = Child.node('sysid_node', '-p', 'use_sim_time:=true')
     try:
-        handle = ros.send_goal(ros.action_client(RunExperiments, SYSID_RUN_ACTION),
-                               RunExperiments.Goal(), timeout=3 * DEADLINE_S)
+        client = ros.action_client(RunExperiments, SYSID_RUN_ACTION)
+        await_the_installed_node(ros)
+        handle = ros.send_goal(client, RunExperiments.Goal(), timeout=START_DEADLINE_S)
         assert handle.accepted
         result = handle.get_result_async()
         assert ros.spin_until(lambda: any(p.data == 'velocity' for p in phases),
