@@ -84,6 +84,7 @@ WINDOW_SCORE_SAMPLES = 4000    # held-out samples scored at most (evenly spread)
 WINDOW_GAIN = 0.02
 LIVE_GAP_FACTOR = 1.5         # the live fit: a step over this many median steps is a gap
 CHUNK_CENTRES = 4096          # window centres per chunk of the normal equations
+CACHE_BYTES = 32 * 2 ** 20    # a fit keeps a log's chunks for its next pass up to this size
 HUBER_K = 1.345               # Huber threshold [residual scales]
 HUBER_ITERATIONS = 20
 HUBER_TOLERANCE = 1e-3        # IRLS stops when no base parameter moves more than this x stderr
@@ -503,8 +504,34 @@ def _states_on_times(times: np.ndarray, position: np.ndarray, velocity: np.ndarr
 
 
 def _chunks(log: JointLog, segments: list[Segment], regressor: Regressor, base: BaseParameters,
-            order: int) -> Iterator[_Chunk]:
-    """Yield the filtered equation of every segment in chunks of CHUNK_CENTRES centres."""
+            order: int, cache: Optional[dict] = None) -> Iterator[_Chunk]:
+    """
+    Yield the filtered equation of every segment in chunks of CHUNK_CENTRES centres.
+
+    ``cache``: a dict that one fit's passes share. It keeps the chunks of the latest pass
+    (while they total at most CACHE_BYTES), and the next pass on the same log, segments and
+    friction velocity takes them from there instead of evaluating the regressor again.
+    """
+    if (cache is not None and cache.get('log') is log and cache.get('segments') is segments
+            and cache.get('friction_velocity') == regressor.friction_velocity):
+        yield from cache['chunks']
+        return
+    kept: Optional[list] = [] if cache is not None else None
+    size = 0
+    for chunk in _compute_chunks(log, segments, regressor, base, order):
+        yield chunk
+        if kept is not None:
+            kept.append(chunk)
+            size += chunk.y.nbytes
+            kept = kept if size <= CACHE_BYTES else None
+    if kept is not None:
+        cache.update(log=log, segments=segments, friction_velocity=regressor.friction_velocity,
+                     chunks=kept)
+
+
+def _compute_chunks(log: JointLog, segments: list[Segment], regressor: Regressor,
+                    base: BaseParameters, order: int) -> Iterator[_Chunk]:
+    """Compute :func:`_chunks`'s chunks."""
     for number, seg in enumerate(segments):
         smoother = savgol_kernel(seg.half, order, 0, seg.dt)
         width = 2 * seg.half + 1
@@ -752,23 +779,24 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
 
     # Pass 1: ordinary least squares, for each joint's residual scale.
     ones = np.ones(len(names))
-    theta, _ = _solve(log, segments, regressor, base, order, ones)
+    cache: dict = {}            # the passes' shared chunks (see _chunks)
+    theta, _ = _solve(log, segments, regressor, base, order, ones, cache=cache)
     tick()
-    sigma = _residual_scale(log, segments, regressor, base, order, theta)
+    sigma = _residual_scale(log, segments, regressor, base, order, theta, cache)
     tick()
     weights = 1.0 / np.maximum(sigma, np.finfo(float).tiny) ** 2
     if friction_velocity is None:
         regressor.friction_velocity = _friction_velocity(log, segments, regressor, base, order,
-                                                         weights, warnings)
+                                                         weights, warnings, cache)
     else:
         regressor.friction_velocity = float(friction_velocity)
-    theta, normal = _solve(log, segments, regressor, base, order, weights)
+    theta, normal = _solve(log, segments, regressor, base, order, weights, cache=cache)
     if robust:      # Huber on the raw samples: outliers clipped before the filter spreads them
         raw = log
         for _ in range(HUBER_ITERATIONS):
             log, clipped = _clip_outliers(raw, regressor, base, theta, window, order,
                                           gap_factor)
-            new, normal = _solve(log, segments, regressor, base, order, weights)
+            new, normal = _solve(log, segments, regressor, base, order, weights, cache=cache)
             stderr = np.sqrt(np.maximum(np.diag(np.linalg.pinv(normal)), 0.0))
             moved = np.max(np.abs(new - theta) / np.maximum(stderr, np.finfo(float).tiny))
             theta = new
@@ -778,7 +806,7 @@ def fit_rigid_body(log: JointLog, model: Optional[pin.Model] = None, *,
         warnings.append(f'robust: {clipped} raw torque samples beyond {HUBER_K} robust scales '
                         'clipped (Huber)')
     covariance, rmse, r2, samples = _covariance(log, segments, regressor, base, order, theta,
-                                                weights, normal)
+                                                weights, normal, cache)
     tick()
     if progress:
         progress(1.0)
@@ -938,7 +966,8 @@ def _predict_rows(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
     return out
 
 
-def _friction_velocity(log, segments, regressor, base, order, weights, warnings) -> float:
+def _friction_velocity(log, segments, regressor, base, order, weights, warnings,
+                       cache: Optional[dict] = None) -> float:
     """
     Choose the Coulomb model's reversal velocity [rad/s] from the data (0: a sharp sign).
 
@@ -951,7 +980,7 @@ def _friction_velocity(log, segments, regressor, base, order, weights, warnings)
     for candidate in FRICTION_VELOCITIES:
         regressor.friction_velocity = candidate
         theta, normal, rhs, squares = _solve(log, segments, regressor, base, order, weights,
-                                             squares=True)
+                                             squares=True, cache=cache)
         residuals.append(squares - 2.0 * rhs @ theta + theta @ normal @ theta)
     best = int(np.argmin(residuals))
     if residuals[best] > (1.0 - FRICTION_GAIN) * residuals[0]:
@@ -962,7 +991,8 @@ def _friction_velocity(log, segments, regressor, base, order, weights, warnings)
     return float(FRICTION_VELOCITIES[best])
 
 
-def _solve(log, segments, regressor, base, order, weights, squares: bool = False):
+def _solve(log, segments, regressor, base, order, weights, squares: bool = False,
+           cache: Optional[dict] = None):
     """
     Weighted least squares over every chunk: theta (r,), the normal matrix A (r, r).
 
@@ -972,7 +1002,7 @@ def _solve(log, segments, regressor, base, order, weights, squares: bool = False
     normal = np.zeros((base.count, base.count))
     rhs = np.zeros(base.count)
     total = 0.0
-    for chunk in _chunks(log, segments, regressor, base, order):
+    for chunk in _chunks(log, segments, regressor, base, order, cache):
         w = weights * chunk.known
         weighted = (chunk.y * w[:, :, None]).reshape(-1, base.count)
         normal += weighted.T @ chunk.y.reshape(-1, base.count)     # one BLAS product
@@ -986,16 +1016,18 @@ def _solve(log, segments, regressor, base, order, weights, squares: bool = False
     return theta, normal
 
 
-def _residual_scale(log, segments, regressor, base, order, theta) -> np.ndarray:
+def _residual_scale(log, segments, regressor, base, order, theta,
+                    cache: Optional[dict] = None) -> np.ndarray:
     """Each joint's residual standard deviation (J,) of the filtered equation [N m]."""
     total, count = np.zeros(len(regressor.joint_names)), np.zeros(len(regressor.joint_names))
-    for chunk in _chunks(log, segments, regressor, base, order):
+    for chunk in _chunks(log, segments, regressor, base, order, cache):
         total += np.sum(chunk.known * (chunk.tau - chunk.y @ theta) ** 2, axis=0)
         count += chunk.known.sum(axis=0)
     return np.sqrt(total / np.maximum(count - base.count / len(total), 1.0))
 
 
-def _covariance(log, segments, regressor, base, order, theta, weights, normal):
+def _covariance(log, segments, regressor, base, order, theta, weights, normal,
+                cache: Optional[dict] = None):
     """
     Sandwich covariance A^-1 S A^-1 over the window's lags; rmse, r2 per joint; samples.
 
@@ -1008,7 +1040,7 @@ def _covariance(log, segments, regressor, base, order, theta, weights, normal):
     squares, sums, sums2, count = (np.zeros(joints) for _ in range(4))
     lags = {n: -(-(2 * s.half + 1) // s.step) for n, s in enumerate(segments)}
     tail, tail_segment = None, None
-    for chunk in _chunks(log, segments, regressor, base, order):
+    for chunk in _chunks(log, segments, regressor, base, order, cache):
         residual = chunk.tau - chunk.y @ theta
         w = weights * chunk.known
         g = np.einsum('njr,nj->nr', chunk.y, w * residual)
