@@ -11,10 +11,12 @@ import signal
 import time
 
 from arm_kinematics.cli import main as cli
+from arm_kinematics.cli.sysid_record import warn_if_late
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import absolute, TRAJECTORY_TOPIC
 from arm_kinematics.dynamics.per_joint import load_dynamics, PARAMETER_NAMES
 from arm_kinematics.dynamics.rigid_body import load_true_inertials, RigidBodyArm
+from arm_kinematics.identification.experiments import PhaseWindow, TrajectoryPlan
 from arm_kinematics.identification.filters import sample_states
 from arm_kinematics.identification.model_file import load_model
 from arm_kinematics.logs.joint_log import read_log
@@ -80,30 +82,35 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
                       'real_time_factor:=10.0')
     try:
         out = tmp_path / 'run.mcap'
-        code, _, err = run(capsys, 'sysid', 'record', out, '--excite', '--timeout', DEADLINE_S)
+        code, _, recorder_err = run(capsys, 'sysid', 'record', out, '--excite', '--timeout',
+                                    DEADLINE_S)
     finally:
         mock.stop()
+    # What the recorder and the mock said (either warns of an excitation that came late), for
+    # every failure below: a string, which pytest shows whole (a tuple's repr it cuts short).
+    err = f'\nsysid record said:\n{recorder_err}\nmock_hardware said:\n{mock.stderr()}'
     assert code == 0, err
     assert out.is_file() and list(tmp_path.iterdir()) == [out]      # no staging left
     log = read_log(out)
-    assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99   # hardly any dropped
+    assert np.mean(np.round(np.diff(log.times), 6) == STEP_S) > 0.99, err   # hardly any lost
     # Labelled by stream time (the stamps), however late the samples came: one run of
     # samples, stamped over the 20 s of the window (two 10 s periods) to within a sample. A
     # sample count would also count the states a loaded machine lost (best effort), so the
     # span is checked, allowing for states lost just outside the window's edges.
     excited = np.flatnonzero(log.phase == 'excitation')
-    assert len(excited) > 1000 and np.all(np.diff(excited) == 1)
+    assert len(excited) > 1000 and np.all(np.diff(excited) == 1), err
     first, last = excited[0], excited[-1]
-    assert 0 < first and last + 1 < len(log)
+    assert 0 < first and last + 1 < len(log), err
     lost_at_edges = max(log.times[first] - log.times[first - 1],
                         log.times[last + 1] - log.times[last]) - STEP_S
     span = log.times[last] - log.times[first]
-    assert 20.0 - 2 * STEP_S - lost_at_edges < span <= 20.0, (span, lost_at_edges)
-    assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1
+    assert 20.0 - 2 * STEP_S - lost_at_edges < span <= 20.0, f'{span} {lost_at_edges} {err}'
+    assert topics(out)[absolute(TRAJECTORY_TOPIC)] == 1, err
     saved = tmp_path / 'model.yaml'
-    code, out_text, err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',
-                              saved)
-    assert code == 0, err
+    code, _, fit_err = run(capsys, 'sysid', 'fit', out, '--model', 'rigid-body', '--save',
+                           saved)
+    assert code == 0, fit_err + err
+    err += f'\nsysid fit said:\n{fit_err}'
     model = load_model(saved)
     predicted = model.predict(log)
     # The truth at the states the fit differentiated with (it chooses its window from the
@@ -112,7 +119,7 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
     q, qd, qdd = sample_states(log, window=model.settings['window'])
     rows = (np.all(np.isfinite(predicted), axis=1) & np.all(np.isfinite(qdd), axis=1)
             & np.all(np.abs(qd) > 1e-2, axis=1))
-    assert rows.sum() > 1000
+    assert rows.sum() > 1000, err
     true = np.array([truth.inverse_dynamics(*s) + truth.friction(s[1])
                      for s in zip(q[rows], qd[rows], qdd[rows])])
     for name, reference in (('the truth', true), ('the applied torque', log.effort[rows])):
@@ -120,7 +127,23 @@ def test_record_excites_the_rigid_arm_into_a_single_mcap_file_that_fits_its_trut
         rms = np.sqrt(np.mean(reference ** 2, axis=0))
         print(f'\nrecorded excitation, rigid-body fit against {name}: RMSE / RMS '
               + ', '.join(f'{e:.3%}' for e in error / rms))
-        assert np.all((error / rms)[rms > 0.05] < 0.01), (name, error / rms)
+        assert np.all((error / rms)[rms > 0.05] < 0.01), f'{name}: {error / rms} {err}'
+
+
+def test_an_excitation_that_came_back_late_is_warned_of(capsys):
+    """Came back before its first point: nothing; after: how late, and whether it was joined."""
+    window = PhaseWindow('excitation', 11.0, 31.0)
+    plan = TrajectoryPlan(10.0, np.array([0.0, 1.0, 21.0]), np.zeros((3, 5)), np.zeros((3, 5)),
+                          (window,))
+    said = []
+    for seen_at in (9.9, 10.5, 11.2):
+        warn_if_late(seen_at, plan)
+        said.append(capsys.readouterr().err)
+    assert said[0] == ''
+    assert 'came back 0.5 s (stream time) after its first point' in said[1]
+    assert 'before the excitation began' in said[1]
+    assert 'came back 1.2 s' in said[2] and '0.2 s into the excitation itself' in said[2]
+    assert 'joined it in progress' in said[2]
 
 
 def test_record_stops_after_seconds_of_the_stream(capsys, tmp_path, mock):

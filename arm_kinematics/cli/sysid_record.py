@@ -15,9 +15,14 @@ writes the bag whole. ``--excite`` first plays the Fourier excitation from the a
 phase's begin, and '' with the first at its end, so load cannot shift a label): the whole arm's
 excitation
 (:func:`~arm_kinematics.identification.excitation.whole_arm_excitation`), its torque kept within
-the limits by the nominal arm of ``--config`` (its inertials), never a truth. Exit 0 done, 1
-no joint state within ``--timeout`` s (nothing is written), the stream stopping for that long
-(what came is written) or nobody taking the excitation, 2 bad arguments or an existing OUT.
+the limits by the nominal arm of ``--config`` (its inertials), never a truth. It is sent once
+the stream's pace is known (a second of it: under sim time at x10 the wait is ten seconds of
+the stream, counted in S), stamped COMMAND_TRANSIT_S of wall time ahead at that pace; should it
+come back (the recording subscribes to it too) only after its first point was due, a warning
+says so: the arm then joined it in progress, and the recording is no excitation from rest.
+Exit 0 done, 1 no joint state within ``--timeout`` s (nothing is written), the stream stopping
+for that long (what came is written) or nobody taking the excitation, 2 bad arguments or an
+existing OUT.
 """
 
 from __future__ import annotations
@@ -97,12 +102,16 @@ class BagRecorder:
         self.last_arrival = time.monotonic()
         self.pace = StreamPace()        # stream time per wall time, for the excitation's start
         self.phase_marks: list[tuple[float, str]] = []    # (stream time [s], label), in order
+        # The latest joint state's stamp [s] when a trajectory came in (the first one only).
+        self.trajectory_seen_at: Optional[float] = None
         message_types = ros_message_types()
         for name, msgtype in {topic: JOINT_STATE_TYPE, **RECORD_TOPICS}.items():
             connection = self.writer.add_connection(name, msgtype, typestore=store)
             if name == DEFAULT_PHASE_TOPIC:
                 self.phase_connection = connection
-            callback = self.on_joint_state if name == topic else self.on_message
+            callback = (self.on_joint_state if name == topic
+                        else self.on_trajectory if name == absolute(TRAJECTORY_TOPIC)
+                        else self.on_message)
             qos = JOINT_STATE_QOS if name == topic else COMMAND_QOS
             ros.node.create_subscription(
                 message_types[msgtype], name,
@@ -115,6 +124,12 @@ class BagRecorder:
             self.writer.write(connection, time.time_ns() if received is None else received, raw)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+    def on_trajectory(self, connection, raw: bytes) -> None:
+        """Write one trajectory; note the stream's time [s] when the first one came."""
+        self.on_message(connection, raw)
+        if self.trajectory_seen_at is None:
+            self.trajectory_seen_at = self.latest_stamp
 
     def on_joint_state(self, connection, raw: bytes) -> None:
         """Write one joint state, keep its stamp [s], label the phases by it."""
@@ -233,17 +248,34 @@ def record(ros, recorder: BagRecorder, args: argparse.Namespace, arm) -> None:
         raise RecordError(f'no joint state on {args.topic} within {args.timeout:g} s: is the '
                           'arm (mock_hardware) running?')
     end = args.seconds
+    unchecked = []                  # the excitation, until it came back
     if args.excite:
         plan = excite(ros, recorder, args, arm)
         if end is None:
             end = plan.end - recorder.first_stamp
         recorder.label_phases(plan.phases)
+        unchecked.append(plan)
 
     def done() -> bool:
+        if unchecked and recorder.trajectory_seen_at is not None:
+            warn_if_late(recorder.trajectory_seen_at, unchecked.pop())
         return (end is not None
                 and recorder.latest_stamp - recorder.first_stamp >= end - STAMP_EPSILON_S)
 
     follow_stream(ros, recorder, args, done)
+
+
+def warn_if_late(seen_at: float, plan) -> None:
+    """Warn when the excitation came back at stream time ``seen_at`` [s], after its first point."""
+    late = seen_at - plan.start
+    if late < 0.0:
+        return
+    joined = seen_at - plan.phases[0].begin
+    print(f'warning: the excitation came back {late:.3g} s (stream time) after its first point'
+          + (f', {joined:.3g} s into the excitation itself: the arm joined it in progress, so '
+             'the recording is no excitation from rest (a busy machine? record again)'
+             if joined >= 0.0 else ', still before the excitation began (the arm held still)'),
+          file=sys.stderr)
 
 
 def follow_stream(ros, recorder: BagRecorder, args: argparse.Namespace,
@@ -271,7 +303,9 @@ def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as worker:   # keep spinning
         designing = worker.submit(whole_arm_excitation, rb.arm_model(arm), seed=args.seed,
                                   start=start, cache=default_cache())
-        follow_stream(ros, recorder, args, designing.done)
+        # Meanwhile the stream's pace is measured: before that StreamPace takes real time, and
+        # in sim time at x10 its lead would be a tenth of COMMAND_TRANSIT_S of wall time.
+        follow_stream(ros, recorder, args, lambda: designing.done() and recorder.pace.measured)
     try:
         design = designing.result()
     except ValueError as error:
@@ -280,6 +314,8 @@ def excite(ros, recorder: BagRecorder, args: argparse.Namespace, arm):
     if not ros.spin_until(lambda: publisher.get_subscription_count() > 0, args.timeout):
         raise RecordError(f'nothing subscribes to {TRAJECTORY_TOPIC} within {args.timeout:g} '
                           's: is the arm (mock_hardware) running?')
+    # Still measured, unless a sim-time reset meanwhile started the measurement again.
+    follow_stream(ros, recorder, args, lambda: recorder.pace.measured)
     settings = experiments.ExperimentSettings()
     # From COMMAND_TRANSIT_S of wall time on, in stream time: in sim time at x10 that is ten
     # times as much stream time, which a lead of stream time alone would not cover.
