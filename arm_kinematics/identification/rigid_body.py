@@ -58,7 +58,6 @@ from arm_kinematics.identification.transmission import complete, Transmission
 from arm_kinematics.logs.joint_log import JointLog, LogError
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 
 LINK_PARAMETERS = ('m', 'mx', 'my', 'mz', 'ixx', 'ixy', 'iyy', 'ixz', 'iyz', 'izz')
 JOINT_PARAMETERS = ('armature', 'damping', 'friction')
@@ -410,6 +409,8 @@ def base_parameters(regressor: Regressor, seed: int = BASE_SEED,
     accelerations up to 10 rad/s^2: any generic motion gives the same structure, which is the
     kinematics', not the data's.
     """
+    import scipy.linalg     # here: a third of a second that sysid_node's start-up need not pay
+
     model = regressor.model
     rng = np.random.default_rng(seed)
     shape = (samples, model.nv)
