@@ -15,7 +15,7 @@ import pathlib
 import signal
 
 from action_msgs.msg import GoalStatus
-from arm_kinematics.core.config import ConfigError, default_config
+from arm_kinematics.core.config import default_config
 from arm_kinematics.core.names import (
     SYSID_ESTIMATES_TOPIC, SYSID_FIT_SERVICE, SYSID_NODE, SYSID_PHASE_TOPIC, SYSID_RUN_ACTION,
     TRAJECTORY_TOPIC)
@@ -38,7 +38,6 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
-from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 from reference import excitation_log
 from ros_harness import DEADLINE_S, mock_arguments, start_mock
@@ -479,55 +478,45 @@ def test_installed_node_publishes_the_fit_of_log_path_and_stops_cleanly(ros, tmp
     assert np.all(np.abs(e[:, :2]) < 1e-3) and np.all(np.abs(e[:, 2:]) < 1e-6), e
 
 
-# Start-up configurations sysid_node refuses, with what the refusal says.
+# Start-up configurations (-p arguments) the installed sysid_node refuses, and what it says.
 BAD_STARTS = [
-    ({'log_path': '/no/such/log'}, 'log_path: /no/such/log: no such file or directory'),
-    ({'log_method': 'fourier'}, 'log_method must be one of ls, experiments'),
-    ({'window_samples': 0}, 'window_samples out of range'),
-    ({'sample_timeout': math.nan}, 'sample_timeout out of range'),
-    ({'model': 'spline'}, 'model must be one of per-joint, rigid-body'),
-    ({'urdf_path': '/no/such.urdf'}, 'urdf_path applies to model rigid-body only'),
-    ({'model': 'rigid-body', 'urdf_path': '/no/such.urdf'}, 'urdf_path: cannot read the URDF'),
-    ({'transmission_path': '/no/such.yaml'},
-     'transmission_path applies to model rigid-body only'),
-    ({'model': 'rigid-body', 'transmission_path': '/no/such.yaml'},
+    ('log_path:=/no/such/log', 'log_path: /no/such/log: no such file or directory'),
+    ("log_method:='fourier'", 'log_method must be one of ls, experiments'),
+    ('window_samples:=0', 'window_samples out of range'),
+    ('sample_timeout:=.nan', 'sample_timeout out of range'),
+    ("model:='spline'", 'model must be one of per-joint, rigid-body'),
+    ('urdf_path:=/no/such.urdf', 'urdf_path applies to model rigid-body only'),
+    ('model:=rigid-body -p urdf_path:=/no/such.urdf', 'urdf_path: cannot read the URDF'),
+    ('transmission_path:=/no/such.yaml', 'transmission_path applies to model rigid-body only'),
+    ('model:=rigid-body -p transmission_path:=/no/such.yaml',
      'transmission_path: cannot read the transmission /no/such.yaml'),
-    ({'model': 'rigid-body', 'transmission_path': str(TX40 / 'staubli_tx40_transmission.yaml')},
+    (f'model:=rigid-body -p transmission_path:={TX40 / "staubli_tx40_transmission.yaml"}',
      'transmission_path: the transmission names joint(s) joint_1, joint_2'),   # not this arm's
-    ({'model': 'rigid-body', 'urdf_path': str(TX40 / 'tx40_mdh_modified.urdf'),
-      'log_path': 'package://arm_kinematics/msg_examples/mock_log'},
+    (f'model:=rigid-body -p urdf_path:={TX40 / "tx40_mdh_modified.urdf"} -p '
+     'log_path:=package://arm_kinematics/msg_examples/mock_log',
      'log_path: the rigid-body model needs every joint of the arm (joint_1'),
 ]
 
 
-@pytest.mark.parametrize('overrides, words', BAD_STARTS)
-def test_a_bad_start_is_refused_naming_the_parameter(ros, overrides, words):
-    """The node's own refusal, in this process (the installed node's exit: the next test)."""
-    with pytest.raises((ConfigError, ParameterException)) as refused:
-        SysIdNode(context=ros.context, parameter_overrides=[
-            Parameter(name, value=value) for name, value in overrides.items()])
-    assert words in str(refused.value), refused.value
-
-
-def test_installed_node_refuses_a_bad_start_with_exit_1_and_the_reason():
+def test_installed_node_refuses_a_bad_start():
     """
-    Both kinds of refusal (the node's ConfigError, a -p out of its range) end it cleanly.
+    Each of BAD_STARTS: exit code 1, the reason on stderr, no traceback.
 
-    Exit code 1, ``sysid_node: configuration error:`` and the reason on stderr, no traceback;
-    the two nodes start at once.
+    The nodes start at once (one process start each took 1.5-2.3 s in turn).
     """
-    cases = [('log_path:=/no/such/log', BAD_STARTS[0][1]),
-             ('sample_timeout:=.nan', BAD_STARTS[3][1])]
-    nodes = [Child.node('sysid_node', '-p', setting) for setting, _ in cases]
+    nodes = [Child.node('sysid_node', *[a for part in setting.split(' -p ')
+                                        for a in ('-p', part)])
+             for setting, _ in BAD_STARTS]
     try:
         for node in nodes:
             node.process.wait(timeout=3 * DEADLINE_S)
     finally:
         codes = [node.stop() for node in nodes]
         errs = [node.stderr() for node in nodes]
-    for code, err, (_, words) in zip(codes, errs, cases):
-        assert code == 1 and 'sysid_node: configuration error: ' in err and words in err, err
-        assert 'Traceback' not in err
+    for code, err, (setting, words) in zip(codes, errs, BAD_STARTS):
+        assert code == 1 and 'sysid_node: configuration error: ' in err and words in err, (
+            setting, err)
+        assert 'Traceback' not in err, (setting, err)
 
 
 def test_ctrl_c_in_the_middle_of_a_run_leaves_the_arm_holding(ros):
