@@ -958,8 +958,9 @@ def choose_window(log: JointLog, model: pin.Model, *, order: int = SG_ORDER,
 def _predict_rows(regressor: Regressor, base: BaseParameters, theta: np.ndarray,
                   log: JointLog, rows: np.ndarray, window: float, order: int,
                   gap_factor: float) -> np.ndarray:
-    """Return predict_log's torque at the rows ``rows`` (indices) only, states of the log."""
-    q, qd, qdd = log_states(log.times, log.position, None, window, order, gap_factor)
+    """Return predict_log's torque at the rows ``rows`` (increasing indices) only."""
+    q, qd, qdd = log_states(log.times, log.position, None, window, order, gap_factor,
+                            which=rows)
     q, qd, qdd = q[rows], qd[rows], qdd[rows]
     out = np.full(q.shape, np.nan)
     good = np.all(np.isfinite(q), axis=1)

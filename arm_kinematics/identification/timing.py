@@ -146,21 +146,24 @@ def centre_states(times: np.ndarray, position: np.ndarray, extra: list, half: in
 
 
 def segment_states(times: np.ndarray, position: np.ndarray, half: int, order: int,
-                   derivatives: tuple[int, ...] = (0, 1, 2)) -> tuple[np.ndarray, ...]:
+                   derivatives: tuple[int, ...] = (0, 1, 2),
+                   which: Optional[np.ndarray] = None) -> tuple[np.ndarray, ...]:
     """
     Return q, qd, qdd (n, J) at every sample of one segment (no gap), window 2 half + 1.
 
     On an even segment the interior is the classic kernel by FFT and the ends are one-sided;
     otherwise every estimate is on the true times (:func:`states_on_samples`). NaN when the
     segment has fewer than :func:`min_samples` samples. ``derivatives``: the ones to return,
-    in that order (the velocity alone: (1,)).
+    in that order (the velocity alone: (1,)). ``which`` (rows): on uneven times only those are
+    estimated, the others NaN (an even segment is estimated throughout: it costs little).
     """
     from arm_kinematics.identification.filters import filter_full, savgol_kernel
 
     position = np.asarray(position, float).reshape(len(times), -1)
     size = 2 * half + 1
     if not (is_uniform(times) and len(times) > 2 * size):
-        return states_on_samples(times, position, half, order, derivatives=derivatives)
+        return states_on_samples(times, position, half, order, which=which,
+                                 derivatives=derivatives)
     dt = float(np.median(np.diff(times)))
     ends = np.r_[0:half, len(times) - half:len(times)]
     inner = slice(half, len(times) - half)
@@ -178,14 +181,16 @@ def segment_states(times: np.ndarray, position: np.ndarray, half: int, order: in
 
 def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.ndarray],
                window: float, order: int, gap_factor: float = HOLE_GAP_FACTOR,
-               min_half: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               min_half: int = 3,
+               which: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Return q [rad], qd [rad/s], qdd [rad/s^2] (N, J) at every sample of a log.
 
     The log is cut where a step exceeds gap_factor median steps; each segment's window is
     ``window`` [s] at its median step (at least 2 max(min_half, order // 2 + 1) + 1 samples),
     estimated by :func:`segment_states`. qd is ``velocity`` when given. NaN only in segments
-    shorter than :func:`min_samples`.
+    shorter than :func:`min_samples`. ``which`` (increasing rows): the samples wanted; the
+    others may be left NaN (see :func:`segment_states`).
     """
     from arm_kinematics.identification.filters import split_segments
 
@@ -197,7 +202,14 @@ def log_states(times: np.ndarray, position: np.ndarray, velocity: Optional[np.nd
             continue
         dt = float(np.median(np.diff(t)))
         half = max(int(round(window / dt / 2)), min_half, order // 2 + 1)
-        for values, part in zip(out, segment_states(t, position[rows], half, order)):
+        wanted = None
+        if which is not None:
+            inside = which[(which >= rows.start) & (which < rows.stop)]
+            if len(inside) == 0:
+                continue
+            wanted = inside - rows.start
+        for values, part in zip(out, segment_states(t, position[rows], half, order,
+                                                    which=wanted)):
             values[rows] = part
         if velocity is not None:
             out[1][rows] = velocity[rows]
