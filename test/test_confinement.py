@@ -35,7 +35,7 @@ import subprocess
 
 from arm_kinematics.core.config import default_config
 from arm_kinematics.core.kinematics import fk_position
-from arm_kinematics.ros.child import Child
+from arm_kinematics.ros.child import Child, STOP_TIMEOUT_S
 from arm_kinematics.ros.common import JOINT_STATE_QOS
 from arm_kinematics.ros.session import RosSession
 from arm_kinematics_interfaces.srv import ComputeFK
@@ -77,6 +77,16 @@ def tcpdump():
                     'user namespace gives it only inside); this is not root')
 
 
+def stop_all(children) -> None:
+    """SIGINT every child that runs, at once; wait for each, SIGKILL after STOP_TIMEOUT_S."""
+    for child in children:
+        if child.alive():
+            child.process.send_signal(signal.SIGINT)
+    for child in children:
+        if not child.wait(STOP_TIMEOUT_S):
+            child.kill()
+
+
 def cli_command():
     """Return the CLI as a user runs it after `. .venv/bin/activate` (a shim sourcing env.sh)."""
     return [str(SHIM)] if SHIM.is_file() else [CLI]
@@ -102,26 +112,25 @@ def test_nothing_leaves_the_machine_with_the_projects_environment(tcpdump, child
         assert ros.publish_until(publisher, state, lambda: len(poses) >= 3)
         client = ros.node.create_client(ComputeFK, 'compute_fk')
         assert ros.call(client, ComputeFK.Request(joint_names=NAMES, positions=[0.0] * 5)).success
-        # The CLI, a process of its own, with ik_node and fk_node.
+        # The CLI, processes of its own (both at once), with fk_node and ik_node.
         echo = Child([*cli_command(), 'echo-pose', '--count', '2', '--json', '--timeout',
                       str(DEADLINE_S)])
-        children.append(echo)
+        call = Child([*cli_command(), 'call-ik', *map(str, TARGET), '--json', '--timeout',
+                      str(DEADLINE_S)])
+        children.extend((echo, call))
         assert ros.publish_until(publisher, state, lambda: not echo.alive(), timeout=2 * (
             DEADLINE_S))
-        call = subprocess.run([*cli_command(), 'call-ik', *map(str, TARGET), '--json',
-                               '--timeout', str(DEADLINE_S)], capture_output=True, text=True,
-                              timeout=3 * DEADLINE_S)
+        assert call.wait(3 * DEADLINE_S), 'call-ik did not finish'
     finally:
         ros.close()
-        for child in children:
-            child.stop()
+        stop_all(children)
         capture.stop()
     assert echo.process.returncode == 0, echo.stderr()
     pose = json.loads(echo.stdout().splitlines()[0])
     np.testing.assert_allclose([pose['position'][k] for k in 'xyz'],
                                fk_position(soak_load.FIXED_Q, ARM), atol=1e-12)
-    assert call.returncode == 0, call.stderr
-    answer = json.loads(call.stdout)
+    assert call.process.returncode == 0, call.stderr()
+    answer = json.loads(call.stdout())
     np.testing.assert_allclose(fk_position(answer['positions'], ARM), TARGET, atol=1e-9)
     left = {i: capture.packets(i, ours_filter(int(os.environ['ROS_DOMAIN_ID']))) for i in up}
     kind = sum(len(capture.packets(i, DDS_FILTER)) for i in up)
@@ -226,8 +235,7 @@ def test_two_hosts_in_namespaces_pose_and_ik_answer_cross_the_veth_only(
         for child in (echo, call):
             child.wait(CROSS_TIMEOUT_S + DEADLINE_S)
     finally:
-        for child in children:
-            child.stop()
+        stop_all(children)
         if veth is not None:
             veth.stop()
         host.stop()
