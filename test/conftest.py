@@ -9,15 +9,15 @@ import pytest
 
 # The test modules that run alone, after the others (make test's second pytest): they measure
 # load or timing (test_load), stop processes (test_stop) or watch the host's network
-# (test_confinement, test_browser), so nothing else may run beside them. test_sysid_node's
-# experiment runs stay alone too: their least-squares table came out 10-25 % off beside other
-# workers while its trajectories joined in progress (fixed: core.monitor.StreamPace), but the
-# derivation's shoulder damping by the experiments still misses its 1e-3 in about one run of
-# three beside two busy loops (0.3-0.5 % off), its cause not yet found. conftest marks them
-# ``serial``; make test runs ``--part parallel`` on pytest-xdist workers, then ``--part
-# serial`` (an option, not -m, so that PYTEST_ARGS may select with -m as well).
+# (test_confinement, test_browser), so nothing else may run beside them. (test_sysid_node runs
+# on the workers since its experiments hold beside load: its sysid_node took 1 kHz of joint
+# states one executor callback each and, behind on a busy machine, dropped them in bursts,
+# which unbalanced the velocity runs of the experiments and their torque steps; it now takes a
+# backlog in one callback.) conftest marks them ``serial``; make test runs ``--part parallel``
+# on pytest-xdist workers, then ``--part serial`` (an option, not -m, so that PYTEST_ARGS may
+# select with -m as well).
 SERIAL_MODULES = frozenset({'test_load.py', 'test_stop.py', 'test_confinement.py',
-                            'test_browser.py', 'test_sysid_node.py'})
+                            'test_browser.py'})
 # ROS domain ids of the tests: a block per pytest session, the session's own id first, then one
 # per xdist worker (gw0 takes base + 1, ...). Blocks are claimed with flock on a file in the
 # temporary directory (/tmp) held for the session, so concurrent runs on one machine never
