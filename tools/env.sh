@@ -2,8 +2,9 @@
 #   . tools/env.sh                                      (bash or zsh, from any directory)
 #   ARM_KINEMATICS_REPO=/path/to/repo . /path/to/repo/tools/env.sh    (plain POSIX sh)
 # It keeps DDS discovery on this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, or OFF if asked),
-# defaults ROS_DOMAIN_ID=42, RMW_IMPLEMENTATION=rmw_fastrtps_cpp and ROS_LOG_DIR=<repo>/log/ros
-# where unset, activates <repo>/.venv and sources <repo>/install/setup.sh when they exist.
+# defaults ROS_DOMAIN_ID=42, RMW_IMPLEMENTATION=rmw_fastrtps_cpp, ROS_LOG_DIR=<repo>/log/ros and
+# OPENBLAS_NUM_THREADS=1 where unset, activates <repo>/.venv and sources
+# <repo>/install/setup.sh when they exist.
 # Make, tools/bootstrap.sh and the generated .venv/bin/arm-kinematics all source it.
 
 # Find the repo from this file's own path (bash, zsh); plain sh cannot, so it needs
@@ -44,6 +45,13 @@ fi
 : "${RMW_IMPLEMENTATION:=rmw_fastrtps_cpp}"
 : "${ROS_LOG_DIR:=$ARM_KINEMATICS_REPO/log/ros}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION ROS_LOG_DIR
+
+# numpy's OpenBLAS: one thread per process unless set. The nodes, the CLI and the suite's
+# workers are processes beside each other, and OpenBLAS's threads spin while they wait: on a
+# 2-core machine they cost 2.5 times the CPU of a one-threaded rigid-body fit. Set it to the
+# number of cores for one long offline fit on a big machine.
+: "${OPENBLAS_NUM_THREADS:=1}"
+export OPENBLAS_NUM_THREADS
 
 # The wheels' ros_wheels_bootstrapper.pth re-executes each Python once with LD_LIBRARY_PATH set,
 # unless this guard is set; one inherited from another environment would skip that.
