@@ -20,7 +20,6 @@ from arm_kinematics.identification.runner import (
     ALL_JOINTS, EffortCommand, ExperimentRunner, PositionCommand,
     REST_LIMIT_S, Status, Step, STEP_RESPONSE_TIMEOUT_S, TrajectoryCommand)
 from arm_kinematics.logs.joint_log import read_log
-from arm_kinematics.nodes.sysid_node import EXPERIMENTS_GAP_FACTOR
 import numpy as np
 import pytest
 from test_sysid_node import (
@@ -31,8 +30,8 @@ NAMES = list(ARM.joint_names)
 STEPS_PER_SAMPLE = 10         # 1 kHz physics, 100 Hz samples
 STREAM_LIMIT_S = 150.0        # a run that has not ended by then never will
 SETTINGS = ex.ExperimentSettings()
-# sysid_node's defaults at its gap_factor 0: the experiments' own gap, fit_log's for LS.
-FIT_OPTIONS = {'experiments': {'gap_factor': EXPERIMENTS_GAP_FACTOR}, 'ls': {}}
+# sysid_node's defaults at its gap_factor 0: each fit's own gap, as fit_log's.
+FIT_OPTIONS = {'experiments': {}, 'ls': {}}
 HELD_RAD = 1e-6               # joints held while another is stepped stay this still [rad]
 PACE_FACTOR = 10.0            # Mock's pace: a stream in sim time at x10
 

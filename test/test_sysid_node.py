@@ -26,7 +26,7 @@ from arm_kinematics.identification import experiments as ex
 from arm_kinematics.identification.excitation import fourier_excitation
 from arm_kinematics.identification.per_joint import fit_log, INITIAL_WINDOW
 from arm_kinematics.logs.joint_log import read_log, write_bag
-from arm_kinematics.nodes.sysid_node import ESTIMATES_QOS, EXPERIMENTS_GAP_FACTOR, SysIdNode
+from arm_kinematics.nodes.sysid_node import ESTIMATES_QOS, SysIdNode
 from arm_kinematics.ros.child import Child
 from arm_kinematics.ros.common import COMMAND_QOS
 from arm_kinematics.ros.messages import trajectory_message
@@ -202,7 +202,7 @@ def test_run_experiments_recovers_the_mocks_true_parameters(ros, tmp_path, case)
                              truth, case)
     recorded = read_log(bag)
     assert {'hold', 'velocity', 'torque_step', 'excitation'} <= set(recorded.phase)
-    again = fit_log(recorded, 'experiments', gap_factor=EXPERIMENTS_GAP_FACTOR)   # the node's
+    again = fit_log(recorded, 'experiments')        # as the node fits it (gap_factor 0)
     np.testing.assert_allclose([[again[n][p].value for p in PARAMETER_NAMES[:4]]
                                 for n in NAMES], experiments, rtol=1e-9, atol=1e-12)
 

@@ -137,10 +137,6 @@ WATCHDOG_PERIOD_S = 0.1       # wall seconds between a run's checks for overdue 
 JOINT_STATE_BATCH = 100       # joint states taken per callback beyond its own (on_joint_state)
 
 EXPERIMENT_DEFAULTS = ex.ExperimentSettings()
-# The experiments' gap at gap_factor 0 (each fit's own): a dropped joint state cuts, as it did
-# before the fits had their own; filled by interpolation, one at a torque step's edge took the
-# inertia's fit 100 % off once in a full run.
-EXPERIMENTS_GAP_FACTOR = 1.5
 # name: (default, description, read_only)
 PARAMETERS = {
     'window_samples': (DEFAULT_WINDOW_SAMPLES, 'live samples kept in the sliding window', True),
@@ -162,9 +158,8 @@ PARAMETERS = {
                             'instead of JointState.effort (live and logs)', True),
     'gap_factor': (0.0, 'a step between joint states over this many median steps is a gap, not '
                    'differentiated across (a dropped message makes 2); 0: each fit its own, as '
-                   f'sysid fit (per-joint {GAP_FACTOR:g} after filling short drops, but the '
-                   f'experiments {EXPERIMENTS_GAP_FACTOR:g}; rigid-body {HOLE_GAP_FACTOR:g} on '
-                   'the true stamps)', False),
+                   f'sysid fit (per-joint {GAP_FACTOR:g} after filling short drops, rigid-body '
+                   f'{HOLE_GAP_FACTOR:g} on the true stamps)', False),
     'coulomb': (False, 'also fit Coulomb friction (least squares)', False),
     'robust': (False, 'Huber weighting against outliers (least squares)', False),
     'log_path': ('', 'rosbag2 (mcap, sqlite3) or CSV log to fit at start and publish: an '
@@ -477,19 +472,17 @@ class SysIdNode(Node):
     def fit_options(self, method: str, **least_squares: Any) -> dict[str, Any]:
         """Return fit_log's options for ``method`` from the parameters (LS ones overridable)."""
         if method == 'experiments':     # LS options asked for are passed on, to be refused
-            return {**self.gap_options(EXPERIMENTS_GAP_FACTOR),
+            return {**self.gap_options(),
                     'initial_window': self.values['experiment.initial_window'],
                     **{name: value for name, value in least_squares.items() if value}}
         options = {'coulomb': self.values['coulomb'], 'robust': self.values['robust']}
         options.update(least_squares)
         return {**self.gap_options(), **options}
 
-    def gap_options(self, own: Optional[float] = None) -> dict[str, float]:
-        """Return the fits' gap_factor: the parameter's, or at 0 ``own`` (None: the fit's)."""
+    def gap_options(self) -> dict[str, float]:
+        """Return the fits' gap_factor: the parameter's, or at 0 none (each fit its own)."""
         gap = self.values['gap_factor']
-        if gap > 0.0:
-            return {'gap_factor': gap}
-        return {} if own is None else {'gap_factor': own}
+        return {'gap_factor': gap} if gap > 0.0 else {}
 
     def rigid_body_options(self, robust: bool) -> dict[str, Any]:
         """Return the rigid-body fit's options: the gap, robust, the node's transmission."""
