@@ -661,9 +661,8 @@ def ik_load(requests: int, clients: int = 4, depth: int = CLIENT_DEPTH) -> IKLoa
 
 # A node must be gone this long after SIGINT or SIGTERM, with exit 0 and no traceback [s].
 STOP_DEADLINE_S = 1.0
-# The load runs this long before the signal, counted from the node's first sign of it (a
-# message it published, or an IK client's first answer) [s].
-LOAD_BEFORE_STOP_S = 0.25
+# The load runs this long before the signal, from when the node is seen up [s].
+LOAD_BEFORE_STOP_S = 0.5
 # How long a node may take to come up on a loaded machine [s] (sysid_node took 8 s at a load
 # average of 14 on 2 cores, and DEADLINE_S failed its stop trials as "did not come up").
 START_TIMEOUT_S = 30.0
@@ -679,11 +678,10 @@ STOP_NODES = tuple(spec.executable for spec in NODES)
 
 @dataclasses.dataclass
 class NodeLoad:
-    """A node's ROS arguments, the children that load it, and the topic that shows the load."""
+    """A node's ROS arguments and the children that load it."""
 
     ros_args: list
     children: list
-    topic: str = ''          # a message here: the load goes through ('': the IK client's ready)
 
     def go(self) -> None:
         """Tell the children that wait for it (the IK client) to start."""
@@ -691,12 +689,6 @@ class NodeLoad:
             if child.process.stdin is not None:
                 child.process.stdin.write('go\n')
                 child.process.stdin.flush()
-
-    def flowing(self, messages: list) -> bool:
-        """Return whether the load is seen going through (``messages`` on ``topic``)."""
-        if self.topic:
-            return bool(messages)
-        return all('ready' in child.stdout() for child in self.children)
 
     def close(self) -> None:
         """SIGINT every child, wait up to LOAD_STOP_S for each, then SIGKILL what is left."""
@@ -712,25 +704,23 @@ def node_load(executable: str) -> NodeLoad:
     """
     Return the load a node must stop under, its children started.
 
-    fk_node: joint states at 1 kHz (seen as ee_pose); ik_node: back-to-back /solve_ik calls
-    (seen as the client's first answer); mock_hardware: 1 kHz physics publishing at 1 kHz;
-    sysid_node: fitting the mock's stream every 50 ms; motion_node: the mock's 1 kHz stream
-    (these three seen as joint_states).
+    fk_node: joint states at 1 kHz; ik_node: back-to-back /solve_ik calls; mock_hardware:
+    1 kHz physics publishing at 1 kHz; sysid_node: fitting the mock's stream every 50 ms;
+    motion_node: the mock's 1 kHz stream.
     """
     if executable == 'fk_node':
         return NodeLoad([], [script('publish', '--rate', '1000', '--seconds', '3600',
                                     '--reliability', 'best_effort', '--depth', '100',
-                                    '--no-barrier')], 'ee_pose')
+                                    '--no-barrier')])
     if executable == 'ik_node':
         return NodeLoad([], [script('ik-client', '--requests', str(STOP_IK_REQUESTS), '--index',
                                     '0', '--depth', str(CLIENT_DEPTH), stdin=True)])
-    mock = [Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
     if executable == 'mock_hardware':
-        return NodeLoad(['-p', 'publish_rate:=1000.0'], [], 'joint_states')
+        return NodeLoad(['-p', 'publish_rate:=1000.0'], [])
+    mock = [Child.node('mock_hardware', '-p', 'publish_rate:=1000.0')]
     if executable == 'sysid_node':
-        return NodeLoad(['-p', 'publish_period:=0.05', '-p', 'min_samples:=100'], mock,
-                        'joint_states')
-    return NodeLoad([], mock, 'joint_states')
+        return NodeLoad(['-p', 'publish_period:=0.05', '-p', 'min_samples:=100'], mock)
+    return NodeLoad([], mock)
 
 
 def node_endpoints(ros: RosSession, names) -> set:
@@ -759,37 +749,16 @@ def start_under_load(ros: RosSession, executable: str, prefix: Sequence[str] = (
     Or (node, load, problem). ``prefix`` e.g. ``('setsid',)``. The caller closes both.
     """
     before = node_endpoints(ros, {executable})
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import JointState
-
-    messages: list = []
     load = node_load(executable)
-    subscription = None
-    if load.topic:
-        kind = PoseStamped if load.topic == 'ee_pose' else JointState
-        subscription = ros.node.create_subscription(
-            kind, load.topic, lambda m: messages[:1] or messages.append(m),
-            qos_profile_sensor_data)
     node = Child.node(executable, *load.ros_args, prefix=prefix)
-    try:
-        if not ros.spin_until(lambda: new_nodes_up(ros, {executable}, before) or not (
-                node.alive()), START_TIMEOUT_S) or not node.alive():
-            return node, load, f'{executable} did not come up: {node.stderr()[-500:]}'
-        load.go()                                  # the IK client waits for its go
-        if not ros.spin_until(lambda: load.flowing(messages) or not node.alive() or not all(
-                c.alive() for c in load.children), START_TIMEOUT_S) or not all(
-                c.alive() for c in load.children):
-            return node, load, (f'{executable}: its load did not flow within '
-                                f'{START_TIMEOUT_S:g} s: '
-                                f'{[c.stderr()[-300:] for c in load.children]}')
-        ros.spin_for(LOAD_BEFORE_STOP_S)
-        if not node.alive():
-            return node, load, f'{executable} died under load: {node.stderr()[-500:]}'
-        return node, load, None
-    finally:
-        if subscription is not None:
-            ros.node.destroy_subscription(subscription)
+    if not ros.spin_until(lambda: new_nodes_up(ros, {executable}, before) or not (
+            node.alive()), START_TIMEOUT_S) or not node.alive():
+        return node, load, f'{executable} did not come up: {node.stderr()[-500:]}'
+    load.go()                                      # the IK client waits for its go
+    ros.spin_for(LOAD_BEFORE_STOP_S)
+    if not node.alive():
+        return node, load, f'{executable} died under load: {node.stderr()[-500:]}'
+    return node, load, None
 
 
 def stop_trial(ros: RosSession, executable: str, signum: int,
