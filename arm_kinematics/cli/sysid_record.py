@@ -57,6 +57,10 @@ RECORD_TOPICS = {absolute(POSITION_COMMAND_TOPIC): COMMAND_TYPE,
 RECORD_TIMEOUT_S = 5.0        # default --timeout [s]
 EXCITE_PERIODS = 2            # --excite without --seconds: periods of the excitation
 RECORD_SPIN_S = 0.05          # one spin_once of the recorder at most [s]
+# Joint states queued for the recorder: a second of them in sim time at x10, so that a busy
+# moment of this process (a loaded machine) loses none of the best-effort stream.
+RECORD_DEPTH = 1000
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)     # each ends the recording, which is written
 STAMP_EPSILON_S = 1e-6        # stamps this close count as equal [s]
 
 
@@ -88,8 +92,10 @@ class BagRecorder:
     (rclpy's ``deserialize_message``) for its stamp and, on demand, its positions.
     """
 
-    def __init__(self, ros, path: pathlib.Path, topic: str, joint_names) -> None:
+    def __init__(self, ros, path: pathlib.Path, topic: str, joint_names,
+                 interrupted: Sequence[int] = ()) -> None:
         from arm_kinematics.ros.common import COMMAND_QOS, JOINT_STATE_QOS
+        from rclpy.qos import HistoryPolicy, QoSProfile
         from rosbags.rosbag2 import Writer
 
         self.writer = Writer(path, version=BAG_VERSION, storage_plugin=STORAGES['mcap'])
@@ -100,6 +106,7 @@ class BagRecorder:
         self.first_stamp = self.latest_stamp = None
         self.latest = None              # the latest joint state (sensor_msgs), deserialized
         self.last_arrival = time.monotonic()
+        self.interrupted = interrupted      # the stop signals received, filled by the caller
         self.pace = StreamPace()        # stream time per wall time, for the excitation's start
         self.phase_marks: list[tuple[float, str]] = []    # (stream time [s], label), in order
         # The latest joint state's stamp [s] when a trajectory came in (the first one only).
@@ -112,7 +119,9 @@ class BagRecorder:
             callback = (self.on_joint_state if name == topic
                         else self.on_trajectory if name == absolute(TRAJECTORY_TOPIC)
                         else self.on_message)
-            qos = JOINT_STATE_QOS if name == topic else COMMAND_QOS
+            qos = COMMAND_QOS if name != topic else QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+                reliability=JOINT_STATE_QOS.reliability, durability=JOINT_STATE_QOS.durability)
             ros.node.create_subscription(
                 message_types[msgtype], name,
                 lambda raw, c=connection, f=callback: f(c, raw), qos, raw=True)
@@ -186,6 +195,10 @@ class RecordError(Exception):
     """The recording failed; the message says why (exit 1)."""
 
 
+class Interrupted(Exception):
+    """Ctrl-C (or SIGTERM) ended the recording: what came is written (exit 0)."""
+
+
 def run_record(args: argparse.Namespace, arm) -> int:
     """Record the joint states and commands into a new mcap bag (see the module docstring)."""
     from arm_kinematics.ros.session import RosSession
@@ -206,16 +219,21 @@ def run_record(args: argparse.Namespace, arm) -> int:
                if out.suffix == '.mcap' else None)
     bag = out if staging is None else staging / out.stem
     recorder, problem = None, None
+    # Signals only noted, looked at between spins: rclpy's handlers, or a KeyboardInterrupt,
+    # would break off whatever runs (a message's conversion) with a traceback and exit 1.
+    interrupted: list[int] = []
+    previous = {signum: signal.signal(signum, lambda number, _: interrupted.append(number))
+                for signum in STOP_SIGNALS}
     try:
-        with RosSession('arm_kinematics_sysid_record') as ros:
+        with RosSession('arm_kinematics_sysid_record', signal_handlers=False) as ros:
             try:
-                recorder = BagRecorder(ros, bag, args.topic, arm.joint_names)
+                recorder = BagRecorder(ros, bag, args.topic, arm.joint_names, interrupted)
                 print(f'recording {args.topic} and the commands to {out} (Ctrl-C stops)',
                       file=sys.stderr)
                 record(ros, recorder, args, arm)
             except RecordError as error:
                 problem = str(error)
-            except (KeyboardInterrupt, ExternalShutdownException):
+            except (Interrupted, KeyboardInterrupt, ExternalShutdownException):
                 pass
             except (WriterError, OSError) as error:
                 problem = f'cannot write {out}: {error}'
@@ -224,6 +242,9 @@ def run_record(args: argparse.Namespace, arm) -> int:
                     recorder.close()
     except KeyboardInterrupt:
         pass
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     states = recorder.states if recorder is not None else 0
     if states and staging is not None:
         (bag / f'{bag.name}.mcap').rename(out)
@@ -244,9 +265,11 @@ def run_record(args: argparse.Namespace, arm) -> int:
 
 def record(ros, recorder: BagRecorder, args: argparse.Namespace, arm) -> None:
     """Spin until the stream covers --seconds (or the excitation); RecordError on a stall."""
-    if not ros.spin_until(lambda: recorder.states > 0, args.timeout):
+    if not ros.spin_until(lambda: recorder.states > 0 or recorder.interrupted, args.timeout):
         raise RecordError(f'no joint state on {args.topic} within {args.timeout:g} s: is the '
                           'arm (mock_hardware) running?')
+    if recorder.interrupted:
+        raise Interrupted()
     end = args.seconds
     unchecked = []                  # the excitation, until it came back
     if args.excite:
@@ -282,6 +305,8 @@ def follow_stream(ros, recorder: BagRecorder, args: argparse.Namespace,
                   predicate: Callable[[], bool]) -> None:
     """Spin until ``predicate()``; RecordError when no joint state comes for --timeout s."""
     while not predicate():
+        if recorder.interrupted:
+            raise Interrupted()
         if time.monotonic() - recorder.last_arrival > args.timeout:
             raise RecordError(f'the joint states on {args.topic} stopped for {args.timeout:g} '
                               f's; {recorder.states} were recorded')
