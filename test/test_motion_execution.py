@@ -47,7 +47,8 @@ def test_a_tracked_motion_is_reached_with_feedback_on_the_way(planner, motion):
     execution = MoveExecution(planner, MoveGoal(TARGET, motion=motion), START, T0)
     assert execution.result is None
     times, q, qd, qdd = execution.points()
-    assert times[-1] == execution.trajectory.duration and not qd[-1].any()
+    planned_s = execution.trajectory.duration       # the plan's length, not a timing
+    assert times[-1] == planned_s and not qd[-1].any()
     answers = run(execution, execution.trajectory.duration + 1.0)
     result = answers[-1]
     assert result.success and result.code is MotionStatus.OK
@@ -105,7 +106,8 @@ def test_a_scaling_of_zero_means_one(planner):
     zero = MoveExecution(planner, MoveGoal(TARGET, velocity_scaling=0.0,
                                            acceleration_scaling=0.0), START, T0)
     one = MoveExecution(planner, MoveGoal(TARGET), START, T0)
-    assert zero.trajectory.duration == pytest.approx(one.trajectory.duration)
+    planned_zero_s, planned_one_s = zero.trajectory.duration, one.trajectory.duration
+    assert planned_zero_s == pytest.approx(planned_one_s)
 
 
 def test_goals_the_planner_refuses_end_at_once_with_its_code(planner):

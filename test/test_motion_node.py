@@ -51,7 +51,8 @@ def test_a_ptp_goal_reaches_its_target_and_says_so(ros, arm):
     assert answer.result.error_code == Result.SUCCESS
     assert answer.result.position_error <= REACHED_M
     assert answer.result.feasible_fraction == 1.0
-    assert answer.result.duration > 0.0
+    planned_s = answer.result.duration         # the planned trajectory's length
+    assert planned_s > 0.0
     assert feedback and all(0.0 <= f.progress <= 1.0 for f in feedback)
     assert ros.spin_until(lambda: len(states) > 0)
     assert math.dist(measured_tool(states), (0.25, 0.05, 0.10)) <= REACHED_M

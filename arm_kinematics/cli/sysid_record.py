@@ -127,12 +127,8 @@ class BagRecorder:
                 lambda raw, c=connection, f=callback: f(c, raw), qos, raw=True)
 
     def on_message(self, connection, raw: bytes, received: Optional[int] = None) -> None:
-        """Write one message at its receive time [ns] (default now), whole (Ctrl-C waits)."""
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        try:
-            self.writer.write(connection, time.time_ns() if received is None else received, raw)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        """Write one message at its receive time [ns] (default now); a signal is only noted."""
+        self.writer.write(connection, time.time_ns() if received is None else received, raw)
 
     def on_trajectory(self, connection, raw: bytes) -> None:
         """Write one trajectory; note the stream's time [s] when the first one came."""
